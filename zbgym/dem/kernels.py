@@ -1,0 +1,334 @@
+"""The time-step kernel: many velocity-Verlet steps of rigid bodies made of spheres, in one
+compiled call.
+
+Each step: half kick and drift of the bodies (and their spheres), wall poses, neighbour
+rebuild when a sphere has moved half the skin, pair forces (one thread per pair row), the sum
+per sphere in a fixed order plus its wall contacts, then the sum per body and the second half
+kick. Every loop writes only its own index, so the result does not depend on the number of
+threads. The same source is compiled twice: parallel (large systems) and serial (a lone
+granule, where thread start-up would cost more than the work).
+"""
+from __future__ import annotations
+
+import math
+import types
+
+import numpy as np
+from numba import njit, prange
+
+from .contact import contact_force
+from .walls import PLANE, update_wall_poses, wall_closest_point, wall_point_velocity
+
+OK = 0
+NON_FINITE = 1
+LEFT_DOMAIN = 2
+OVERLAP = 3
+REBUILD = 4  # not an error: the pair list must be rebuilt before this step's forces
+
+PRIME = 1  # mode: compute forces at the current state, no motion
+RESUME = 2  # mode: continue a step whose drift was done before a rebuild
+
+PAIR_OUT_WIDTH = 10  # F on i (3), torque on i (3), torque on j (3), overlap / min radius
+
+
+@njit(cache=True, inline="always")
+def quat_to_matrix(q):
+    """Rotation matrix of the unit quaternion q = (w, x, y, z), as a 9-tuple in row order
+    (scalars, so the hot loops allocate nothing)."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    return (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
+
+
+@njit(cache=True, inline="always")
+def world_omega(R, inv_i, L):
+    """omega = R I^-1 R^T L (angular momentum L in the world frame, I in the body frame)."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+    a0 = r00 * L[0] + r10 * L[1] + r20 * L[2]
+    a1 = r01 * L[0] + r11 * L[1] + r21 * L[2]
+    a2 = r02 * L[0] + r12 * L[1] + r22 * L[2]
+    b0 = inv_i[0, 0] * a0 + inv_i[0, 1] * a1 + inv_i[0, 2] * a2
+    b1 = inv_i[1, 0] * a0 + inv_i[1, 1] * a1 + inv_i[1, 2] * a2
+    b2 = inv_i[2, 0] * a0 + inv_i[2, 1] * a1 + inv_i[2, 2] * a2
+    return (r00 * b0 + r01 * b1 + r02 * b2,
+            r10 * b0 + r11 * b1 + r12 * b2,
+            r20 * b0 + r21 * b1 + r22 * b2)
+
+
+@njit(cache=True, inline="always")
+def rotate_quaternion(q, wx, wy, wz, dt):
+    """q <- exp(w dt / 2) q: the exact rotation by the angle |w| dt about w (world frame)."""
+    wm = math.sqrt(wx * wx + wy * wy + wz * wz)
+    ang = wm * dt
+    if ang == 0.0:
+        return
+    s = math.sin(0.5 * ang) / wm
+    c = math.cos(0.5 * ang)
+    rx, ry, rz = s * wx, s * wy, s * wz
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    nw = c * w - rx * x - ry * y - rz * z
+    nx = c * x + rx * w + ry * z - rz * y
+    ny = c * y - rx * z + ry * w + rz * x
+    nz = c * z + rx * y - ry * x + rz * w
+    norm = math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+    q[0], q[1], q[2], q[3] = nw / norm, nx / norm, ny / norm, nz / norm
+
+
+def _run_steps(n_steps, mode, t, dt, gravity,
+               b_pos, b_vel, b_quat, b_angmom, b_omega, b_mass, b_inv_inertia, b_i_scalar,
+               b_sph_start, b_force, b_torque, b_status, b_bad_value,
+               s_body, s_offset, s_radius, s_material, s_pos, s_vel, s_force, s_torque,
+               s_pos_build, s_disp2, s_overlap,
+               row_start, pair_j, pair_hist, inc_start, inc_code, pair_out,
+               w_type, w_geom0, w_motion, w_mparam, w_material, w_now, w_hist,
+               e_star, g_star, beta, mu_s, mu_r, rolling_model, eta_r, clamp_normal,
+               lo, hi, ncell, cell_size, skin, use_pairs, max_overlap):
+    """Advance up to n_steps; mode PRIME only computes the forces at the current state.
+
+    Returns (status, steps done, offending body, its value, time). Status REBUILD means a
+    sphere has moved half the skin: the caller rebuilds the pair list and calls again with
+    mode RESUME, which finishes the interrupted step without drifting twice.
+    """
+    nb = b_pos.shape[0]
+    ns = s_pos.shape[0]
+    nw = w_type.shape[0]
+    prime = mode == PRIME
+    n_iter = 1 if prime else n_steps
+    half = 0.0 if prime else 0.5 * dt
+    step_dt = 0.0 if prime else dt
+    done = 0
+    for it in range(n_iter):
+        resuming = it == 0 and mode == RESUME
+        # 1. First half kick and drift of each body; place its spheres.
+        for b in prange(0 if resuming else nb):
+            inv_m = 1.0 / b_mass[b]
+            for a in range(3):
+                b_vel[b, a] += half * b_force[b, a] * inv_m
+                b_angmom[b, a] += half * b_torque[b, a]
+                b_pos[b, a] += step_dt * b_vel[b, a]
+            R = quat_to_matrix(b_quat[b])
+            wx, wy, wz = world_omega(R, b_inv_inertia[b], b_angmom[b])
+            rotate_quaternion(b_quat[b], wx, wy, wz, step_dt)
+            R = quat_to_matrix(b_quat[b])
+            r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+            wx, wy, wz = world_omega(R, b_inv_inertia[b], b_angmom[b])
+            b_omega[b, 0], b_omega[b, 1], b_omega[b, 2] = wx, wy, wz
+            for s in range(b_sph_start[b], b_sph_start[b + 1]):
+                ox = r00 * s_offset[s, 0] + r01 * s_offset[s, 1] + r02 * s_offset[s, 2]
+                oy = r10 * s_offset[s, 0] + r11 * s_offset[s, 1] + r12 * s_offset[s, 2]
+                oz = r20 * s_offset[s, 0] + r21 * s_offset[s, 1] + r22 * s_offset[s, 2]
+                s_pos[s, 0] = b_pos[b, 0] + ox
+                s_pos[s, 1] = b_pos[b, 1] + oy
+                s_pos[s, 2] = b_pos[b, 2] + oz
+                s_vel[s, 0] = b_vel[b, 0] + wy * oz - wz * oy
+                s_vel[s, 1] = b_vel[b, 1] + wz * ox - wx * oz
+                s_vel[s, 2] = b_vel[b, 2] + wx * oy - wy * ox
+                d0 = s_pos[s, 0] - s_pos_build[s, 0]
+                d1 = s_pos[s, 1] - s_pos_build[s, 1]
+                d2 = s_pos[s, 2] - s_pos_build[s, 2]
+                s_disp2[s] = d0 * d0 + d1 * d1 + d2 * d2
+        if not resuming:
+            t += step_dt
+            update_wall_poses(t, w_type, w_geom0, w_motion, w_mparam, w_now)
+            # 2. The pair list holds while no sphere has moved half the skin since it was built.
+            if use_pairs:
+                worst = 0.0
+                for s in range(ns):
+                    worst = max(worst, s_disp2[s])
+                if worst > 0.25 * skin * skin:
+                    return REBUILD, done, -1, 0.0, t
+
+        # 3. Sphere-sphere contacts, one row (sphere i and its partners j > i) per thread.
+        for i in prange(ns):
+            bi = s_body[i]
+            ri = s_radius[i]
+            for k in range(row_start[i], row_start[i + 1]):
+                j = pair_j[k]
+                bj = s_body[j]
+                rj = s_radius[j]
+                dx = s_pos[i, 0] - s_pos[j, 0]
+                dy = s_pos[i, 1] - s_pos[j, 1]
+                dz = s_pos[i, 2] - s_pos[j, 2]
+                rsum = ri + rj
+                d2 = dx * dx + dy * dy + dz * dz
+                if d2 >= rsum * rsum:
+                    for c in range(6):
+                        pair_hist[k, c] = 0.0
+                    for c in range(PAIR_OUT_WIDTH):
+                        pair_out[k, c] = 0.0
+                    continue
+                dist = math.sqrt(d2)
+                nx, ny, nz = dx / dist, dy / dist, dz / dist
+                delta = rsum - dist
+                arm_i = ri - 0.5 * delta
+                arm_j = rj - 0.5 * delta
+                wix, wiy, wiz = b_omega[bi, 0], b_omega[bi, 1], b_omega[bi, 2]
+                wjx, wjy, wjz = b_omega[bj, 0], b_omega[bj, 1], b_omega[bj, 2]
+                # Velocity of i relative to j at the contact point (i's point at -arm_i n).
+                vx = (s_vel[i, 0] - arm_i * (wiy * nz - wiz * ny)) - (s_vel[j, 0] + arm_j * (wjy * nz - wjz * ny))
+                vy = (s_vel[i, 1] - arm_i * (wiz * nx - wix * nz)) - (s_vel[j, 1] + arm_j * (wjz * nx - wjx * nz))
+                vz = (s_vel[i, 2] - arm_i * (wix * ny - wiy * nx)) - (s_vel[j, 2] + arm_j * (wjx * ny - wjy * nx))
+                mi = b_mass[bi]
+                mj = b_mass[bj]
+                ii = b_i_scalar[bi]
+                ij = b_i_scalar[bj]
+                ma = s_material[i]
+                mb = s_material[j]
+                fx, fy, fz, tx, ty, tz, mx, my, mz = contact_force(
+                    pair_hist, k, nx, ny, nz, delta, vx, vy, vz,
+                    wix - wjx, wiy - wjy, wiz - wjz,
+                    ri * rj / rsum, mi * mj / (mi + mj), arm_i,
+                    1.0 / ii + 1.0 / ij, 1.0 / (ii + mi * arm_i * arm_i) + 1.0 / (ij + mj * arm_j * arm_j),
+                    e_star[ma, mb], g_star[ma, mb], beta[ma, mb], mu_s[ma, mb], mu_r[ma, mb],
+                    rolling_model, eta_r, clamp_normal, step_dt)
+                cx = ny * tz - nz * ty
+                cy = nz * tx - nx * tz
+                cz = nx * ty - ny * tx
+                pair_out[k, 0], pair_out[k, 1], pair_out[k, 2] = fx, fy, fz
+                pair_out[k, 3] = -arm_i * cx + mx
+                pair_out[k, 4] = -arm_i * cy + my
+                pair_out[k, 5] = -arm_i * cz + mz
+                pair_out[k, 6] = -arm_j * cx - mx
+                pair_out[k, 7] = -arm_j * cy - my
+                pair_out[k, 8] = -arm_j * cz - mz
+                pair_out[k, 9] = delta / min(ri, rj)
+
+        # 4. Per sphere: its pair forces in fixed order, then its wall contacts.
+        for s in prange(ns):
+            fx = 0.0
+            fy = 0.0
+            fz = 0.0
+            tx = 0.0
+            ty = 0.0
+            tz = 0.0
+            ov = 0.0
+            for q in range(inc_start[s], inc_start[s + 1]):
+                k = inc_code[q] >> 1
+                if inc_code[q] & 1 == 0:
+                    fx += pair_out[k, 0]
+                    fy += pair_out[k, 1]
+                    fz += pair_out[k, 2]
+                    tx += pair_out[k, 3]
+                    ty += pair_out[k, 4]
+                    tz += pair_out[k, 5]
+                else:
+                    fx -= pair_out[k, 0]
+                    fy -= pair_out[k, 1]
+                    fz -= pair_out[k, 2]
+                    tx += pair_out[k, 6]
+                    ty += pair_out[k, 7]
+                    tz += pair_out[k, 8]
+                ov = max(ov, pair_out[k, 9])
+            b = s_body[s]
+            r = s_radius[s]
+            px, py, pz = s_pos[s, 0], s_pos[s, 1], s_pos[s, 2]
+            for w in range(nw):
+                h = s * nw + w
+                cpx, cpy, cpz, nx, ny, nz = wall_closest_point(w, w_type, w_now, px, py, pz)
+                if w_type[w] == PLANE:
+                    # One-sided: a centre behind the plane is a deep overlap, not a contact
+                    # from the other side.
+                    dist = (px - cpx) * nx + (py - cpy) * ny + (pz - cpz) * nz
+                else:
+                    ex, ey, ez = px - cpx, py - cpy, pz - cpz
+                    dist = math.sqrt(ex * ex + ey * ey + ez * ez)
+                    if dist > 0.0:
+                        nx, ny, nz = ex / dist, ey / dist, ez / dist
+                delta = r - dist
+                if delta <= 0.0:
+                    for c in range(6):
+                        w_hist[h, c] = 0.0
+                    continue
+                arm = r - delta
+                vwx, vwy, vwz, wwx, wwy, wwz = wall_point_velocity(
+                    t, w, w_motion, w_mparam, px - arm * nx, py - arm * ny, pz - arm * nz)
+                wix, wiy, wiz = b_omega[b, 0], b_omega[b, 1], b_omega[b, 2]
+                vx = s_vel[s, 0] - arm * (wiy * nz - wiz * ny) - vwx
+                vy = s_vel[s, 1] - arm * (wiz * nx - wix * nz) - vwy
+                vz = s_vel[s, 2] - arm * (wix * ny - wiy * nx) - vwz
+                m = b_mass[b]
+                ii = b_i_scalar[b]
+                ma = s_material[s]
+                mb = w_material[w]
+                cfx, cfy, cfz, ctx, cty, ctz, mx, my, mz = contact_force(
+                    w_hist, h, nx, ny, nz, delta, vx, vy, vz,
+                    wix - wwx, wiy - wwy, wiz - wwz,
+                    r, m, arm, 1.0 / ii, 1.0 / (ii + m * arm * arm),
+                    e_star[ma, mb], g_star[ma, mb], beta[ma, mb], mu_s[ma, mb], mu_r[ma, mb],
+                    rolling_model, eta_r, clamp_normal, step_dt)
+                fx += cfx
+                fy += cfy
+                fz += cfz
+                tx += -arm * (ny * ctz - nz * cty) + mx
+                ty += -arm * (nz * ctx - nx * ctz) + my
+                tz += -arm * (nx * cty - ny * ctx) + mz
+                ov = max(ov, delta / r)
+            s_force[s, 0], s_force[s, 1], s_force[s, 2] = fx, fy, fz
+            s_torque[s, 0], s_torque[s, 1], s_torque[s, 2] = tx, ty, tz
+            s_overlap[s] = ov
+
+        # 5. Per body: total force and torque, second half kick, sanity checks.
+        for b in prange(nb):
+            m = b_mass[b]
+            fx = m * gravity[0]
+            fy = m * gravity[1]
+            fz = m * gravity[2]
+            tx = 0.0
+            ty = 0.0
+            tz = 0.0
+            status = OK
+            bad = 0.0
+            for s in range(b_sph_start[b], b_sph_start[b + 1]):
+                ox = s_pos[s, 0] - b_pos[b, 0]
+                oy = s_pos[s, 1] - b_pos[b, 1]
+                oz = s_pos[s, 2] - b_pos[b, 2]
+                fx += s_force[s, 0]
+                fy += s_force[s, 1]
+                fz += s_force[s, 2]
+                tx += oy * s_force[s, 2] - oz * s_force[s, 1] + s_torque[s, 0]
+                ty += oz * s_force[s, 0] - ox * s_force[s, 2] + s_torque[s, 1]
+                tz += ox * s_force[s, 1] - oy * s_force[s, 0] + s_torque[s, 2]
+                if s_overlap[s] > max_overlap and status == OK:
+                    status = OVERLAP
+                    bad = s_overlap[s]
+                for a in range(3):
+                    if (s_pos[s, a] < lo[a] or s_pos[s, a] > hi[a]) and status == OK:
+                        status = LEFT_DOMAIN
+                        bad = s_pos[s, a]
+            b_force[b, 0], b_force[b, 1], b_force[b, 2] = fx, fy, fz
+            b_torque[b, 0], b_torque[b, 1], b_torque[b, 2] = tx, ty, tz
+            inv_m = 1.0 / m
+            for a in range(3):
+                b_vel[b, a] += half * b_force[b, a] * inv_m
+                b_angmom[b, a] += half * b_torque[b, a]
+            wx, wy, wz = world_omega(quat_to_matrix(b_quat[b]), b_inv_inertia[b], b_angmom[b])
+            b_omega[b, 0], b_omega[b, 1], b_omega[b, 2] = wx, wy, wz
+            total = (fx + fy + fz + tx + ty + tz + wx + wy + wz
+                     + b_pos[b, 0] + b_pos[b, 1] + b_pos[b, 2] + b_vel[b, 0] + b_vel[b, 1] + b_vel[b, 2])
+            if not math.isfinite(total):
+                status = NON_FINITE
+                bad = total
+            b_status[b] = status
+            b_bad_value[b] = bad
+
+        for b in range(nb):
+            if b_status[b] != OK:
+                return b_status[b], done, b, b_bad_value[b], t
+        if not prime:
+            done += 1
+    return OK, done, -1, 0.0, t
+
+
+def _compiled(name: str, parallel: bool):
+    # A distinct function object (and qualified name) per variant, so numba's on-disk cache
+    # keeps the serial and the parallel machine code apart.
+    fn = types.FunctionType(_run_steps.__code__, _run_steps.__globals__, name,
+                            _run_steps.__defaults__, _run_steps.__closure__)
+    fn.__qualname__ = name
+    fn.__doc__ = _run_steps.__doc__
+    return njit(cache=True, parallel=parallel, error_model="numpy")(fn)
+
+
+run_steps_parallel = _compiled("run_steps_parallel", True)
+run_steps_serial = _compiled("run_steps_serial", False)

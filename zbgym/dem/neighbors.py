@@ -1,0 +1,149 @@
+"""Neighbour search: a cell list feeding a Verlet pair list with a skin, and the transfer of
+contact history from the old list to the new one at each rebuild.
+
+The pair list is half (i < j) and stored row by row (CSR: pairs of sphere i are
+row_start[i]..row_start[i+1]), so each pair's force is computed once and written by the
+thread that owns row i; `incidence` lists, for every sphere, the pairs it takes part in,
+so forces are summed in a fixed order (bit-identical results with any thread count).
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+
+@njit(cache=True)
+def _cell_of(x, lo, cell_size, ncell):
+    c = int((x - lo) / cell_size)
+    if c < 0:
+        return 0
+    if c >= ncell:
+        return ncell - 1
+    return c
+
+
+@njit(cache=True, parallel=True)
+def build_pairs(s_pos, s_radius, s_body, lo, cell_size, ncell, skin):
+    """Half Verlet list of sphere pairs of different bodies closer than r_i + r_j + skin.
+
+    Returns (row_start, pair_j). Rows are filled in cell order, and within a cell in index
+    order, so the list is the same on every run.
+    """
+    ns = s_pos.shape[0]
+    nx, ny, nz = ncell[0], ncell[1], ncell[2]
+    ncells = nx * ny * nz
+    cell = np.empty(ns, dtype=np.int64)
+    for i in range(ns):
+        cx = _cell_of(s_pos[i, 0], lo[0], cell_size, nx)
+        cy = _cell_of(s_pos[i, 1], lo[1], cell_size, ny)
+        cz = _cell_of(s_pos[i, 2], lo[2], cell_size, nz)
+        cell[i] = (cz * ny + cy) * nx + cx
+    # Counting sort of spheres by cell (stable: index order inside a cell).
+    cell_start = np.zeros(ncells + 1, dtype=np.int64)
+    for i in range(ns):
+        cell_start[cell[i] + 1] += 1
+    for c in range(ncells):
+        cell_start[c + 1] += cell_start[c]
+    fill = cell_start[:-1].copy()
+    items = np.empty(ns, dtype=np.int64)
+    for i in range(ns):
+        items[fill[cell[i]]] = i
+        fill[cell[i]] += 1
+
+    counts = np.zeros(ns + 1, dtype=np.int64)
+    for sweep in range(2):
+        if sweep == 1:
+            for i in range(ns):
+                counts[i + 1] += counts[i]
+            pair_j = np.empty(counts[ns], dtype=np.int64)
+        else:
+            pair_j = np.empty(0, dtype=np.int64)
+        for i in prange(ns):
+            c = cell[i]
+            cx = c % nx
+            cy = (c // nx) % ny
+            cz = c // (nx * ny)
+            n_found = 0
+            out = counts[i]
+            for dz in range(-1, 2):
+                z = cz + dz
+                if z < 0 or z >= nz:
+                    continue
+                for dy in range(-1, 2):
+                    y = cy + dy
+                    if y < 0 or y >= ny:
+                        continue
+                    for dx in range(-1, 2):
+                        x = cx + dx
+                        if x < 0 or x >= nx:
+                            continue
+                        cc = (z * ny + y) * nx + x
+                        for q in range(cell_start[cc], cell_start[cc + 1]):
+                            j = items[q]
+                            if j <= i or s_body[j] == s_body[i]:
+                                continue
+                            cut = s_radius[i] + s_radius[j] + skin
+                            ddx = s_pos[i, 0] - s_pos[j, 0]
+                            ddy = s_pos[i, 1] - s_pos[j, 1]
+                            ddz = s_pos[i, 2] - s_pos[j, 2]
+                            if ddx * ddx + ddy * ddy + ddz * ddz < cut * cut:
+                                if sweep == 1:
+                                    pair_j[out + n_found] = j
+                                n_found += 1
+            if sweep == 0:
+                counts[i + 1] = n_found
+    return counts, pair_j
+
+
+@njit(cache=True)
+def transfer_history(old_start, old_j, old_hist, new_start, new_j):
+    """History rows of pairs present in both lists are carried over; new pairs start at zero."""
+    ns = new_start.shape[0] - 1
+    hist = np.zeros((new_j.shape[0], old_hist.shape[1]))
+    for i in range(ns):
+        if i + 1 >= old_start.shape[0]:
+            break
+        for k in range(new_start[i], new_start[i + 1]):
+            j = new_j[k]
+            for q in range(old_start[i], old_start[i + 1]):
+                if old_j[q] == j:
+                    for c in range(old_hist.shape[1]):
+                        hist[k, c] = old_hist[q, c]
+                    break
+    return hist
+
+
+@njit(cache=True)
+def incidence(row_start, pair_j):
+    """For each sphere, the pairs it is in, coded 2k (as i) or 2k + 1 (as j), in pair order."""
+    ns = row_start.shape[0] - 1
+    inc_start = np.zeros(ns + 1, dtype=np.int64)
+    for i in range(ns):
+        inc_start[i + 1] += row_start[i + 1] - row_start[i]
+        for k in range(row_start[i], row_start[i + 1]):
+            inc_start[pair_j[k] + 1] += 1
+    for i in range(ns):
+        inc_start[i + 1] += inc_start[i]
+    fill = inc_start[:-1].copy()
+    code = np.empty(inc_start[ns], dtype=np.int64)
+    for i in range(ns):
+        for k in range(row_start[i], row_start[i + 1]):
+            code[fill[i]] = 2 * k
+            fill[i] += 1
+            j = pair_j[k]
+            code[fill[j]] = 2 * k + 1
+            fill[j] += 1
+    return inc_start, code
+
+
+def cell_grid(lo, hi, cell_size, max_cells=4_000_000):
+    """Cells per axis and the cell width (at least cell_size). The last cell of each axis
+    takes the remainder (positions are clamped into it), so every cell is at least as wide
+    as the cut-off and the 27-cell stencil finds every pair."""
+    span = np.asarray(hi, dtype=np.float64) - np.asarray(lo, dtype=np.float64)
+    size = float(cell_size)
+    while True:
+        ncell = np.maximum(1, np.floor(span / size)).astype(np.int64)
+        if int(np.prod(ncell)) <= max_cells:
+            return ncell, size
+        size *= 1.25

@@ -1,0 +1,234 @@
+"""The engine's Python face: builds the arrays from bodies, walls and materials, calls the
+compiled kernel for many steps at a time, and turns a kernel failure into an error that says
+what went wrong and the likely cause. No loop over particles lives here.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import kernels
+from .bodies import Body
+from .contact import ROLLING_MODELS
+from .materials import Interaction, InteractionTable, Material, rayleigh_time_step
+from .neighbors import build_pairs, cell_grid, incidence, transfer_history
+from .walls import pack_walls
+
+
+class SimulationError(RuntimeError):
+    """The simulation became unphysical (non-finite values, particles out of the domain,
+    excessive overlap). The message names the likely cause."""
+
+
+@dataclass
+class EngineConfig:
+    """Numerical settings. Defaults follow EDEM's (time step 20 % of Rayleigh)."""
+
+    time_step_fraction: float = 0.2
+    time_step: float | None = None  # seconds; overrides time_step_fraction when given
+    rolling_model: str = "A"  # "A" constant directional torque, "C" elastic-plastic, "none"
+    rolling_damping: float = 0.3  # type C viscous damping ratio eta_r
+    clamp_normal: bool = False  # clamp the total normal force at zero (off as in SPEC)
+    skin: float | None = None  # Verlet skin in metres; default 0.3 x smallest radius
+    max_overlap_fraction: float = 0.5  # overlap / radius beyond which the run is stopped
+    gravity: tuple = (0.0, 0.0, -9.81)
+    parallel: bool | None = None  # None: parallel when there are 200 spheres or more
+
+    def __post_init__(self):
+        if not (0.0 < self.time_step_fraction <= 1.0):
+            raise ValueError(f"time_step_fraction must lie in (0, 1], got {self.time_step_fraction}")
+        if self.time_step is not None and not (self.time_step > 0 and math.isfinite(self.time_step)):
+            raise ValueError(f"time_step must be a positive number of seconds, got {self.time_step}")
+        if self.rolling_model not in ROLLING_MODELS:
+            raise ValueError(f"rolling_model must be one of {sorted(ROLLING_MODELS)}, got {self.rolling_model!r}")
+        if not (0.0 < self.max_overlap_fraction < 1.0):
+            raise ValueError("max_overlap_fraction must lie in (0, 1)")
+
+
+class Simulation:
+    """Rigid bodies of spheres among walls, advanced by velocity Verlet.
+
+    `domain` is (lo, hi): a sphere leaving it is an error (a blow-up, or a domain too small).
+    """
+
+    def __init__(self, bodies: list[Body], walls: list, materials: list[Material],
+                 interactions: dict[tuple[int, int], Interaction], domain, config: EngineConfig | None = None):
+        self.config = config or EngineConfig()
+        if not bodies:
+            raise ValueError("a simulation needs at least one body")
+        self.materials = list(materials)
+        self.table = InteractionTable(self.materials, interactions)
+        self.walls = list(walls)
+        self._check_interactions(bodies)
+        self.lo = np.asarray(domain[0], dtype=np.float64).copy()
+        self.hi = np.asarray(domain[1], dtype=np.float64).copy()
+        if self.lo.shape != (3,) or self.hi.shape != (3,) or np.any(self.hi <= self.lo):
+            raise ValueError("domain must be (lo, hi) with lo < hi along every axis")
+
+        nb = len(bodies)
+        counts = np.array([len(b.radii) for b in bodies])
+        self.b_sph_start = np.zeros(nb + 1, dtype=np.int64)
+        self.b_sph_start[1:] = np.cumsum(counts)
+        self.b_pos = np.array([b.position for b in bodies], dtype=np.float64)
+        self.b_vel = np.array([b.velocity for b in bodies], dtype=np.float64)
+        self.b_quat = np.array([b.quaternion for b in bodies], dtype=np.float64)
+        self.b_mass = np.array([b.mass for b in bodies], dtype=np.float64)
+        inertia = np.array([b.inertia for b in bodies], dtype=np.float64)
+        self.b_inv_inertia = np.linalg.inv(inertia)
+        # The rolling-torque limiter uses the smallest principal moment: the spin it stops
+        # can never be reversed about any axis.
+        self.b_i_scalar = np.linalg.eigvalsh(inertia)[:, 0].copy()
+        rot = np.array([_quat_matrix(q) for q in self.b_quat])
+        # Angular momentum L = R I R^T omega, in the world frame.
+        self.b_angmom = np.einsum("bij,bjk,blk,bl->bi", rot, inertia, rot, np.array(
+            [b.angular_velocity for b in bodies], dtype=np.float64))
+        self.b_omega = np.zeros((nb, 3))
+        self.b_force = np.zeros((nb, 3))
+        self.b_torque = np.zeros((nb, 3))
+        self.b_status = np.zeros(nb, dtype=np.int64)
+        self.b_bad_value = np.zeros(nb)
+
+        self.s_body = np.repeat(np.arange(nb), counts).astype(np.int64)
+        self.s_offset = np.concatenate([b.offsets for b in bodies]).astype(np.float64)
+        self.s_radius = np.concatenate([b.radii for b in bodies]).astype(np.float64)
+        self.s_material = np.repeat([b.material for b in bodies], counts).astype(np.int64)
+        ns = len(self.s_radius)
+        self.s_pos = self.b_pos[self.s_body] + np.einsum("sij,sj->si", rot[self.s_body], self.s_offset)
+        self.s_vel = np.zeros((ns, 3))
+        self.s_force = np.zeros((ns, 3))
+        self.s_torque = np.zeros((ns, 3))
+        self.s_pos_build = self.s_pos.copy()
+        self.s_disp2 = np.zeros(ns)
+        self.s_overlap = np.zeros(ns)
+
+        (self.w_type, self.w_geom0, self.w_motion, self.w_mparam, self.w_material) = pack_walls(self.walls)
+        self.w_now = self.w_geom0.copy()
+        self.w_hist = np.zeros((ns * len(self.walls), 6))
+
+        particle_materials = sorted(set(int(m) for m in self.s_material))
+        self.rayleigh_time_step = min(rayleigh_time_step(float(self.s_radius[self.s_material == m].min()),
+                                                         self.materials[m]) for m in particle_materials)
+        self.dt = (self.config.time_step if self.config.time_step is not None
+                   else self.config.time_step_fraction * self.rayleigh_time_step)
+        self.skin = self.config.skin if self.config.skin is not None else 0.3 * float(self.s_radius.min())
+        self.ncell, self.cell_size = cell_grid(self.lo, self.hi, 2.0 * float(self.s_radius.max()) + self.skin)
+        self.use_pairs = nb > 1
+        parallel = self.config.parallel if self.config.parallel is not None else ns >= 200
+        self._kernel = kernels.run_steps_parallel if parallel else kernels.run_steps_serial
+        self.gravity = np.asarray(self.config.gravity, dtype=np.float64)
+        self.time = 0.0
+        self.steps = 0
+        self.n_rebuilds = 0
+        self._failed: str | None = None
+
+        if self.use_pairs:
+            self.row_start, self.pair_j = build_pairs(self.s_pos, self.s_radius, self.s_body, self.lo,
+                                                      self.cell_size, self.ncell, self.skin)
+        else:
+            self.row_start, self.pair_j = np.zeros(ns + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        self.pair_hist = np.zeros((len(self.pair_j), 6))
+        self.inc_start, self.inc_code = incidence(self.row_start, self.pair_j)
+        self.pair_out = np.zeros((len(self.pair_j), kernels.PAIR_OUT_WIDTH))
+        self._call(0, kernels.PRIME)
+
+    def _check_interactions(self, bodies):
+        used = sorted(set(b.material for b in bodies))
+        for m in used:
+            if not 0 <= m < len(self.materials):
+                raise ValueError(f"body material id {m} is not one of 0..{len(self.materials) - 1}")
+        pairs = {(a, b) for a in used for b in used} | {(a, w.material) for a in used for w in self.walls}
+        for a, b in sorted(pairs):
+            if not self.table.defined[a, b]:
+                raise ValueError(f"no Interaction given for materials {self.materials[a].name!r} "
+                                 f"and {self.materials[b].name!r}")
+
+    # -- running -------------------------------------------------------------------------
+    def _rebuild(self):
+        new_start, new_j = build_pairs(self.s_pos, self.s_radius, self.s_body, self.lo,
+                                       self.cell_size, self.ncell, self.skin)
+        self.pair_hist = transfer_history(self.row_start, self.pair_j, self.pair_hist, new_start, new_j)
+        self.row_start, self.pair_j = new_start, new_j
+        self.inc_start, self.inc_code = incidence(self.row_start, self.pair_j)
+        self.pair_out = np.zeros((len(self.pair_j), kernels.PAIR_OUT_WIDTH))
+        self.s_pos_build[:] = self.s_pos
+        self.n_rebuilds += 1
+
+    def _call(self, n_steps: int, mode: int = 0):
+        if self._failed:
+            raise SimulationError(f"this simulation already failed: {self._failed}")
+        while True:
+            status, done, bad_body, bad_value = self._kernel_call(n_steps, mode)
+            n_steps -= done
+            if status != kernels.REBUILD:
+                break
+            self._rebuild()
+            mode = kernels.RESUME
+        if status != kernels.OK:
+            self._failed = self._explain(status, bad_body, bad_value)
+            raise SimulationError(self._failed)
+
+    def _kernel_call(self, n_steps, mode):
+        tb = self.table
+        status, done, bad_body, bad_value, self.time = self._kernel(
+            n_steps, mode, self.time, self.dt, self.gravity,
+            self.b_pos, self.b_vel, self.b_quat, self.b_angmom, self.b_omega, self.b_mass,
+            self.b_inv_inertia, self.b_i_scalar, self.b_sph_start, self.b_force, self.b_torque,
+            self.b_status, self.b_bad_value,
+            self.s_body, self.s_offset, self.s_radius, self.s_material, self.s_pos, self.s_vel,
+            self.s_force, self.s_torque, self.s_pos_build, self.s_disp2, self.s_overlap,
+            self.row_start, self.pair_j, self.pair_hist, self.inc_start, self.inc_code, self.pair_out,
+            self.w_type, self.w_geom0, self.w_motion, self.w_mparam, self.w_material, self.w_now, self.w_hist,
+            tb.e_star, tb.g_star, tb.beta, tb.mu_s, tb.mu_r, ROLLING_MODELS[self.config.rolling_model],
+            float(self.config.rolling_damping), bool(self.config.clamp_normal),
+            self.lo, self.hi, self.ncell, self.cell_size, self.skin, self.use_pairs,
+            float(self.config.max_overlap_fraction))
+        self.steps += done
+        return status, done, bad_body, bad_value
+
+    def run(self, n_steps: int):
+        """Advance n_steps time steps in one compiled call."""
+        if n_steps < 0:
+            raise ValueError("n_steps must be >= 0")
+        if n_steps:
+            self._call(int(n_steps))
+
+    def run_for(self, seconds: float):
+        self.run(int(round(seconds / self.dt)))
+
+    def _explain(self, status, body, value) -> str:
+        where = f"body {body} at t = {self.time:.6g} s (dt = {self.dt:.3g} s, " \
+                f"{self.dt / self.rayleigh_time_step:.0%} of the Rayleigh step {self.rayleigh_time_step:.3g} s)"
+        if status == kernels.NON_FINITE:
+            return (f"non-finite position, velocity or force on {where}: the time step is too large for "
+                    f"the contact stiffness, or a parameter is invalid")
+        if status == kernels.LEFT_DOMAIN:
+            return (f"a sphere of {where} left the domain {self.lo.tolist()}..{self.hi.tolist()} m "
+                    f"(coordinate {value:.4g} m): a blow-up (time step too large, or spheres generated "
+                    f"overlapping and flung apart), or a domain too small for the test")
+        return (f"overlap of {value:.0%} of the radius on {where} exceeds the limit "
+                f"{self.config.max_overlap_fraction:.0%}: the time step is too large, the impact too fast for "
+                f"this stiffness, or spheres were generated overlapping")
+
+    # -- observing -----------------------------------------------------------------------
+    @property
+    def n_bodies(self) -> int:
+        return len(self.b_mass)
+
+    def kinetic_energy(self) -> float:
+        """Translational plus rotational kinetic energy of all bodies (J)."""
+        return float(0.5 * np.sum(self.b_mass * np.sum(self.b_vel**2, axis=1))
+                     + 0.5 * np.sum(self.b_omega * self.b_angmom))
+
+    def mean_contacts(self) -> float:
+        """Particle-particle coordination number: 2 x (touching sphere pairs) / bodies."""
+        return 2.0 * float(np.count_nonzero(self.pair_out[:, 9] > 0.0)) / self.n_bodies
+
+    def wall_pose(self, k: int) -> np.ndarray:
+        """Current geometry row of wall k (layout of walls.pack)."""
+        return self.w_now[k].copy()
+
+
+def _quat_matrix(q):
+    return np.array(kernels.quat_to_matrix.py_func(q)).reshape(3, 3)
