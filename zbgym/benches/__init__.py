@@ -1,0 +1,11 @@
+"""The bench tests of the calibration, one module each: geometry, procedure, measurement.
+
+Each module has NAME, OBSERVABLE, VARIED, DEFAULT_PARAMETERS, CONDITIONS and
+run(parameters, conditions, seed, config) -> BenchResult.
+"""
+from . import drop, roll, slip
+from .base import BenchResult, Condition
+
+BENCHES = {m.NAME: m for m in (drop, slip, roll)}
+
+__all__ = ["BENCHES", "BenchResult", "Condition"]

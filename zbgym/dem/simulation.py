@@ -211,6 +211,16 @@ class Simulation:
                 f"{self.config.max_overlap_fraction:.0%}: the time step is too large, the impact too fast for "
                 f"this stiffness, or spheres were generated overlapping")
 
+    def set_body_velocity(self, b: int, velocity, angular_velocity=None):
+        """Give body b a new velocity (and angular velocity), e.g. to launch a settled granule."""
+        self.b_vel[b] = np.asarray(velocity, dtype=np.float64)
+        if angular_velocity is not None:
+            R = _quat_matrix(self.b_quat[b])
+            inertia = np.linalg.inv(self.b_inv_inertia[b])
+            self.b_angmom[b] = R @ inertia @ R.T @ np.asarray(angular_velocity, dtype=np.float64)
+            self.b_omega[b] = np.asarray(angular_velocity, dtype=np.float64)
+        self._call(0, kernels.PRIME)  # forces (damping, friction) follow the new velocities
+
     # -- observing -----------------------------------------------------------------------
     @property
     def n_bodies(self) -> int:

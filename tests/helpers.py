@@ -1,0 +1,17 @@
+import numpy as np
+
+from zbgym.dem import EngineConfig, Interaction, Material, Plane, Simulation, make_sphere
+from zbgym.study import GRANULE, GRANULE_DIAMETER, SILICONE
+
+R = GRANULE_DIAMETER / 2
+
+
+def sphere_on_plane(e=0.5, mu_s=0.0, mu_r=0.0, wall=SILICONE, z=None, velocity=(0, 0, 0),
+                    angular_velocity=(0, 0, 0), **config):
+    """One granule and a plane z = 0 of the given material; config goes to EngineConfig."""
+    body = make_sphere((0, 0, R if z is None else z), R, 0, GRANULE.density, velocity, angular_velocity)
+    inter = Interaction(e, mu_s, mu_r)
+    return Simulation([body], [Plane((0, 0, 0), (0, 0, 1), 1)], [GRANULE, wall],
+                      {(0, 0): inter, (0, 1): inter}, ((-5, -5, -0.01), (5, 5, 0.5)), EngineConfig(**config))
+
+

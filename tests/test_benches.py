@@ -1,0 +1,69 @@
+"""The drop, slip and roll benches against analytic references."""
+import math
+
+import pytest
+
+from zbgym.benches import BENCHES, drop, roll, slip
+
+
+@pytest.mark.parametrize("mu", [0.3, 0.5, 0.758])
+def test_slide_angle_is_atan_mu(mu):
+    r = slip.run({"mu_s_pw": mu})
+    assert r.value == pytest.approx(math.degrees(math.atan(mu)), abs=0.5)
+    # The documented lag of the 1 mm/s criterion accounts for the offset.
+    assert r.value - r.details["criterion_lag_deg"] == pytest.approx(math.degrees(math.atan(mu)), abs=0.05)
+    assert not r.details["tipping"]
+
+
+def test_elastic_drop_comes_back_to_its_release_height():
+    assert drop.run({"e_pw": 1.0}).value == pytest.approx(40.0, rel=1e-3)
+
+
+@pytest.mark.parametrize("e", [0.3, 0.437, 0.6])
+def test_drop_rebound_follows_restitution(e):
+    # h = e^2 h0, less what gravity takes during the long (2.8 ms) contact with the soft sheet.
+    r = drop.run({"e_pw": e})
+    assert 0.85 * e**2 * 40 < r.value < e**2 * 40
+    assert r.details["contact_time_s"] == pytest.approx(2.8e-3, rel=0.15)
+
+
+def test_drop_is_monotonic_in_restitution():
+    values = [drop.run({"e_pw": e}).value for e in (0.3, 0.4, 0.5, 0.6, 0.7)]
+    assert values == sorted(values)
+
+
+def test_rolling_distance_on_a_gentle_slope_matches_energy_and_the_foot():
+    # Energy on the slope gives v^2 = 10/7 g L (sin b - mu_r cos b). At the foot the sphere's
+    # spin v/R no longer matches its horizontal speed v cos b; sliding friction brings it to
+    # rolling at v' = v (5 cos b + 2) / 7; then it rolls 7/10 v'^2 / (mu_r g).
+    b, L, mu_r = math.radians(10), 40.0, 0.05
+    r = roll.run({"mu_r_pw": mu_r}, {"slope_angle_deg": 10})
+    expected = ((5 * math.cos(b) + 2) / 7) ** 2 * L * (math.sin(b) - mu_r * math.cos(b)) / mu_r
+    assert r.value == pytest.approx(expected, rel=0.03)
+    assert r.value < r.details["loss_free_distance_mm"]
+    assert abs(r.details["lateral_drift_mm"]) < 1e-9
+
+
+def test_rolling_distance_falls_with_rolling_friction():
+    values = [roll.run({"mu_r_pw": m}).value for m in (0.011, 0.015, 0.019)]
+    assert values[0] > values[1] > values[2]
+
+
+@pytest.mark.parametrize("name", sorted(BENCHES))
+def test_bench_validates_its_input(name):
+    m = BENCHES[name]
+    with pytest.raises(ValueError, match="unknown parameter"):
+        m.run({"nope": 1.0})
+    with pytest.raises(ValueError, match="unknown condition"):
+        m.run(None, {"nope": 1.0})
+    with pytest.raises(ValueError, match=r"\(0, 1\]"):
+        m.run({"e_pw": 0.0})
+    cond, c = next(iter(m.CONDITIONS.items()))
+    with pytest.raises(ValueError, match="accepted range"):
+        m.run(None, {cond: c.high * 2})
+
+
+@pytest.mark.parametrize("name", sorted(BENCHES))
+def test_bench_is_deterministic(name):
+    m = BENCHES[name]
+    assert m.run(seed=1).value == m.run(seed=1).value

@@ -1,0 +1,45 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+from zbgym.cli import main
+
+
+def test_bench_json(capsys):
+    assert main(["bench", "drop", "--set", "e_pw=0.5", "--condition", "drop_height_mm=30", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["rebound_height_mm"] > 0
+    assert out["parameters"]["e_pw"] == 0.5
+    assert out["conditions"]["drop_height_mm"] == 30.0
+
+
+def test_bench_plain(capsys):
+    assert main(["bench", "slip", "--set", "mu_s_pw=0.4"]) == 0
+    assert capsys.readouterr().out.startswith("slip_angle_deg = ")
+
+
+@pytest.mark.parametrize("args, words", [
+    (["bench", "nope"], "unknown bench"),
+    (["bench", "drop", "--set", "zz=1"], "unknown parameter"),
+    (["bench", "drop", "--set", "e_pw="], "missing its value"),
+    (["bench", "drop", "--set", "e_pw"], "NAME=VALUE"),
+    (["bench", "drop", "--set", "e_pw=abc"], "not a number"),
+    (["bench", "drop", "--set", "e_pw=nan"], "(0, 1]"),
+    (["bench", "drop", "--set", "e_pw=1.2"], "(0, 1]"),
+    (["bench", "slip", "--set", "mu_s_pw=-0.1"], "[0, 10]"),
+    (["bench", "drop", "--condition", "drop_height_mm=0"], "[1, 500]"),
+    (["bench", "roll", "--condition", "height=3"], "unknown condition"),
+    (["bench", "drop", "--seed", "-1"], "--seed"),
+])
+def test_bad_input_is_one_line_exit_2(args, words, capsys):
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert words in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_console_script_exit_code():
+    proc = subprocess.run([sys.executable, "-m", "zbgym.cli", "bench", "drop", "--set", "e_pw=2"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr

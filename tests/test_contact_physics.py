@@ -1,0 +1,89 @@
+"""The contact law against analytic results: realised restitution, Hertz contact time,
+Coulomb slide angle, rolling-friction stopping distance."""
+import math
+
+import numpy as np
+import pytest
+
+from zbgym.dem import (EngineConfig, Interaction, Simulation, effective_youngs_modulus,
+                       hertz_contact_time, make_sphere)
+from zbgym.study import GRANULE, SILICONE
+
+from .helpers import R, sphere_on_plane
+
+E_LEVELS = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9]
+SPEED = 0.886  # m/s, the impact speed of the 40 mm drop
+
+
+def wall_impact(e, clamp=False, frac=0.2, wall=SILICONE, speed=SPEED):
+    """Realised restitution and contact time of a granule hitting a plane, without gravity."""
+    sim = sphere_on_plane(e=e, wall=wall, velocity=(0, 0, -speed), gravity=(0, 0, 0),
+                          clamp_normal=clamp, time_step_fraction=frac)
+    steps_in_contact = 0
+    while not (sim.b_pos[0, 2] > R and sim.b_vel[0, 2] > 0):
+        sim.run(1)
+        steps_in_contact += sim.b_pos[0, 2] < R
+    return sim.b_vel[0, 2] / speed, steps_in_contact * sim.dt
+
+
+def pair_impact(e, clamp=False, frac=0.05, speed=1.0):
+    """Realised restitution of a head-on impact of two granules, without gravity."""
+    a = make_sphere((-R, 0, 0), R, 0, GRANULE.density, velocity=(speed / 2, 0, 0))
+    b = make_sphere((R, 0, 0), R, 0, GRANULE.density, velocity=(-speed / 2, 0, 0))
+    sim = Simulation([a, b], [], [GRANULE], {(0, 0): Interaction(e, 0.0)}, ((-0.05,) * 3, (0.05,) * 3),
+                     EngineConfig(gravity=(0, 0, 0), time_step_fraction=frac, clamp_normal=clamp))
+    while not (sim.b_pos[1, 0] - sim.b_pos[0, 0] > 2 * R and sim.b_vel[1, 0] > sim.b_vel[0, 0]):
+        sim.run(1)
+    return (sim.b_vel[1, 0] - sim.b_vel[0, 0]) / speed
+
+
+@pytest.mark.parametrize("e", E_LEVELS)
+def test_sphere_wall_restitution_at_default_time_step(e):
+    # Granule on silicone at the default time step (20 % of Rayleigh): within 1 %.
+    realised, _ = wall_impact(e)
+    assert realised == pytest.approx(e, rel=0.01)
+
+
+@pytest.mark.parametrize("e", E_LEVELS)
+def test_sphere_sphere_restitution(e):
+    # Granule on granule: ~16 steps per contact at 20 % of Rayleigh, so 5 % is used here.
+    assert pair_impact(e, frac=0.05) == pytest.approx(e, rel=0.01)
+
+
+@pytest.mark.parametrize("e, expected", [(0.3, 0.40), (0.5, 0.55), (0.7, 0.72)])
+def test_clamping_raises_the_realised_restitution(e, expected):
+    # SPEC: clamping the total normal force at zero gives about 0.3 -> 0.40, 0.5 -> 0.55, 0.7 -> 0.72.
+    realised, _ = wall_impact(e, clamp=True)
+    assert realised > e * 1.02
+    assert realised == pytest.approx(expected, abs=0.01)
+    assert pair_impact(e, clamp=True) == pytest.approx(expected, abs=0.015)
+
+
+@pytest.mark.parametrize("speed", [0.1, 0.886, 1.4])
+def test_hertz_contact_time(speed):
+    # An elastic (e = 1) impact lasts T_h = 2.87 (m*^2 / (R* E*^2 v))^(1/5).
+    realised, duration = wall_impact(1.0, frac=0.02, speed=speed)
+    m = GRANULE.density * 4 / 3 * math.pi * R**3
+    t_h = hertz_contact_time(m, R, effective_youngs_modulus(GRANULE, SILICONE), speed)
+    assert realised == pytest.approx(1.0, abs=1e-3)
+    assert duration == pytest.approx(t_h, rel=0.02)
+
+
+@pytest.mark.parametrize("mu_r", [0.01, 0.05])
+@pytest.mark.parametrize("v0", [0.1, 0.3])
+def test_rolling_stop_distance_type_a(mu_r, v0):
+    # Constant-torque rolling friction: a sphere rolling at v0 stops after 7/10 v0^2 / (mu_r g).
+    sim = sphere_on_plane(e=0.5, mu_s=0.8, mu_r=mu_r, z=R - 2.9e-5)
+    sim.run_for(0.05)  # let the normal contact settle to its static overlap
+    r_roll = sim.b_pos[0, 2]  # centre height above the surface = rolling radius
+    sim.set_body_velocity(0, (v0, 0, 0), (0, v0 / r_roll, 0))
+    x0 = sim.b_pos[0, 0]
+    while np.linalg.norm(sim.b_vel[0]) > 1e-6 or np.linalg.norm(sim.b_omega[0]) * R > 1e-6:
+        sim.run(200)
+        assert sim.time < 60
+    distance = sim.b_pos[0, 0] - x0
+    assert distance == pytest.approx(0.7 * v0**2 / (mu_r * 9.81), rel=0.02)
+    # Exactly: the kinetic energy, with the spin about the rolling radius R - delta, over the
+    # work per metre mu_r m g (the torque's arm and the rolling radius are the same length).
+    exact = 0.5 * v0**2 * (1 + 0.4 * (R / r_roll) ** 2) / (mu_r * 9.81)
+    assert distance == pytest.approx(exact, rel=2e-3)

@@ -1,0 +1,176 @@
+"""Engine mechanics: clump mass properties, walls, neighbour list and contact history,
+determinism, blow-up detection."""
+import math
+
+import numpy as np
+import pytest
+
+from zbgym.dem import (Cylinder, EngineConfig, Interaction, Plane, Rectangle, Rotation, Simulation,
+                       SimulationError, Translation, make_clump, make_sphere, union_mass_properties)
+from zbgym.dem.neighbors import build_pairs, cell_grid, transfer_history
+from zbgym.dem.scenes import bed_simulation
+from zbgym.study import GRANULE, SILICONE
+
+from .helpers import R, sphere_on_plane
+
+RHO = GRANULE.density
+
+
+def test_single_sphere_inertia():
+    m, com, inertia = union_mass_properties([(0.1, 0.2, 0.3)], [R], RHO)
+    m0 = RHO * 4 / 3 * math.pi * R**3
+    assert m == pytest.approx(m0, rel=1e-12)
+    np.testing.assert_allclose(com, (0.1, 0.2, 0.3))
+    np.testing.assert_allclose(inertia, 0.4 * m0 * R**2 * np.eye(3), rtol=1e-12, atol=0)
+
+
+def test_two_touching_spheres_inertia():
+    m, com, inertia = union_mass_properties([(0, 0, 0), (2 * R, 0, 0)], [R, R], RHO)
+    m0 = RHO * 4 / 3 * math.pi * R**3
+    assert m == pytest.approx(2 * m0)
+    np.testing.assert_allclose(com, (R, 0, 0), atol=1e-15)
+    axial = 2 * 0.4 * m0 * R**2
+    transverse = 2 * (0.4 * m0 * R**2 + m0 * R**2)
+    np.testing.assert_allclose(inertia, np.diag([axial, transverse, transverse]), rtol=1e-12, atol=1e-20)
+
+
+def test_overlapping_spheres_count_shared_volume_once():
+    # Two spheres with centres R apart: the union is 2 V - lens, lens = pi (4R + d)(2R - d)^2 / 12.
+    d = R
+    m, com, inertia = union_mass_properties([(0, 0, 0), (d, 0, 0)], [R, R], RHO)
+    lens = math.pi * (4 * R + d) * (2 * R - d) ** 2 / 12
+    assert m == pytest.approx(RHO * (2 * 4 / 3 * math.pi * R**3 - lens), rel=5e-3)
+    np.testing.assert_allclose(com, (d / 2, 0, 0), atol=R * 5e-3)
+    assert inertia[1, 1] == pytest.approx(inertia[2, 2], rel=1e-2)
+    assert inertia[0, 0] < inertia[1, 1]
+
+
+def test_spinning_clump_conserves_angular_momentum_and_energy():
+    # A free asymmetric clump: torque-free precession keeps L and the kinetic energy.
+    clump = make_clump([(0, 0, 0), (2 * R, 0, 0), (0, 1.5 * R, 0)], [R, R, 0.8 * R], 0, RHO,
+                       angular_velocity=(3.0, 20.0, 7.0))
+    sim = Simulation([clump], [], [GRANULE], {(0, 0): Interaction(0.5, 0.5)}, ((-1,) * 3, (1,) * 3),
+                     EngineConfig(gravity=(0, 0, 0)))
+    L0, ke0 = sim.b_angmom[0].copy(), sim.kinetic_energy()
+    sim.run(20000)
+    np.testing.assert_allclose(sim.b_angmom[0], L0, rtol=1e-12)
+    assert sim.kinetic_energy() == pytest.approx(ke0, rel=1e-3)
+    assert np.linalg.norm(sim.b_quat[0]) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_sphere_rests_on_rectangle_and_falls_past_its_edge():
+    inter = Interaction(0.5, 0.5)
+    plate = Rectangle((0, 0, 0), (1, 0, 0), (0, 1, 0), 0.01, 0.01, 1)
+    on = make_sphere((0.0, 0.0, R), R, 0, RHO)
+    off = make_sphere((0.02, 0.0, R), R, 0, RHO)
+    edge = make_sphere((0.0105, 0.0, R * 0.9), R, 0, RHO)  # its centre just past the edge
+    sim = Simulation([on, off, edge], [plate], [GRANULE, SILICONE], {(0, 0): inter, (0, 1): inter},
+                     ((-0.1, -0.1, -0.2), (0.1, 0.1, 0.1)))
+    sim.run_for(0.1)
+    assert sim.b_pos[0, 2] == pytest.approx(R, abs=0.05 * R)  # held by the face
+    assert sim.b_pos[1, 2] < -0.01  # nothing under it
+    assert sim.b_vel[2, 0] > 0 or sim.b_pos[2, 0] > 0.0105  # the edge pushes it outwards
+
+
+def test_cylinder_inner_surface_reflects_and_translation_moves_it():
+    inter = Interaction(0.9, 0.0)
+    tube = Cylinder((0, 0, 0), (0, 0, 1), 0.02, 0.05, 1, motion=Translation((0, 0, 0.01)))
+    ball = make_sphere((0.0, 0.0, 0.025), R, 0, RHO, velocity=(0.3, 0, 0))
+    sim = Simulation([ball], [tube], [GRANULE, SILICONE], {(0, 0): inter, (0, 1): inter},
+                     ((-0.1,) * 3, (0.1,) * 3), EngineConfig(gravity=(0, 0, 0)))
+    sim.run_for(0.1)  # one bounce, at about 0.06 s
+    assert sim.b_vel[0, 0] == pytest.approx(-0.9 * 0.3, rel=0.02)  # bounced off the inner wall
+    assert abs(sim.b_pos[0, 0]) < 0.02 - R * 0.5
+    np.testing.assert_allclose(sim.wall_pose(0)[:3], (0, 0, 0.01 * sim.time), atol=1e-12)
+
+
+def test_rotating_wall_carries_a_resting_granule():
+    # A granule on a slowly turning plate moves with it (static friction holds it).
+    inter = Interaction(0.4, 0.9)
+    plate = Rectangle((0.1, 0, 0), (1, 0, 0), (0, 1, 0), 0.1, 0.05, 1,
+                      motion=Rotation((0, 0, 0), (0, -1, 0), 0.5, t_start=0.1))
+    ball = make_clump([(0, 0, 0), (2 * R, 0, 0)], [R, R], 0, RHO, position=(0.1, 0, R))
+    sim = Simulation([ball], [plate], [GRANULE, SILICONE], {(0, 0): inter, (0, 1): inter},
+                     ((-0.1,) * 3, (0.3, 0.1, 0.3)))
+    sim.run_for(1.1)
+    angle = 0.5 * (sim.time - 0.1)  # 29 deg, below the 42 deg of atan(0.9)
+    normal = np.array([-math.sin(angle), 0, math.cos(angle)])
+    along = np.array([math.cos(angle), 0, math.sin(angle)])
+    assert sim.b_pos[0] @ along == pytest.approx(0.1, rel=1e-3)
+    assert sim.b_pos[0] @ normal == pytest.approx(R, rel=0.02)
+
+
+def test_cell_list_finds_every_pair_a_brute_force_finds(rng):
+    pos = rng.uniform(0, 0.03, size=(400, 3))
+    radius = rng.uniform(0.5e-3, 1.5e-3, size=400)
+    body = np.arange(400)
+    body[1] = 0  # spheres of one body never pair
+    skin = 0.3e-3
+    lo, hi = np.zeros(3), np.full(3, 0.03)
+    ncell, size = cell_grid(lo, hi, 2 * radius.max() + skin)
+    start, pj = build_pairs(pos, radius, body, lo, size, ncell, skin)
+    found = {(i, int(j)) for i in range(400) for j in pj[start[i]:start[i + 1]]}
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
+    cut = radius[:, None] + radius[None] + skin
+    brute = {(i, j) for i in range(400) for j in range(i + 1, 400) if d[i, j] < cut[i, j] and body[i] != body[j]}
+    assert found == brute and len(found) > 100
+
+
+def test_history_transfer_keeps_rows_of_surviving_pairs():
+    old_start, old_j = np.array([0, 2, 3, 3]), np.array([1, 2, 2])
+    hist = np.arange(18, dtype=float).reshape(3, 6)
+    new_start, new_j = np.array([0, 1, 1, 1]), np.array([2])
+    out = transfer_history(old_start, old_j, hist, new_start, new_j)
+    np.testing.assert_array_equal(out[0], hist[1])
+
+
+def test_contact_history_survives_rebuilds():
+    # A rebuild in the middle of sustained contacts reorders the pair list (so the sums
+    # round differently) but must keep every contact's tangential and rolling history:
+    # the runs agree to round-off, while dropping the history changes them far more.
+    def run(extra, forget=False):
+        sim = bed_simulation(800, config=EngineConfig(skin=2 * R))  # two layers, settling
+        sim.run_for(0.25)
+        if extra:
+            sim._rebuild()
+        if forget:
+            sim.pair_hist[:] = 0.0
+        sim.run(500)
+        return sim.b_pos.copy(), np.count_nonzero(sim.pair_hist[:, :3])
+    (a, n_hist), (b, _), (c, _) = run(False), run(True), run(True, forget=True)
+    assert n_hist > 100  # many contacts carry tangential history
+    assert np.max(np.abs(a - b)) < 1e-12
+    assert np.max(np.abs(a - c)) > 1e-9
+
+
+def test_deterministic_bits_and_thread_independence():
+    def run(parallel):
+        sim = bed_simulation(600, seed=3, config=EngineConfig(parallel=parallel))
+        sim.run(3000)
+        return sim.b_pos.copy(), sim.b_vel.copy(), sim.b_angmom.copy(), sim.n_rebuilds
+    a, b, c = run(True), run(True), run(False)
+    assert a[3] > 0  # the list was rebuilt along the way
+    for x, y, z in zip(a[:3], b[:3], c[:3]):
+        np.testing.assert_array_equal(x, y)
+        np.testing.assert_array_equal(x, z)
+
+
+def test_time_step_too_large_is_reported_not_returned():
+    sim = sphere_on_plane(e=0.5, velocity=(0, 0, -3.0), time_step=5e-3)
+    with pytest.raises(SimulationError, match="time step"):
+        sim.run(200)
+    with pytest.raises(SimulationError, match="already failed"):
+        sim.run(1)
+
+
+def test_generated_overlap_is_reported():
+    a = make_sphere((0, 0, 0.01), R, 0, RHO)
+    b = make_sphere((0.2 * R, 0, 0.01), R, 0, RHO)
+    with pytest.raises(SimulationError, match="overlap"):
+        Simulation([a, b], [], [GRANULE], {(0, 0): Interaction(0.5, 0.5)}, ((-1,) * 3, (1,) * 3))
+
+
+def test_missing_interaction_is_an_error():
+    with pytest.raises(ValueError, match="no Interaction"):
+        Simulation([make_sphere((0, 0, R), R, 0, RHO)], [Plane((0, 0, 0), (0, 0, 1), 1)],
+                   [GRANULE, SILICONE], {(0, 0): Interaction(0.5, 0.5)}, ((-1,) * 3, (1,) * 3))

@@ -1,0 +1,72 @@
+"""What every bench test shares: its declared parameters and conditions, their validation,
+and the result it returns."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from ..dem import EngineConfig
+from ..study import PARAMETER_NAMES, validate_parameter
+
+
+@dataclass(frozen=True)
+class Condition:
+    """A condition variable of a bench (geometry or procedure), with its accepted range."""
+
+    default: float
+    low: float
+    high: float
+    unit: str
+    description: str
+
+
+@dataclass
+class BenchResult:
+    """The outcome of one virtual experiment."""
+
+    bench: str
+    observable: str
+    value: float
+    parameters: dict
+    conditions: dict
+    seed: int
+    details: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {self.observable: self.value, "bench": self.bench, "parameters": dict(self.parameters),
+                "conditions": dict(self.conditions), "seed": self.seed, "details": dict(self.details)}
+
+
+def resolve_parameters(defaults: dict, given: dict | None) -> dict:
+    """The bench's defaults overridden by `given`; every name and value validated."""
+    params = dict(defaults)
+    for name, value in (given or {}).items():
+        if name not in PARAMETER_NAMES:
+            raise ValueError(f"unknown parameter {name!r}; known: {', '.join(PARAMETER_NAMES)}")
+        params[name] = validate_parameter(name, value)
+    return params
+
+
+def resolve_conditions(bench: str, declared: dict[str, Condition], given: dict | None) -> dict:
+    """Declared defaults overridden by `given`; unknown names and out-of-range values rejected."""
+    out = {name: c.default for name, c in declared.items()}
+    for name, value in (given or {}).items():
+        if name not in declared:
+            known = ", ".join(declared) or "none"
+            raise ValueError(f"unknown condition {name!r} for bench {bench!r}; known: {known}")
+        c = declared[name]
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must be a number in [{c.low:g}, {c.high:g}] {c.unit}, got {value!r}") from None
+        if math.isnan(v) or not (c.low <= v <= c.high):
+            raise ValueError(f"{name} = {value} is outside its accepted range [{c.low:g}, {c.high:g}] {c.unit}")
+        out[name] = v
+    return out
+
+
+def engine_config(config: EngineConfig | None, **overrides) -> EngineConfig:
+    """The caller's engine settings, or the defaults, with bench-specific overrides applied."""
+    from dataclasses import replace
+
+    return replace(config or EngineConfig(), **overrides)

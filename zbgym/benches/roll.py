@@ -1,0 +1,88 @@
+"""Inclined-plane rolling test (particle-wall rolling friction).
+
+A granule starts at rest touching a silicone slope (`slope_angle_deg`), its contact point
+`slope_length_mm` along the slope above the slope's foot; it rolls down onto a horizontal
+silicone sheet. `rolling_distance_mm` is the horizontal distance from the foot to its final
+contact point once it is at rest on the sheet. At rest means: on the sheet, off the slope,
+speed below 0.1 mm/s and spin below 0.1 mm/s / R, for 0.05 s.
+
+Reference (SPEC): with constant-torque rolling friction and no loss at the foot, energy gives
+S = L sin(b) / mu_r - L cos(b). The foot is a concave corner: the granule meets the sheet
+with a normal speed v sin(b) and loses part of it there, so the simulated S lies below that.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..dem import EngineConfig, Plane, Rectangle, Simulation, make_sphere
+from ..study import GRANULE, GRANULE_DIAMETER, GRANULE_ID, MATERIALS, SILICONE_ID, interactions
+from .base import BenchResult, Condition, engine_config, resolve_conditions, resolve_parameters
+
+NAME = "roll"
+OBSERVABLE = "rolling_distance_mm"
+VARIED = ("mu_r_pw",)
+# SPEC: e_pw and mu_s_pw at their calibrated values.
+DEFAULT_PARAMETERS = {"e_pw": 0.437, "mu_s_pw": 0.758, "mu_r_pw": 0.0136,
+                      "e_pp": 0.437, "mu_s_pp": 0.0, "mu_r_pp": 0.0}
+CONDITIONS = {
+    "slope_angle_deg": Condition(45.0, 5.0, 80.0, "deg", "inclination of the slope"),
+    "slope_length_mm": Condition(40.0, 1.0, 500.0, "mm", "distance rolled on the slope before its foot"),
+}
+SHEET_LENGTH = 10.0  # m of flat sheet; a granule that gets further is reported as an error
+MAX_TIME = 120.0  # s
+REST_SPEED = 1e-4  # m/s
+REST_TIME = 0.05  # s
+_CHUNK = 200
+
+
+def loss_free_distance_mm(slope_angle_deg: float, slope_length_mm: float, mu_r: float) -> float:
+    """S = L sin(b) / mu_r - L cos(b): the energy balance of a sphere with constant-torque
+    rolling friction and no loss at the foot."""
+    b = math.radians(slope_angle_deg)
+    return slope_length_mm * math.sin(b) / mu_r - slope_length_mm * math.cos(b)
+
+
+def run(parameters: dict | None = None, conditions: dict | None = None, seed: int = 0,
+        config: EngineConfig | None = None) -> BenchResult:
+    p = resolve_parameters(DEFAULT_PARAMETERS, parameters)
+    c = resolve_conditions(NAME, CONDITIONS, conditions)
+    if p["mu_r_pw"] <= 0.0:
+        raise ValueError("roll bench: mu_r_pw must be > 0, or the granule never stops")
+    r = GRANULE_DIAMETER / 2
+    beta = math.radians(c["slope_angle_deg"])
+    length = c["slope_length_mm"] * 1e-3
+    down = np.array([math.cos(beta), 0.0, -math.sin(beta)])  # down-slope unit vector
+    normal = np.array([math.sin(beta), 0.0, math.cos(beta)])
+    # The slope face runs from the foot (origin) up past the start, so the granule starts on
+    # the face, well away from the upper edge.
+    face = length + 4 * r + 0.01
+    slope = Rectangle(tuple(-down * face / 2), tuple(down), (0, 1, 0), face / 2, 0.05, SILICONE_ID)
+    sheet = Plane((0, 0, 0), (0, 0, 1), SILICONE_ID)
+    start = -down * length + normal * r
+    granule = make_sphere(tuple(start), r, GRANULE_ID, GRANULE.density)
+    top = float(-down[2] * face) + 4 * r
+    domain = ((-face - 0.02, -0.5, -r), (SHEET_LENGTH, 0.5, top))
+    sim = Simulation([granule], [slope, sheet], MATERIALS, interactions(p), domain, engine_config(config))
+
+    still_since = None
+    while sim.time < MAX_TIME:
+        sim.run(_CHUNK)
+        x = sim.b_pos[0]
+        on_sheet = x[0] > r and x[2] < r * 1.01  # past the foot's corner, touching the sheet
+        speed = float(np.linalg.norm(sim.b_vel[0]))
+        spin = float(np.linalg.norm(sim.b_omega[0])) * r
+        if on_sheet and speed < REST_SPEED and spin < REST_SPEED:
+            still_since = sim.time if still_since is None else still_since
+            if sim.time - still_since >= REST_TIME:
+                details = {"lateral_drift_mm": float(x[1]) * 1e3, "time_to_rest_s": still_since,
+                           "loss_free_distance_mm": loss_free_distance_mm(
+                               c["slope_angle_deg"], c["slope_length_mm"], p["mu_r_pw"]),
+                           "time_step_s": sim.dt}
+                return BenchResult(NAME, OBSERVABLE, float(x[0]) * 1e3, p, c, seed, details)
+        else:
+            still_since = None
+    raise RuntimeError(f"roll bench: the granule was still moving after {MAX_TIME:g} s simulated "
+                       f"(speed {speed:.3g} m/s at x = {x[0]:.3g} m; mu_r_pw = {p['mu_r_pw']:g} may be "
+                       f"too small, or e_pw too close to 1 for its bouncing to die out)")

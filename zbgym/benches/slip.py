@@ -1,0 +1,89 @@
+"""Inclined-plane slip test (particle-wall static friction).
+
+A board of glued granules, a rigid 3 x 3 clump of touching spheres all resting on the plate,
+sits at the middle of a silicone plate `plate_length_mm` long. After 0.2 s of settling, the
+plate turns about a hinge at one end so that its other end rises at `lift_speed_mm_s`
+(angular velocity lift_speed / plate_length, so the rise speed is exact at the start and
+cos(angle) of it later). `slip_angle_deg` is the plate angle when the board's speed relative
+to the plate under it first exceeds 1 mm/s.
+
+How far that criterion lags the true onset: past the onset at tan(a0) = mu, the board
+accelerates at g (sin a - mu cos a) ~ g (cos a0 + mu sin a0) w t, so it needs
+t_lag = sqrt(2 v_c / (g w (cos a0 + mu sin a0))) to reach v_c = 1 mm/s: 0.07 s, or 0.14 deg of
+plate angle, at the defaults. `details["criterion_lag_deg"]` gives it for each run.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..dem import EngineConfig, Rectangle, Rotation, Simulation, make_clump
+from ..study import GRANULE, GRANULE_DIAMETER, GRANULE_ID, MATERIALS, SILICONE_ID, interactions
+from .base import BenchResult, Condition, engine_config, resolve_conditions, resolve_parameters
+
+NAME = "slip"
+OBSERVABLE = "slip_angle_deg"
+VARIED = ("mu_s_pw",)
+# SPEC: e_pw at its calibrated value, rolling friction zero (the board cannot roll anyway).
+DEFAULT_PARAMETERS = {"e_pw": 0.437, "mu_s_pw": 0.758, "mu_r_pw": 0.0,
+                      "e_pp": 0.437, "mu_s_pp": 0.0, "mu_r_pp": 0.0}
+CONDITIONS = {
+    "plate_length_mm": Condition(300.0, 50.0, 2000.0, "mm", "distance from the hinge to the lifted end"),
+    "lift_speed_mm_s": Condition(10.0, 0.1, 200.0, "mm/s", "initial rise speed of the lifted end"),
+}
+BOARD_SIDE = 3  # granules per side of the board
+SLIDE_SPEED = 1e-3  # m/s, the onset criterion
+SETTLE_TIME = 0.2  # s on the level plate before lifting
+MAX_ANGLE_DEG = 89.0
+_CHUNK = 100
+
+
+def board_centres(side: int = BOARD_SIDE, d: float = GRANULE_DIAMETER) -> np.ndarray:
+    """Centres of a side x side square of touching spheres in the plane z = 0."""
+    k = (np.arange(side) - (side - 1) / 2) * d
+    x, y = np.meshgrid(k, k, indexing="ij")
+    return np.stack([x.ravel(), y.ravel(), np.zeros(side * side)], axis=1)
+
+
+def run(parameters: dict | None = None, conditions: dict | None = None, seed: int = 0,
+        config: EngineConfig | None = None) -> BenchResult:
+    p = resolve_parameters(DEFAULT_PARAMETERS, parameters)
+    c = resolve_conditions(NAME, CONDITIONS, conditions)
+    r = GRANULE_DIAMETER / 2
+    length = c["plate_length_mm"] * 1e-3
+    omega = c["lift_speed_mm_s"] * 1e-3 / length
+    axis = np.array([0.0, -1.0, 0.0])  # turning about -y lifts the +x end
+    board = make_clump(board_centres(), np.full(BOARD_SIDE**2, r), GRANULE_ID, GRANULE.density,
+                       position=(length / 2, 0.0, r))
+    plate = Rectangle((length / 2, 0.0, 0.0), (1, 0, 0), (0, 1, 0), length / 2, 0.05, SILICONE_ID,
+                      motion=Rotation((0, 0, 0), axis, omega, t_start=SETTLE_TIME))
+    domain = ((-0.05, -0.1, -0.05), (length + 0.05, 0.1, length + 0.05))
+    sim = Simulation([board], [plate], MATERIALS, interactions(p), domain, engine_config(config))
+    g = -sim.gravity[2]
+
+    max_angle = math.radians(MAX_ANGLE_DEG)
+    while True:
+        sim.run(_CHUNK)
+        angle = omega * max(0.0, sim.time - SETTLE_TIME)
+        if sim.time <= SETTLE_TIME:
+            continue
+        x = sim.b_pos[0]
+        w = omega * axis
+        v_plate = np.cross(w, x)  # hinge at the origin
+        v_rel = sim.b_vel[0] - v_plate
+        speed = float(np.linalg.norm(v_rel))
+        if speed > SLIDE_SPEED:
+            break
+        if angle > max_angle:
+            raise RuntimeError(f"slip bench: the board had not moved when the plate reached "
+                               f"{MAX_ANGLE_DEG:g} deg (mu_s_pw = {p['mu_s_pw']:g})")
+    spin_rel = float(np.linalg.norm(sim.b_omega[0] - w))
+    mu = p["mu_s_pw"]
+    a0 = math.atan(mu)
+    lag = omega * math.sqrt(2 * SLIDE_SPEED / (g * omega * (math.cos(a0) + mu * math.sin(a0))))
+    details = {"coulomb_angle_deg": math.degrees(a0), "criterion_lag_deg": math.degrees(lag),
+               # A board turning relative to the plate at onset is tipping over, not sliding.
+               "tipping": spin_rel * GRANULE_DIAMETER * BOARD_SIDE / 2 > SLIDE_SPEED / 2,
+               "time_step_s": sim.dt}
+    return BenchResult(NAME, OBSERVABLE, math.degrees(angle), p, c, seed, details)
