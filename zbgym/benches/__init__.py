@@ -3,9 +3,9 @@
 Each module has NAME, OBSERVABLE, VARIED, DEFAULT_PARAMETERS, CONDITIONS and
 run(parameters, conditions, seed, config) -> BenchResult.
 """
-from . import drop, roll, slip
+from . import drop, repose, roll, slip
 from .base import BenchResult, Condition
 
-BENCHES = {m.NAME: m for m in (drop, slip, roll)}
+BENCHES = {m.NAME: m for m in (drop, slip, roll, repose)}
 
 __all__ = ["BENCHES", "BenchResult", "Condition"]

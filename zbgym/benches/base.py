@@ -31,6 +31,10 @@ class BenchResult:
     conditions: dict
     seed: int
     details: dict = field(default_factory=dict)
+    # Final state for pictures (not serialised): granule centres (N, 3) and radius, in metres.
+    positions: object = field(default=None, repr=False)
+    radius: float = 0.0
+    extra: dict = field(default_factory=dict, repr=False)
 
     def to_dict(self) -> dict:
         return {self.observable: self.value, "bench": self.bench, "parameters": dict(self.parameters),

@@ -1,5 +1,9 @@
 """zbgym's DEM engine: Hertz-Mindlin (no slip) with rolling friction, rigid multi-sphere
 clumps and moving walls, stepped by numba kernels. It imports nothing else of zbgym."""
+from ._cache import configure as _configure_cache
+
+_configure_cache()  # before any kernel is defined
+
 from .bodies import Body, make_clump, make_sphere, union_mass_properties
 from .materials import (Interaction, Material, damping_beta, effective_shear_modulus,
                         effective_youngs_modulus, hertz_contact_time, rayleigh_time_step)

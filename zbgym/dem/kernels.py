@@ -57,12 +57,6 @@ def world_omega(R, inv_i, L):
 
 
 @njit(cache=True, inline="always")
-def world_omega_predicted(R, inv_i, L, torque, h):
-    """omega from the angular momentum predicted half a step on, L + h torque."""
-    return world_omega(R, inv_i, (L[0] + h * torque[0], L[1] + h * torque[1], L[2] + h * torque[2]))
-
-
-@njit(cache=True, inline="always")
 def rotate_quaternion(q, wx, wy, wz, dt):
     """q <- exp(w dt / 2) q: the exact rotation by the angle |w| dt about w (world frame)."""
     wm = math.sqrt(wx * wx + wy * wy + wz * wz)
@@ -118,13 +112,10 @@ def _run_steps(n_steps, mode, t, dt, gravity,
             rotate_quaternion(b_quat[b], wx, wy, wz, step_dt)
             R = quat_to_matrix(b_quat[b])
             r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
-            # Contacts see the full-step velocities predicted from the last forces,
-            # v_(n+1/2) + dt/2 a_n: the dashpots then lag by O(dt^2), not O(dt) (the
-            # realised restitution at 20 % of Rayleigh improves from -12 % to +3 % at e = 0.1).
-            pvx = b_vel[b, 0] + half * b_force[b, 0] * inv_m
-            pvy = b_vel[b, 1] + half * b_force[b, 1] * inv_m
-            pvz = b_vel[b, 2] + half * b_force[b, 2] * inv_m
-            wx, wy, wz = world_omega_predicted(R, b_inv_inertia[b], b_angmom[b], b_torque[b], half)
+            # Contacts see the half-step velocities, as in LAMMPS. Predicting the full-step
+            # velocity (v + dt/2 a) made the dashpots more accurate at 20 % of Rayleigh but
+            # let granules in static packings spin up (an explicit damping instability).
+            wx, wy, wz = world_omega(R, b_inv_inertia[b], b_angmom[b])
             b_omega[b, 0], b_omega[b, 1], b_omega[b, 2] = wx, wy, wz
             for s in range(b_sph_start[b], b_sph_start[b + 1]):
                 ox = r00 * s_offset[s, 0] + r01 * s_offset[s, 1] + r02 * s_offset[s, 2]
@@ -133,9 +124,9 @@ def _run_steps(n_steps, mode, t, dt, gravity,
                 s_pos[s, 0] = b_pos[b, 0] + ox
                 s_pos[s, 1] = b_pos[b, 1] + oy
                 s_pos[s, 2] = b_pos[b, 2] + oz
-                s_vel[s, 0] = pvx + wy * oz - wz * oy
-                s_vel[s, 1] = pvy + wz * ox - wx * oz
-                s_vel[s, 2] = pvz + wx * oy - wy * ox
+                s_vel[s, 0] = b_vel[b, 0] + wy * oz - wz * oy
+                s_vel[s, 1] = b_vel[b, 1] + wz * ox - wx * oz
+                s_vel[s, 2] = b_vel[b, 2] + wx * oy - wy * ox
                 d0 = s_pos[s, 0] - s_pos_build[s, 0]
                 d1 = s_pos[s, 1] - s_pos_build[s, 1]
                 d2 = s_pos[s, 2] - s_pos_build[s, 2]

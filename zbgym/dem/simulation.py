@@ -221,6 +221,54 @@ class Simulation:
             self.b_omega[b] = np.asarray(angular_velocity, dtype=np.float64)
         self._call(0, kernels.PRIME)  # forces (damping, friction) follow the new velocities
 
+    def remove_bodies(self, remove) -> int:
+        """Take bodies out of the simulation (e.g. granules that fell off the sheet). `remove`
+        is a boolean mask over bodies or a list of indices. Contact history of the remaining
+        pairs is kept; returns the number removed."""
+        mask = np.zeros(self.n_bodies, dtype=bool)
+        mask[np.asarray(remove)] = True
+        if not mask.any():
+            return 0
+        keep_b = ~mask
+        if not keep_b.any():
+            raise ValueError("cannot remove every body")
+        keep_s = keep_b[self.s_body]
+        ns_old, nw = len(self.s_radius), len(self.walls)
+        for name in ("b_pos", "b_vel", "b_quat", "b_angmom", "b_omega", "b_mass", "b_inv_inertia",
+                     "b_i_scalar", "b_force", "b_torque", "b_status", "b_bad_value"):
+            setattr(self, name, np.ascontiguousarray(getattr(self, name)[keep_b]))
+        counts = np.diff(self.b_sph_start)[keep_b]
+        self.b_sph_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        body_index = np.cumsum(keep_b) - 1
+        self.s_body = body_index[self.s_body[keep_s]].astype(np.int64)
+        for name in ("s_offset", "s_radius", "s_material", "s_pos", "s_vel", "s_force", "s_torque",
+                     "s_pos_build", "s_disp2", "s_overlap"):
+            setattr(self, name, np.ascontiguousarray(getattr(self, name)[keep_s]))
+        self.w_hist = np.ascontiguousarray(self.w_hist.reshape(ns_old, nw, 6)[keep_s].reshape(-1, 6))
+        # The pair list stays valid without the removed spheres: filter it, renumber it (the
+        # renumbering keeps the order, so rows stay sorted and i < j).
+        sphere_index = np.cumsum(keep_s) - 1
+        pair_i = np.repeat(np.arange(ns_old), np.diff(self.row_start))
+        kept = keep_s[pair_i] & keep_s[self.pair_j]
+        new_i = sphere_index[pair_i[kept]]
+        self.pair_j = sphere_index[self.pair_j[kept]].astype(np.int64)
+        self.row_start = np.concatenate([[0], np.cumsum(np.bincount(new_i, minlength=int(keep_s.sum())))]).astype(np.int64)
+        self.pair_hist = np.ascontiguousarray(self.pair_hist[kept])
+        self.pair_out = np.ascontiguousarray(self.pair_out[kept])
+        self.inc_start, self.inc_code = incidence(self.row_start, self.pair_j)
+        self.use_pairs = self.n_bodies > 1
+        self._call(0, kernels.PRIME)
+        return int(mask.sum())
+
+    def start_wall(self, k: int):
+        """Start wall k's prescribed motion now (build it with t_start = math.inf to wait)."""
+        self.w_mparam[k, 6] = self.time
+        self.w_mparam[k, 7] = max(self.w_mparam[k, 7], self.time)
+
+    def stop_wall(self, k: int):
+        """End wall k's prescribed motion now: it stays where it is."""
+        self.w_mparam[k, 7] = min(self.w_mparam[k, 7], self.time)
+
     # -- observing -----------------------------------------------------------------------
     @property
     def n_bodies(self) -> int:

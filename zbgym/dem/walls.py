@@ -180,7 +180,8 @@ def update_wall_poses(t, w_type, w_geom0, w_motion, w_mparam, w_now):
             continue
         t0 = w_mparam[k, 6]
         t1 = w_mparam[k, 7]
-        tau = min(max(t, t0), t1) - t0
+        # Time moved so far (a start time of +inf means "not started yet").
+        tau = 0.0 if t <= t0 else min(t, t1) - t0
         if mt == TRANSLATE:
             for q in range(3):
                 w_now[k, q] += w_mparam[k, q] * tau

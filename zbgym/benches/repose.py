@@ -1,0 +1,198 @@
+"""Angle of repose from a lifted bottomless cylinder (particle-particle parameters).
+
+Procedure (SPEC section 3): a bottomless cylinder (silicone lining) stands on a square
+silicone sheet; granules are generated without overlap inside it (a jittered, randomly
+turned square lattice per layer, seeded) and settle until still; the cylinder rises at
+`lift_speed_mm_s`; once its lower rim is above every granule it stops (it can no longer touch
+the pile, so lifting it further changes nothing); the pile settles until still; granules that
+fall off the sheet leave the simulation. The angle is measured from the silhouette
+(`silhouette.py`) from four azimuths.
+
+"Still" means a mean kinetic energy per granule below that of a granule moving at 1 mm/s,
+checked every 10 ms (at least 0.1 s after each phase starts).
+
+Fidelity presets set the geometry and the numerical settings; conditions override them.
+`stiffness_scale` multiplies the granule's Young's modulus (restitution does not depend on
+stiffness with this damping law; the time step grows as 1/sqrt(scale)); its effect on the
+angle is measured in `scripts/repose_convergence.py`.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from ..dem import Cylinder, EngineConfig, Rectangle, Simulation, Translation, make_sphere
+from ..study import GRANULE, GRANULE_DIAMETER, GRANULE_ID, SILICONE, STUDY_CALIBRATED, interactions
+from . import silhouette
+from .base import BenchResult, Condition, engine_config, resolve_conditions, resolve_parameters
+
+NAME = "repose"
+OBSERVABLE = "angle_of_repose_deg"
+VARIED = ("e_pp", "mu_s_pp", "mu_r_pp")
+# Particle-wall values at the study's calibrated ones (settable); particle-particle varied.
+DEFAULT_PARAMETERS = dict(STUDY_CALIBRATED)
+
+FIDELITIES = {
+    # The study's geometry; lift speed and stiffness from the convergence study (README).
+    "paper": {"n_granules": 2100, "cylinder_diameter_mm": 60.0, "cylinder_height_mm": 100.0,
+              "sheet_side_mm": 180.0, "lift_speed_mm_s": 10.0, "stiffness_scale": 0.01},
+    # Smaller and quicker, for calibrator benchmarks; its bias against paper is in the README.
+    "fast": {"n_granules": 600, "cylinder_diameter_mm": 40.0, "cylinder_height_mm": 100.0,
+             "sheet_side_mm": 120.0, "lift_speed_mm_s": 20.0, "stiffness_scale": 0.01},
+    # For tests: seconds per evaluation.
+    "tiny": {"n_granules": 150, "cylinder_diameter_mm": 26.0, "cylinder_height_mm": 100.0,
+             "sheet_side_mm": 80.0, "lift_speed_mm_s": 40.0, "stiffness_scale": 0.01},
+}
+_RANGES = {"n_granules": (20, 20000, "", "granules filled into the cylinder"),
+           "cylinder_diameter_mm": (15.0, 200.0, "mm", "inner diameter of the cylinder"),
+           "cylinder_height_mm": (20.0, 500.0, "mm", "height of the cylinder"),
+           "sheet_side_mm": (40.0, 1000.0, "mm", "side of the square silicone sheet"),
+           "lift_speed_mm_s": (0.1, 500.0, "mm/s", "vertical lift speed of the cylinder"),
+           "stiffness_scale": (1e-4, 1.0, "", "factor on the granule's Young's modulus")}
+STILL_SPEED = 1e-3  # m/s
+CHECK_EVERY = 0.01  # s
+MIN_PHASE_TIME = 0.1  # s
+MAX_SETTLE_TIME = 5.0  # s per settling phase
+
+
+def conditions_for(fidelity: str) -> dict[str, Condition]:
+    if fidelity not in FIDELITIES:
+        raise ValueError(f"unknown fidelity {fidelity!r}; choose one of: {', '.join(FIDELITIES)}")
+    preset = FIDELITIES[fidelity]
+    return {k: Condition(preset[k], lo, hi, unit, desc) for k, (lo, hi, unit, desc) in _RANGES.items()}
+
+
+CONDITIONS = conditions_for("paper")
+
+
+def fill_positions(n, cylinder_radius, r, rng):
+    """n non-overlapping centres inside the cylinder: square lattices of spacing 1.1 d, each
+    layer turned by a random angle and shifted, with +-0.02 d jitter (so the closest two
+    centres are at least 1.03 d apart)."""
+    d = 2 * r
+    spacing = 1.1 * d
+    reach = cylinder_radius - r - 0.05 * d
+    if reach < 0:
+        raise ValueError("cylinder too narrow for one granule")
+    k = np.arange(-int(reach / spacing) - 2, int(reach / spacing) + 3) * spacing
+    gx, gy = np.meshgrid(k, k)
+    base = np.stack([gx.ravel(), gy.ravel()], axis=1)
+    out = []
+    z = r + 0.05 * d
+    while sum(len(o) for o in out) < n:
+        a = rng.uniform(0, 2 * np.pi)
+        rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+        layer = base @ rot.T + rng.uniform(-0.5, 0.5, size=2) * spacing
+        layer = layer[np.hypot(layer[:, 0], layer[:, 1]) <= reach - 0.04 * d]
+        if len(layer) == 0:
+            raise ValueError("cylinder too narrow for one granule")
+        rng.shuffle(layer)
+        jitter = rng.uniform(-0.02 * d, 0.02 * d, size=(len(layer), 3))
+        out.append(np.column_stack([layer, np.full(len(layer), z)]) + jitter)
+        z += spacing
+    return np.concatenate(out)[:n]
+
+
+def _mean_kinetic(sim):
+    return sim.kinetic_energy() / sim.n_bodies
+
+
+def run(parameters: dict | None = None, conditions: dict | None = None, seed: int = 0,
+        config: EngineConfig | None = None, fidelity: str = "paper", progress: bool = False) -> BenchResult:
+    p = resolve_parameters(DEFAULT_PARAMETERS, parameters)
+    c = resolve_conditions(NAME, conditions_for(fidelity), conditions)
+    if c["n_granules"] != int(c["n_granules"]):
+        raise ValueError(f"n_granules must be a whole number, got {c['n_granules']}")
+    n = int(c["n_granules"])
+    r = GRANULE_DIAMETER / 2
+    rc = c["cylinder_diameter_mm"] / 2e3
+    half_sheet = c["sheet_side_mm"] / 2e3
+    if half_sheet <= rc:
+        raise ValueError("sheet_side_mm must exceed cylinder_diameter_mm")
+    granule = replace(GRANULE, youngs_modulus=GRANULE.youngs_modulus * c["stiffness_scale"])
+    rng = np.random.default_rng(seed)
+    pos = fill_positions(n, rc, r, rng)
+    # The tube reaches above the fill: pouring into a taller tube is the same as filling the
+    # real one, as long as the settled fill stays below its height (checked below).
+    tube_height = max(c["cylinder_height_mm"] * 1e-3, float(pos[:, 2].max()) + 2 * r)
+    lift = c["lift_speed_mm_s"] * 1e-3
+    tube = Cylinder((0, 0, 0), (0, 0, 1), rc, tube_height, 1,
+                    motion=Translation((0, 0, lift), t_start=math.inf))
+    sheet = Rectangle((0, 0, 0), (1, 0, 0), (0, 1, 0), half_sheet, half_sheet, 1)
+    bodies = [make_sphere(x, r, GRANULE_ID, granule.density) for x in pos]
+    lo = (-half_sheet - 0.05, -half_sheet - 0.05, -0.3)
+    hi = (half_sheet + 0.05, half_sheet + 0.05, tube_height * 2 + 0.05)
+    sim = Simulation(bodies, [tube, sheet], [granule, SILICONE], interactions(p), (lo, hi),
+                     engine_config(config))
+    check_steps = max(1, int(round(CHECK_EVERY / sim.dt)))
+    still_ke = 0.5 * float(sim.b_mass[0]) * STILL_SPEED**2
+    bar = _progress(progress, fidelity)
+    removed = 0
+
+    def advance():
+        nonlocal removed
+        sim.run(check_steps)
+        fell = sim.b_pos[:, 2] < -2 * r
+        if fell.any():
+            removed += sim.remove_bodies(fell)
+        if bar is not None:
+            bar.set_postfix_str(f"t={sim.time:.2f} s, {phase}")
+            bar.update(check_steps)
+
+    def settle():
+        t0 = sim.time
+        while sim.time - t0 < MIN_PHASE_TIME or _mean_kinetic(sim) > still_ke:
+            if sim.time - t0 > MAX_SETTLE_TIME:
+                return False
+            advance()
+        return True
+
+    phase = "filling"
+    filled_still = settle()
+    fill_top = float((sim.b_pos[:, 2] + r).max())
+    if fill_top > c["cylinder_height_mm"] * 1e-3:
+        raise ValueError(f"{n} granules fill the cylinder to {fill_top * 1e3:.0f} mm, above its "
+                         f"height {c['cylinder_height_mm']:g} mm: use fewer granules")
+    phase = "lifting"
+    lift_start = sim.time
+    sim.start_wall(0)
+    while True:
+        advance()
+        rim = lift * (sim.time - lift_start)
+        inside = np.hypot(sim.b_pos[:, 0], sim.b_pos[:, 1]) < rc + r
+        if not inside.any() or rim > float((sim.b_pos[inside, 2] + r).max()):
+            sim.stop_wall(0)
+            break
+        if rim > tube_height:
+            raise RuntimeError("repose bench: granules still inside the cylinder after lifting its full height")
+    lifted_mm = rim * 1e3
+    phase = "settling"
+    pile_still = settle()
+    if bar is not None:
+        bar.close()
+
+    views = silhouette.measure(sim.b_pos, r)
+    angles = [v.angle_deg for v in views]
+    details = {
+        "view_angles_deg": angles,
+        "side_angles_deg": [s.angle_deg for v in views for s in v.sides],
+        "pile_height_mm": float(np.nanmax(views[0].height)) * 1e3,
+        "pile_radius_mm": float(np.mean([s.toe for v in views for s in v.sides])) * 1e3,
+        "granules": int(sim.n_bodies), "granules_fallen_off": removed,
+        "fill_height_mm": fill_top * 1e3, "lifted_mm": lifted_mm,
+        "fill_still": filled_still, "pile_still": pile_still,
+        "simulated_time_s": sim.time, "steps": sim.steps, "time_step_s": sim.dt,
+        "fidelity": fidelity, "rolling_model": sim.config.rolling_model,
+    }
+    return BenchResult(NAME, OBSERVABLE, float(np.mean(angles)), p, c, seed, details,
+                       positions=sim.b_pos.copy(), radius=r, extra={"views": views})
+
+
+def _progress(enabled, fidelity):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(desc=f"repose ({fidelity})", unit=" steps", unit_scale=True, leave=False)
