@@ -1,6 +1,7 @@
 """The `zbgym` command.
 
-    zbgym bench drop|slip|roll --set NAME=VALUE ... [--condition NAME=VALUE ...] [--seed N] [--json]
+    zbgym bench drop|slip|roll|repose --set NAME=VALUE ... [--condition NAME=VALUE ...]
+          [--fidelity paper|fast|tiny] [--seed N] [--json] [--png FILE]
 
 Exit codes: 0 success; 2 bad input (one line naming the problem and the accepted range);
 1 a simulation that failed (the message says why).
@@ -61,7 +62,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"contact parameter ({', '.join(PARAMETER_NAMES)})")
     b.add_argument("--condition", action="append", metavar="NAME=VALUE", help="condition variable of the bench")
     b.add_argument("--seed", default="0", help="random seed (integer >= 0)")
+    b.add_argument("--fidelity", default=None, help="repose only: paper (default), fast or tiny")
     b.add_argument("--json", action="store_true", help="print one JSON object")
+    b.add_argument("--png", metavar="FILE", help="write the bench's picture (repose: side view with fitted lines)")
     return p
 
 
@@ -79,10 +82,23 @@ def cmd_bench(a) -> int:
         raise UsageError(f"--seed must be an integer >= 0, got {a.seed!r}") from None
     params = _numbers(_pairs(a.set, "--set"), "--set")
     conds = _numbers(_pairs(a.condition, "--condition"), "--condition")
+    extra = {}
+    if a.fidelity is not None:
+        if a.bench != "repose":
+            raise UsageError("--fidelity applies to the repose bench only")
+        extra["fidelity"] = a.fidelity
+    if a.bench == "repose":
+        extra["progress"] = sys.stderr.isatty()
+    if a.png:
+        _check_writable(a.png)
     try:
-        result = module.run(params, conds, seed=seed)
+        result = module.run(params, conds, seed=seed, **extra)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
+    if a.png:
+        from .benches.pictures import save_png
+
+        save_png(result, a.png)
     if a.json:
         print(json.dumps(result.to_dict()))
     else:
@@ -92,6 +108,17 @@ def cmd_bench(a) -> int:
         print(f"  parameters: {shown}")
         print(f"  conditions: {cond}; seed {result.seed}")
     return 0
+
+
+def _check_writable(path):
+    """Fail before a long run, not after it, when the picture cannot be written."""
+    from pathlib import Path
+
+    folder = Path(path).expanduser().resolve().parent
+    if not folder.is_dir():
+        raise UsageError(f"--png {path}: folder {folder} does not exist")
+    if not str(path).lower().endswith(".png"):
+        raise UsageError(f"--png {path}: the file name must end in .png")
 
 
 def main(argv=None) -> int:

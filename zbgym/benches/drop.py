@@ -16,6 +16,7 @@ from .base import BenchResult, Condition, engine_config, resolve_conditions, res
 
 NAME = "drop"
 OBSERVABLE = "rebound_height_mm"
+OBSERVABLE_RANGE = (0.0, 500.0)  # mm: up to the highest release
 VARIED = ("e_pw",)
 # SPEC: all other contact parameters zero; particle-particle values play no part (one granule).
 DEFAULT_PARAMETERS = {"e_pw": 0.437, "mu_s_pw": 0.0, "mu_r_pw": 0.0,

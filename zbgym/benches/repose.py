@@ -30,6 +30,7 @@ from .base import BenchResult, Condition, engine_config, resolve_conditions, res
 
 NAME = "repose"
 OBSERVABLE = "angle_of_repose_deg"
+OBSERVABLE_RANGE = (0.0, 90.0)  # deg
 VARIED = ("e_pp", "mu_s_pp", "mu_r_pp")
 # Particle-wall values at the study's calibrated ones (settable); particle-particle varied.
 DEFAULT_PARAMETERS = dict(STUDY_CALIBRATED)
@@ -179,7 +180,9 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
         "view_angles_deg": angles,
         "side_angles_deg": [s.angle_deg for v in views for s in v.sides],
         "pile_height_mm": float(np.nanmax(views[0].height)) * 1e3,
-        "pile_radius_mm": float(np.mean([s.toe for v in views for s in v.sides])) * 1e3,
+        # Where the fitted lines meet the sheet (None for a flat pile).
+        "pile_radius_mm": _finite_or_none(np.mean([s.toe for v in views for s in v.sides]) * 1e3),
+        "flat_pile": all(s.flat for v in views for s in v.sides),
         "granules": int(sim.n_bodies), "granules_fallen_off": removed,
         "fill_height_mm": fill_top * 1e3, "lifted_mm": lifted_mm,
         "fill_still": filled_still, "pile_still": pile_still,
@@ -188,6 +191,10 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
     }
     return BenchResult(NAME, OBSERVABLE, float(np.mean(angles)), p, c, seed, details,
                        positions=sim.b_pos.copy(), radius=r, extra={"views": views})
+
+
+def _finite_or_none(x):
+    return float(x) if math.isfinite(x) else None
 
 
 def _progress(enabled, fidelity):

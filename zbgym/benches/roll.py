@@ -22,6 +22,7 @@ from .base import BenchResult, Condition, engine_config, resolve_conditions, res
 
 NAME = "roll"
 OBSERVABLE = "rolling_distance_mm"
+OBSERVABLE_RANGE = (0.0, 10000.0)  # mm: the length of the sheet
 VARIED = ("mu_r_pw",)
 # SPEC: e_pw and mu_s_pw at their calibrated values.
 DEFAULT_PARAMETERS = {"e_pw": 0.437, "mu_s_pw": 0.758, "mu_r_pw": 0.0136,

@@ -5,7 +5,9 @@ camera; the silhouette's upper boundary is the envelope of the projected discs, 
 0.1 mm grid. Each side of the pile (left and right of the centre) is fitted with a straight
 line over its slope section: boundary heights between 25 % and 75 % of the pile height, which
 leaves out the rounded crest and the one-granule-thick toe. The angle of a side is
-atan(|slope|); a view's angle is the mean of its two sides.
+atan(|slope|); a view's angle is the mean of its two sides. A pile no higher than two
+granules (a monolayer with a few granules on top) has no slope section: each side's angle is
+then 0 (flat), flagged in SideFit.flat.
 """
 from __future__ import annotations
 
@@ -25,6 +27,7 @@ class SideFit:
     intercept: float  # height of the fitted line at the centre (m)
     toe: float  # distance from the centre where the line meets the sheet (m)
     n_points: int
+    flat: bool = False
 
 
 @dataclass
@@ -68,6 +71,10 @@ def fit_side(u, h, pile_height, side):
     return SideFit(math.degrees(math.atan(abs(slope))), float(slope), float(intercept), float(toe), int(sel.sum()))
 
 
+def flat_side() -> SideFit:
+    return SideFit(0.0, 0.0, 0.0, math.inf, 0, flat=True)
+
+
 def measure(positions, radius, center=(0.0, 0.0), azimuths_deg=(0.0, 45.0, 90.0, 135.0), floor=0.0):
     """Views of the pile of spheres at `positions` (N, 3) from each azimuth."""
     p = np.asarray(positions, dtype=np.float64)
@@ -79,6 +86,9 @@ def measure(positions, radius, center=(0.0, 0.0), azimuths_deg=(0.0, 45.0, 90.0,
         u_c = -x * math.sin(a) + y * math.cos(a)
         u, h = boundary(u_c, z, radius)
         pile_height = float(np.nanmax(h))
-        sides = (fit_side(u, h, pile_height, -1), fit_side(u, h, pile_height, +1))
+        if pile_height <= 4 * radius:
+            sides = (flat_side(), flat_side())
+        else:
+            sides = (fit_side(u, h, pile_height, -1), fit_side(u, h, pile_height, +1))
         views.append(View(az, u, h, sides))
     return views

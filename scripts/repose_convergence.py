@@ -1,0 +1,135 @@
+"""Convergence of the simulated angle of repose: against lift speed (rolling type A and C),
+against the granule-stiffness scale at a slow lift, and the bias of the `fast` preset.
+
+Each run is one row of a CSV (appended as it finishes, so an interrupted study resumes where
+it stopped); the summary table (mean, standard deviation over seeds, seconds per run) is
+printed as Markdown and plotted to PNG.
+
+    python scripts/repose_convergence.py [--study lift|stiffness|fast|all] [--seeds 3]
+        [--speeds 50,20,10,5,2,1,0.5] [--out docs/repose] [--json]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+
+from zbgym.benches import repose
+from zbgym.dem import EngineConfig
+
+COLUMNS = ["study", "fidelity", "rolling_model", "lift_speed_mm_s", "stiffness_scale", "seed",
+           "angle_of_repose_deg", "granules", "pile_height_mm", "simulated_time_s", "wall_s"]
+
+
+def plan(study, seeds, speeds):
+    runs = []
+    if study in ("lift", "all"):
+        for model in ("A", "C"):
+            for v in speeds:
+                runs += [("lift", "paper", model, v, 0.01, s) for s in range(seeds)]
+    if study in ("stiffness", "all"):
+        for scale in (0.01, 0.1, 1.0):
+            n = seeds if scale < 1.0 else 1  # full stiffness: 10x the steps, one seed
+            runs += [("stiffness", "paper", "A", 5.0, scale, s) for s in range(n)]
+    if study in ("fast", "all"):
+        for fid in ("fast", "paper"):
+            runs += [("fast", fid, "A", 20.0, 0.01, s) for s in range(seeds)]
+            runs += [("fast", fid, "A", 5.0, 0.01, s) for s in range(seeds)]
+    return runs
+
+
+def run_one(study, fidelity, model, speed, scale, seed):
+    t0 = time.perf_counter()
+    r = repose.run(conditions={"lift_speed_mm_s": speed, "stiffness_scale": scale}, seed=seed,
+                   fidelity=fidelity, config=EngineConfig(rolling_model=model))
+    d = r.details
+    return {"study": study, "fidelity": fidelity, "rolling_model": model, "lift_speed_mm_s": speed,
+            "stiffness_scale": scale, "seed": seed, "angle_of_repose_deg": r.value,
+            "granules": d["granules"], "pile_height_mm": d["pile_height_mm"],
+            "simulated_time_s": d["simulated_time_s"], "wall_s": time.perf_counter() - t0}
+
+
+def summarise(df):
+    keys = ["study", "fidelity", "rolling_model", "lift_speed_mm_s", "stiffness_scale"]
+    g = df.groupby(keys)
+    out = g["angle_of_repose_deg"].agg(["mean", "std", "count"]).join(g["wall_s"].median())
+    return out.reset_index().rename(columns={"mean": "angle_mean_deg", "std": "angle_sd_deg",
+                                             "count": "seeds", "wall_s": "median_wall_s"})
+
+
+def plot(summary, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    lift = summary[summary.study == "lift"]
+    for model, sub in lift.groupby("rolling_model"):
+        sub = sub.sort_values("lift_speed_mm_s")
+        axes[0].errorbar(sub.lift_speed_mm_s, sub.angle_mean_deg, yerr=sub.angle_sd_deg.fillna(0),
+                         marker="o", capsize=3, label=f"zbgym, rolling type {model}")
+    axes[0].plot([50, 20, 10, 5], [4.6, 5.3, 10.9, 14.9], "k--", marker="s", label="LAMMPS (issue)")
+    axes[0].axhline(17.559, color="grey", lw=0.8, label="measured 17.56 deg (0.5 mm/s)")
+    axes[0].set_xscale("log")
+    axes[0].set_xlabel("lift speed (mm/s)")
+    axes[0].set_ylabel("angle of repose (deg)")
+    axes[0].legend(fontsize=8)
+    axes[0].set_title("paper geometry, stiffness x 0.01")
+    st = summary[summary.study == "stiffness"].sort_values("stiffness_scale")
+    if len(st):
+        axes[1].errorbar(st.stiffness_scale, st.angle_mean_deg, yerr=st.angle_sd_deg.fillna(0),
+                         marker="o", capsize=3)
+        axes[1].set_xscale("log")
+        axes[1].set_xlabel("granule stiffness scale (x 15.68 MPa)")
+        axes[1].set_ylabel("angle of repose (deg)")
+        axes[1].set_title("lift 5 mm/s, type A")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--study", default="all", choices=["lift", "stiffness", "fast", "all"])
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--speeds", default="50,20,10,5,2,1,0.5")
+    ap.add_argument("--out", default="docs/repose")
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args(argv)
+    speeds = [float(s) for s in a.speeds.split(",")]
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    csv = out / "convergence_runs.csv"
+    done = pd.read_csv(csv) if csv.exists() else pd.DataFrame(columns=COLUMNS)
+    have = {tuple(r) for r in done[["study", "fidelity", "rolling_model", "lift_speed_mm_s",
+                                    "stiffness_scale", "seed"]].itertuples(index=False)}
+    todo = [r for r in plan(a.study, a.seeds, speeds) if r not in have]
+    log = (lambda *x: print(*x, file=sys.stderr, flush=True)) if a.json else (lambda *x: print(*x, flush=True))
+    for k, r in enumerate(todo):
+        row = run_one(*r)
+        log(f"[{k + 1}/{len(todo)}] {r}: {row['angle_of_repose_deg']:.2f} deg in {row['wall_s']:.0f} s")
+        pd.DataFrame([row], columns=COLUMNS).to_csv(csv, mode="a", header=not csv.exists(), index=False)
+    df = pd.read_csv(csv)
+    summary = summarise(df)
+    summary.to_csv(out / "convergence_summary.csv", index=False)
+    plot(summary, out / "convergence.png")
+    if a.json:
+        print(json.dumps({"summary": summary.to_dict(orient="records")}))
+    else:
+        print(summary.to_markdown(index=False, floatfmt=".2f") if _has_tabulate() else summary.to_string())
+    return 0
+
+
+def _has_tabulate():
+    try:
+        import tabulate  # noqa: F401
+        return True
+    except ImportError:
+        return False
+
+
+if __name__ == "__main__":
+    sys.exit(main())
