@@ -6,7 +6,10 @@ it stopped); the summary table (mean, standard deviation over seeds, seconds per
 printed as Markdown and plotted to PNG.
 
     python scripts/repose_convergence.py [--study lift|stiffness|fast|all] [--seeds 3]
-        [--speeds 50,20,10,5,2,1,0.5] [--out docs/repose] [--json]
+        [--speeds 50,20,10,5,2,1,0.5] [--models A,C] [--out docs/repose] [--json]
+
+Runs can be split over processes (e.g. --models A and --models C with different --out),
+then their CSVs concatenated into one folder and summarised by a run with nothing left to do.
 """
 from __future__ import annotations
 
@@ -25,10 +28,10 @@ COLUMNS = ["study", "fidelity", "rolling_model", "lift_speed_mm_s", "stiffness_s
            "angle_of_repose_deg", "granules", "pile_height_mm", "simulated_time_s", "wall_s"]
 
 
-def plan(study, seeds, speeds):
+def plan(study, seeds, speeds, models=("A", "C")):
     runs = []
     if study in ("lift", "all"):
-        for model in ("A", "C"):
+        for model in models:
             for v in speeds:
                 runs += [("lift", "paper", model, v, 0.01, s) for s in range(seeds)]
     if study in ("stiffness", "all"):
@@ -96,6 +99,7 @@ def main(argv=None):
     ap.add_argument("--study", default="all", choices=["lift", "stiffness", "fast", "all"])
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--speeds", default="50,20,10,5,2,1,0.5")
+    ap.add_argument("--models", default="A,C", help="rolling models of the lift study")
     ap.add_argument("--out", default="docs/repose")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
@@ -106,7 +110,7 @@ def main(argv=None):
     done = pd.read_csv(csv) if csv.exists() else pd.DataFrame(columns=COLUMNS)
     have = {tuple(r) for r in done[["study", "fidelity", "rolling_model", "lift_speed_mm_s",
                                     "stiffness_scale", "seed"]].itertuples(index=False)}
-    todo = [r for r in plan(a.study, a.seeds, speeds) if r not in have]
+    todo = [r for r in plan(a.study, a.seeds, speeds, tuple(a.models.split(","))) if r not in have]
     log = (lambda *x: print(*x, file=sys.stderr, flush=True)) if a.json else (lambda *x: print(*x, flush=True))
     for k, r in enumerate(todo):
         row = run_one(*r)

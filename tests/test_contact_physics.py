@@ -71,14 +71,34 @@ def test_hertz_contact_time(speed):
     assert duration == pytest.approx(t_h, rel=0.02)
 
 
+def launched_roller(mu_r, v0, model):
+    sim = sphere_on_plane(e=0.5, mu_s=0.8, mu_r=mu_r, z=R - 2.9e-5, rolling_model=model)
+    sim.run_for(0.05)  # let the normal contact settle to its static overlap
+    r_roll = sim.b_pos[0, 2]  # centre height above the surface = rolling radius
+    sim.set_body_velocity(0, (v0, 0, 0), (0, v0 / r_roll, 0))
+    return sim, r_roll
+
+
+@pytest.mark.parametrize("model", ["A", "C"])
+@pytest.mark.parametrize("mu_r", [0.01, 0.05])
+def test_steady_rolling_deceleration(model, mu_r):
+    # Torque mu_r R F_n on a sphere rolling on a plane: a = 5/7 mu_r g. Type C's spring
+    # saturates at mu_r R* F_n (R* = R on a wall), so in steady rolling it must match type A.
+    # (Launched at full spin, type C first loses extra energy to its dashpot while its spring
+    # builds up, so its stopping distance is not the constant-torque one.)
+    sim, _ = launched_roller(mu_r, 0.3, model)
+    sim.run_for(0.1)
+    t0, v0 = sim.time, sim.b_vel[0, 0]
+    sim.run_for(0.2)
+    a = (v0 - sim.b_vel[0, 0]) / (sim.time - t0)
+    assert a == pytest.approx(5 / 7 * mu_r * 9.81, rel=0.02)
+
+
 @pytest.mark.parametrize("mu_r", [0.01, 0.05])
 @pytest.mark.parametrize("v0", [0.1, 0.3])
 def test_rolling_stop_distance_type_a(mu_r, v0):
     # Constant-torque rolling friction: a sphere rolling at v0 stops after 7/10 v0^2 / (mu_r g).
-    sim = sphere_on_plane(e=0.5, mu_s=0.8, mu_r=mu_r, z=R - 2.9e-5)
-    sim.run_for(0.05)  # let the normal contact settle to its static overlap
-    r_roll = sim.b_pos[0, 2]  # centre height above the surface = rolling radius
-    sim.set_body_velocity(0, (v0, 0, 0), (0, v0 / r_roll, 0))
+    sim, r_roll = launched_roller(mu_r, v0, "A")
     x0 = sim.b_pos[0, 0]
     while np.linalg.norm(sim.b_vel[0]) > 1e-6 or np.linalg.norm(sim.b_omega[0]) * R > 1e-6:
         sim.run(200)

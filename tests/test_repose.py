@@ -1,0 +1,79 @@
+"""The angle-of-repose bench: the silhouette measurement, the fill, and the procedure."""
+import math
+
+import numpy as np
+import pytest
+
+from zbgym.benches import repose, silhouette
+from zbgym.dem import EngineConfig, Interaction, Plane, Simulation, make_sphere
+from zbgym.study import GRANULE, SILICONE
+
+R = 2.5635e-3
+
+
+def cone(angle_deg, radius=0.06, spacing=R / 2):
+    """Sphere centres filling a cone of the given base angle (centres on or under its surface)."""
+    k = np.arange(-radius, radius + spacing, spacing)
+    x, y, z = np.meshgrid(k, k, np.arange(0, radius, spacing), indexing="ij")
+    pts = np.stack([x.ravel(), y.ravel(), z.ravel() + R], axis=1)
+    top = (radius - np.hypot(pts[:, 0], pts[:, 1])) * math.tan(math.radians(angle_deg))
+    return pts[(pts[:, 2] - R <= top) & (np.hypot(pts[:, 0], pts[:, 1]) <= radius)]
+
+
+@pytest.mark.parametrize("angle", [12.0, 17.559, 30.0])
+def test_silhouette_of_a_cone_gives_its_angle(angle):
+    views = silhouette.measure(cone(angle), R)
+    assert len(views) == 4
+    for v in views:
+        for side in v.sides:
+            assert side.angle_deg == pytest.approx(angle, abs=0.3)
+
+
+def test_silhouette_of_a_monolayer_is_flat():
+    layer = np.array([[x, y, R] for x in np.arange(-0.03, 0.03, 2 * R) for y in np.arange(-0.03, 0.03, 2 * R)])
+    views = silhouette.measure(layer, R)
+    assert all(s.flat and s.angle_deg == 0.0 for v in views for s in v.sides)
+
+
+def test_fill_has_no_overlap_and_stays_inside():
+    pos = repose.fill_positions(500, 0.03, R, np.random.default_rng(5))
+    assert len(pos) == 500
+    assert np.all(np.hypot(pos[:, 0], pos[:, 1]) <= 0.03 - R)
+    assert np.all(pos[:, 2] >= R)
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=-1) + np.eye(500)
+    assert d.min() >= 2.06 * R  # 1.03 d
+
+
+def test_removing_bodies_keeps_the_rest_running():
+    bodies = [make_sphere((x, 0, R), R, 0, GRANULE.density, velocity=(0.05 * (i % 2), 0, 0))
+              for i, x in enumerate(np.arange(5) * 2.1 * R)]
+    inter = Interaction(0.5, 0.5, 0.01)
+    sim = Simulation(bodies, [Plane((0, 0, 0), (0, 0, 1), 1)], [GRANULE, SILICONE],
+                     {(0, 0): inter, (0, 1): inter}, ((-1,) * 3, (1,) * 3))
+    sim.run(2000)
+    kept = sim.b_pos[[0, 2, 4]].copy()
+    assert sim.remove_bodies([1, 3]) == 2
+    assert sim.n_bodies == 3 and len(sim.s_radius) == 3 and sim.w_hist.shape == (3, 6)
+    np.testing.assert_array_equal(sim.b_pos, kept)
+    sim.run(2000)
+    assert np.all(np.isfinite(sim.b_pos))
+
+
+def test_tiny_repose_run_accounts_for_every_granule():
+    r = repose.run(fidelity="tiny", seed=2)
+    d = r.details
+    assert d["granules"] + d["granules_fallen_off"] == r.conditions["n_granules"]
+    assert d["fill_still"] and d["pile_still"]
+    assert 0.0 <= r.value < 45.0 and len(d["view_angles_deg"]) == 4
+    assert d["lifted_mm"] < d["fill_height_mm"]  # the lift stopped once the rim cleared the pile
+    assert repose.run(fidelity="tiny", seed=2).value == r.value
+
+
+def test_repose_rejects_overfilling():
+    with pytest.raises(ValueError, match="fill the cylinder"):
+        repose.run(fidelity="tiny", conditions={"n_granules": 400, "cylinder_height_mm": 20})
+
+
+def test_unknown_fidelity():
+    with pytest.raises(ValueError, match="unknown fidelity"):
+        repose.run(fidelity="huge")
