@@ -1,0 +1,141 @@
+"""Gaussian-process Bayesian optimisation with scikit-optimize.
+
+Two ways to use the GP, both with a noise term (the simulator is noisy) and an initial
+Latin-hypercube design:
+
+- mode="observable" (default): the GP models the observable itself, which is smooth, and
+  the next point minimises the lower confidence bound of the distance to the target,
+  |mu(x) - target| - kappa sigma(x). The recommendation is where the posterior mean meets
+  the target, with the spread of the posterior solution set as its uncertainty.
+- mode="error": scikit-optimize's own Optimizer minimises |observable - target| / |target|
+  (the study's objective, with a kink at the solution), acquisition configurable.
+
+Batches (ask(n > 1)) use the constant liar: each proposal is told its own predicted value
+before the next is chosen (scikit-optimize's "cl_min" strategy in error mode).
+"""
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+from skopt import Optimizer
+from skopt.learning import GaussianProcessRegressor
+from skopt.learning.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
+from skopt.sampler import Lhs
+from skopt.space import Space
+
+from .base import Calibrator, Recommendation
+
+
+def _gp(k, seed):
+    kernel = (ConstantKernel(1.0, (1e-3, 1e3)) * Matern(length_scale=[0.3] * k, length_scale_bounds=(1e-2, 1e2), nu=2.5)
+              + WhiteKernel(1e-4, (1e-8, 1e0)))
+    return GaussianProcessRegressor(kernel=kernel, normalize_y=True, n_restarts_optimizer=2,
+                                    random_state=int(seed) if seed is not None else None)
+
+
+def _predict(gp, C):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # "predicted variances smaller than 0" at data points
+        mu, sd = gp.predict(C, return_std=True)
+    return mu, np.nan_to_num(sd)
+
+
+class GPBO(Calibrator):
+    name = "gp"
+
+    def __init__(self, space, target, seed=None, mode="observable", n_initial=None, kappa=1.0,
+                 acq_func="EI", n_candidates=2000):
+        super().__init__(space, target, seed)
+        if mode not in ("observable", "error"):
+            raise ValueError("mode must be 'observable' or 'error'")
+        self.mode = mode
+        self.n_initial = int(n_initial if n_initial is not None else max(3, 2 * self.k + 1))
+        self.kappa = float(kappa)
+        self.n_candidates = int(n_candidates)
+        self._seed = int(self.rng.integers(0, 2**31 - 1))
+        self.space = Space([(float(lo), float(hi)) for lo, hi in self.bounds])
+        if mode == "error":
+            self.opt = Optimizer(self.space, base_estimator="GP", n_initial_points=self.n_initial,
+                                 initial_point_generator="lhs", acq_func=acq_func, random_state=self._seed)
+        else:
+            self._initial = [list(map(float, x)) for x in
+                             Lhs(criterion="maximin", iterations=200).generate(self.space.dimensions, self.n_initial,
+                                                                               random_state=self._seed)]
+        self._candidates = self.rng.uniform(size=(self.n_candidates, self.k))
+        self._model = None
+
+    # -- observable mode ---------------------------------------------------------------------
+    def _fit(self, U, y):
+        gp = _gp(self.k, self._seed)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # kernel bounds reached on tiny data sets
+            gp.fit(U, y)
+        return gp
+
+    def _propose(self, U, y):
+        gp = self._fit(U, y)
+        C = np.vstack([self._candidates, np.clip(U[np.argmin(np.abs(y - self.target))] +
+                                                 0.05 * self.rng.standard_normal((200, self.k)), 0, 1)])
+        mu, sd = _predict(gp, C)
+        score = np.abs(mu - self.target) - self.kappa * sd
+        return C[int(np.argmin(score))], gp
+
+    def ask(self, n: int = 1) -> list[list[float]]:
+        if self.mode == "error":
+            return self._native(self.opt.ask(n_points=n, strategy="cl_min") if n > 1 else [self.opt.ask()])
+        out = []
+        X_known, y_known = list(self.X), list(self.y)  # told points plus constant liars
+        for _ in range(n):
+            i = len(self.y) + len(out)
+            if i < self.n_initial:
+                out.append(self._initial[i])
+                continue
+            if len(y_known) < 2:  # initial points still being evaluated: explore
+                out.append(list(self.from_unit(self.rng.uniform(size=self.k))))
+                continue
+            u, gp = self._propose(self.to_unit(np.array(X_known)), np.array(y_known))
+            x = self.from_unit(u)
+            out.append(list(x))
+            X_known.append(x)
+            y_known.append(float(_predict(gp, u[None])[0][0]))  # the liar: its own prediction
+        return self._native(out)
+
+    def tell(self, xs, ys):
+        super().tell(xs, ys)
+        if self.mode == "error":
+            X = np.atleast_2d(np.asarray(xs, dtype=np.float64))
+            err = np.abs(np.atleast_1d(ys) - self.target) / abs(self.target)
+            self.opt.tell([list(map(float, x)) for x in X], [float(e) for e in err])
+
+    def recommend(self) -> Recommendation:
+        if len(self.y) < max(3, self.n_initial):
+            return self._best_evaluated("initial design: the evaluated point closest to the target")
+        U = self.to_unit(self.X)
+        C = np.vstack([self._candidates, U])
+        if self.mode == "error":
+            model = self.opt.models[-1] if self.opt.models else None
+            if model is None:
+                return self._best_evaluated("no model yet")
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                mean = model.predict(self.space.transform(self.from_unit(C).tolist()))
+            i = int(np.argmin(mean))
+            x = self.from_unit(C[i])
+            return Recommendation(dict(zip(self.names, map(float, x))), {n: None for n in self.names},
+                                  None, "minimum of the GP of the relative error")
+        gp = self._fit(U, self.y)
+        mu, sd = _predict(gp, C)
+        dev = np.abs(mu - self.target)
+        i = int(np.argmin(dev))
+        # The solution set: where the target lies within the posterior's one-s.d. band,
+        # observation noise (the fitted white-noise level) included.
+        noise = float(np.sqrt(gp.noise_)) * float(getattr(gp, "y_train_std_", 1.0)) if getattr(gp, "noise_", None) else 0.0
+        sol = self.from_unit(C[dev <= np.sqrt(sd**2 + noise**2) + 1e-12])
+        unc = ({n: float(s) for n, s in zip(self.names, sol.std(axis=0))} if len(sol) > 1
+               else {n: None for n in self.names})
+        note = f"GP posterior mean meets the target; {len(sol)} candidates within one posterior s.d."
+        if self.k > 1:
+            note += "; several parameters from one observable are not identifiable: see .solutions"
+        return Recommendation(dict(zip(self.names, map(float, self.from_unit(C[i])))), unc,
+                              float(mu[i]), note, sol)

@@ -1,0 +1,142 @@
+"""One contract for every calibrator, and the response-surface statistics."""
+import gymnasium as gym
+import numpy as np
+import pandas as pd
+import pytest
+
+import zbgym  # noqa: F401
+from calibrators import CALIBRATORS, CCDRSM, GPBO, calibrate, central_composite, fit_quadratic, space_of
+
+SPACE_1D = {"e_pw": (0.3, 0.7)}
+SPACE_2D = {"a": (0.0, 1.0), "b": (10.0, 20.0)}
+
+
+def quad(x):
+    x = np.atleast_2d(x)
+    return 3 + 2 * x[:, 0] - x[:, 0] ** 2 + (0.1 * x[:, 1] if x.shape[1] > 1 else 0)
+
+
+def instances(space, seed):
+    out = []
+    for name, C in CALIBRATORS.items():
+        if name == "grid" and len(space) > 1:
+            continue
+        out.append(C(space, 3.5, seed=seed))
+    out.append(GPBO(space, 3.5, seed=seed, mode="error"))
+    return out
+
+
+def drive(cal, n=14, batch=1):
+    proposals = []
+    while len(proposals) < n:
+        xs = cal.ask(batch)
+        proposals += xs
+        cal.tell(xs, quad(np.array(xs)))
+    return proposals
+
+
+@pytest.mark.parametrize("space", [SPACE_1D, SPACE_2D], ids=["1d", "2d"])
+@pytest.mark.parametrize("index", range(5))
+def test_contract(space, index):
+    cals = instances(space, seed=11)
+    if index >= len(cals):
+        pytest.skip("calibrator does not take this space")
+    cal = cals[index]
+    for batch in (1, 3):
+        again = instances(space, seed=11)[index]
+        props = drive(cal if batch == 1 else instances(space, seed=5)[index], 12, batch)
+        lo = np.array([b[0] for b in space.values()])
+        hi = np.array([b[1] for b in space.values()])
+        P = np.array(props)
+        assert np.all(P >= lo) and np.all(P <= hi), "bounds respected"
+        assert all(type(v) is float for p in props for v in p), "native floats"
+        if batch == 1:
+            assert drive(again, 12, 1) == props, "same seed, same proposals"
+    rec = cal.recommend()
+    assert set(rec.parameters) == set(space)
+    assert all(type(v) is float for v in rec.parameters.values())
+    assert set(rec.uncertainty) == set(space)
+
+
+@pytest.mark.parametrize("name", sorted(CALIBRATORS))
+def test_driver_respects_the_budget(name):
+    env = gym.make("zbgym/Drop-v0", max_episode_steps=1000)
+    cal = CALIBRATORS[name](space_of(env), env.unwrapped.target, seed=0)
+    hist = calibrate(env, cal, budget=7, batch_size=3)
+    assert isinstance(hist, pd.DataFrame) and len(hist) == 7 and len(cal.y) == 7
+    assert list(hist["n"]) == list(range(1, 8))
+    assert hist["rebound_height_mm"].notna().all() and "rec_e_pw" in hist
+
+
+@pytest.mark.parametrize("name", ["grid", "ccd", "gp"])
+def test_model_based_calibrators_solve_the_drop(name):
+    # Drop is deterministic and smooth: 10 evaluations must pin e_pw to well under 1 %.
+    env = gym.make("zbgym/Drop-v0", max_episode_steps=1000)
+    cal = CALIBRATORS[name](space_of(env), env.unwrapped.target, seed=0)
+    calibrate(env, cal, budget=10)
+    e = cal.recommend().parameters["e_pw"]
+    check = gym.make("zbgym/Drop-v0")
+    check.reset(seed=0)
+    info = check.step(check.unwrapped.to_action({"e_pw": e}))[4]
+    assert info["relative_error"] < 0.005
+
+
+def test_central_composite_standard_order():
+    d = central_composite(3)
+    assert d.shape == (19, 3)
+    np.testing.assert_array_equal(d[:8], [[-1, -1, -1], [1, -1, -1], [-1, 1, -1], [1, 1, -1],
+                                          [-1, -1, 1], [1, -1, 1], [-1, 1, 1], [1, 1, 1]])
+    a = 8 ** 0.25
+    assert a == pytest.approx(1.682, abs=1e-3)
+    np.testing.assert_allclose(d[8:14], [[-a, 0, 0], [a, 0, 0], [0, -a, 0], [0, a, 0], [0, 0, -a], [0, 0, a]])
+    np.testing.assert_array_equal(d[14:], 0)
+    assert central_composite(2, alpha="face", center_points=1).shape == (9, 2)
+
+
+def test_fit_quadratic_anova_layout_and_exactness(rng):
+    X = central_composite(3)
+    beta = dict(Intercept=17.0, A=1.0, B=-2.0, C=0.5, AB=0.3, AC=0.0, BC=-0.4, **{"A^2": 0.2, "B^2": -0.6, "C^2": 0.1})
+    y = np.full(len(X), beta["Intercept"])
+    names = ["A", "B", "C"]
+    for t, b in beta.items():
+        if t == "Intercept":
+            continue
+        if t.endswith("^2"):
+            y = y + b * X[:, names.index(t[0])] ** 2
+        elif len(t) == 2:
+            y = y + b * X[:, names.index(t[0])] * X[:, names.index(t[1])]
+        else:
+            y = y + b * X[:, names.index(t)]
+    noisy = y + rng.normal(0, 0.05, len(y))
+    fit = fit_quadratic(X, noisy)
+    assert list(fit.anova.index) == ["Model", "A", "B", "C", "AB", "AC", "BC", "A^2", "B^2", "C^2",
+                                     "Residual", "Lack of Fit", "Pure Error", "Cor Total"]
+    assert list(fit.anova.columns) == ["sum_sq", "df", "mean_sq", "F", "p"]
+    a = fit.anova
+    assert a.loc["Model", "df"] == 9 and a.loc["Residual", "df"] == 9 and a.loc["Pure Error", "df"] == 4
+    assert a.loc["Lack of Fit", "df"] == 5 and a.loc["Cor Total", "df"] == 18
+    assert a.loc["Residual", "sum_sq"] == pytest.approx(a.loc["Lack of Fit", "sum_sq"] + a.loc["Pure Error", "sum_sq"])
+    assert a.loc["Model", "sum_sq"] + a.loc["Residual", "sum_sq"] == pytest.approx(a.loc["Cor Total", "sum_sq"])
+    for t, b in beta.items():
+        assert fit.coefficients[t] == pytest.approx(b, abs=0.1)
+    assert a.loc["B", "p"] < 1e-6 and a.loc["AC", "p"] > 0.01  # a real and an absent effect
+    assert fit.r2 > 0.99 and fit.adj_r2 < fit.r2 and fit.pred_r2 < fit.r2
+    reduced = fit.backward_eliminate(X, noisy)
+    assert "AC" not in reduced.terms and "B" in reduced.terms
+    exact = fit_quadratic(X, y)
+    assert exact.residual_sd == pytest.approx(0.0, abs=1e-9)
+
+
+def test_ccd_reports_the_solution_set_in_3d():
+    space = {"e_pp": (0.3, 0.5), "mu_s_pp": (0.55, 0.69), "mu_r_pp": (0.013, 0.015)}
+    cal = CCDRSM(space, 17.5, seed=0, center_points=5)
+
+    def angle(x):  # a smooth stand-in: the angle grows with both frictions
+        x = np.atleast_2d(x)
+        return 10 + 8 * x[:, 1] + 300 * x[:, 2] - 2 * x[:, 0] + np.random.default_rng(0).normal(0, 0.05, len(x))
+    xs = cal.ask(19)
+    cal.tell(xs, angle(np.array(xs)))
+    rec = cal.recommend()
+    assert rec.solutions is not None and len(rec.solutions) > 10
+    assert "not identifiable" in rec.note
+    assert angle(np.array([list(rec.parameters.values())]))[0] == pytest.approx(17.5, abs=0.2)
