@@ -1,9 +1,10 @@
 """The time-step kernel: many velocity-Verlet steps of rigid bodies made of spheres, in one
 compiled call.
 
-Each step: half kick and drift of the bodies (and their spheres), wall poses, neighbour
-rebuild when a sphere has moved half the skin, pair forces (one thread per pair row), the sum
-per sphere in a fixed order plus its wall contacts, then the sum per body and the second half
+Each step: half kick and drift of the bodies (and their spheres), wall poses, a check of the
+pair list (the call returns REBUILD once a sphere has moved half the skin; the caller
+rebuilds the list and resumes the step), pair forces (one thread per pair row), the sum per
+sphere in a fixed order plus its wall contacts, then the sum per body and the second half
 kick. Every loop writes only its own index, so the result does not depend on the number of
 threads. The same source is compiled twice: parallel (large systems) and serial (a lone
 granule, where thread start-up would cost more than the work).
