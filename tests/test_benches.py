@@ -66,4 +66,6 @@ def test_bench_validates_its_input(name):
 @pytest.mark.parametrize("name", sorted(BENCHES))
 def test_bench_is_deterministic(name):
     m = BENCHES[name]
-    assert m.run(seed=1).value == m.run(seed=1).value
+    kw = {"fidelity": "tiny"} if name == "repose" else {}
+    a, b = m.run(seed=1, **kw), m.run(seed=1, **kw)
+    assert a.value == b.value and a.details == b.details
