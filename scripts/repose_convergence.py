@@ -35,13 +35,13 @@ def plan(study, seeds, speeds, models=("A", "C")):
             for v in speeds:
                 runs += [("lift", "paper", model, v, 0.01, s) for s in range(seeds)]
     if study in ("stiffness", "all"):
-        for scale in (0.01, 0.1, 1.0):
+        # x 0.01 at 5 mm/s is already a point of the lift study.
+        for scale in (0.1, 1.0):
             n = seeds if scale < 1.0 else 1  # full stiffness: 10x the steps, one seed
             runs += [("stiffness", "paper", "A", 5.0, scale, s) for s in range(n)]
     if study in ("fast", "all"):
-        for fid in ("fast", "paper"):
-            runs += [("fast", fid, "A", 20.0, 0.01, s) for s in range(seeds)]
-            runs += [("fast", fid, "A", 5.0, 0.01, s) for s in range(seeds)]
+        # The fast preset at its own lift speed; its reference is paper at 2 mm/s (lift study).
+        runs += [("fast", "fast", "A", 5.0, 0.01, s) for s in range(seeds)]
     return runs
 
 
@@ -82,7 +82,8 @@ def plot(summary, path):
     axes[0].set_ylabel("angle of repose (deg)")
     axes[0].legend(fontsize=8)
     axes[0].set_title("paper geometry, stiffness x 0.01")
-    st = summary[summary.study == "stiffness"].sort_values("stiffness_scale")
+    st = summary[(summary.study == "stiffness") | ((summary.study == "lift") & (summary.rolling_model == "A")
+                                                   & (summary.lift_speed_mm_s == 5.0))].sort_values("stiffness_scale")
     if len(st):
         axes[1].errorbar(st.stiffness_scale, st.angle_mean_deg, yerr=st.angle_sd_deg.fillna(0),
                          marker="o", capsize=3)

@@ -36,13 +36,15 @@ VARIED = ("e_pp", "mu_s_pp", "mu_r_pp")
 DEFAULT_PARAMETERS = dict(STUDY_CALIBRATED)
 
 FIDELITIES = {
-    # The study's geometry; lift speed and stiffness from the convergence study (README).
+    # The study's geometry at a converged lift speed: in the convergence study (README) the
+    # type-A angle no longer changes beyond its seed scatter below 2 mm/s. Stiffness x 0.01:
+    # the angle at 5 mm/s does not move beyond its scatter between x 0.01 and x 1.
     "paper": {"n_granules": 2100, "cylinder_diameter_mm": 60.0, "cylinder_height_mm": 100.0,
-              "sheet_side_mm": 180.0, "lift_speed_mm_s": 10.0, "stiffness_scale": 0.01},
+              "sheet_side_mm": 180.0, "lift_speed_mm_s": 2.0, "stiffness_scale": 0.01},
     # Smaller and quicker, for calibrator benchmarks; its bias against paper is in the README.
     "fast": {"n_granules": 600, "cylinder_diameter_mm": 40.0, "cylinder_height_mm": 100.0,
-             "sheet_side_mm": 120.0, "lift_speed_mm_s": 20.0, "stiffness_scale": 0.01},
-    # For tests: seconds per evaluation.
+             "sheet_side_mm": 120.0, "lift_speed_mm_s": 5.0, "stiffness_scale": 0.01},
+    # For tests: about a second per evaluation; too small for a real pile (it spreads flat).
     "tiny": {"n_granules": 150, "cylinder_diameter_mm": 26.0, "cylinder_height_mm": 100.0,
              "sheet_side_mm": 80.0, "lift_speed_mm_s": 40.0, "stiffness_scale": 0.01},
 }
