@@ -13,7 +13,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numba
 
@@ -33,29 +35,13 @@ def lammps_rate(sim, steps: int, ranks: int) -> float:
     law_w = lmp.granular_law(m.youngs_modulus, e, m.poisson_ratio, xt, mu, mu_r, 1000.0, 0.0)
     data = "bed.data"
     lo, hi = sim.lo, sim.hi
-    deck = f"""units si
-atom_style sphere
-atom_modify map array
-boundary f f f
-newton off
-comm_modify vel yes
-read_data {data}
-pair_style granular
-pair_coeff * * {law_pp}
-fix wz all wall/gran granular {law_w} zplane 0.0 NULL
+    deck = lmp.granular_deck(law_pp, sim.dt, sim.skin, f"""fix wz all wall/gran granular {law_w} zplane 0.0 NULL
 fix wx all wall/gran granular {law_w} xplane 0.0 {side}
 fix wy all wall/gran granular {law_w} yplane 0.0 {side}
 fix g all gravity 9.81 vector 0 0 -1
-fix int all nve/sphere
-timestep {sim.dt:.12g}
-neighbor {sim.skin:.10g} bin
-neigh_modify delay 0 every 1 check yes
 thermo 1000
 run 500
-run {steps}
-"""
-    import tempfile
-    from pathlib import Path
+run {steps}""", data_file=data)
     with tempfile.TemporaryDirectory() as tmp:
         p = Path(tmp, data)
         lmp.write_data(p, sim.b_pos, sim.b_vel, BED_DIAMETER, m.density, lo, hi)

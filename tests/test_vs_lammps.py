@@ -25,23 +25,9 @@ def run_lammps(pos, vel, lo, hi, law, dt, steps, extra=""):
     with tempfile.TemporaryDirectory() as tmp:
         p = Path(tmp, "in.data")
         lmp.write_data(p, pos, vel, BED_DIAMETER, M.density, lo, hi)
-        deck = f"""units si
-atom_style sphere
-atom_modify map array
-boundary f f f
-newton off
-comm_modify vel yes
-read_data in.data
-pair_style granular
-pair_coeff * * {law}
-{extra}
-fix int all nve/sphere
-timestep {dt:.12g}
-neighbor {0.3 * R:.10g} bin
-neigh_modify delay 0 every 1 check yes
+        deck = lmp.granular_deck(law, dt, 0.3 * R, f"""{extra}
 run {steps}
-write_dump all custom final.txt id x y z vx vy vz omegax omegay omegaz
-"""
+write_dump all custom final.txt id x y z vx vy vz omegax omegay omegaz""")
         _, files = lmp.run_deck(deck, {"in.data": p.read_text()})
     return lmp.read_dump(files["final.txt"])
 

@@ -49,6 +49,27 @@ def granular_law(E, e, nu, xt, mu, mu_roll=0.0, k_roll=0.0, gamma_roll=0.0) -> s
     return law
 
 
+def granular_deck(pair_law, dt, skin, body="", data_file="in.data") -> str:
+    """An input deck for equal spheres read from `data_file`, with `pair_style granular`,
+    velocity-Verlet (nve/sphere) and a checked neighbour list; `body` holds the walls,
+    gravity, runs and outputs of the case."""
+    return f"""units si
+atom_style sphere
+atom_modify map array
+boundary f f f
+newton off
+comm_modify vel yes
+read_data {data_file}
+pair_style granular
+pair_coeff * * {pair_law}
+fix int all nve/sphere
+timestep {dt:.12g}
+neighbor {skin:.10g} bin
+neigh_modify delay 0 every 1 check yes
+{body}
+"""
+
+
 def write_data(path, pos, vel, diameter, density, box_lo, box_hi):
     """A LAMMPS data file (atom_style sphere) of equal spheres."""
     n = len(pos)
