@@ -35,10 +35,9 @@ def plan(study, seeds, speeds, models=("A", "C")):
             for v in speeds:
                 runs += [("lift", "paper", model, v, 0.01, s) for s in range(seeds)]
     if study in ("stiffness", "all"):
-        # x 0.01 at 5 mm/s is already a point of the lift study.
-        for scale in (0.1, 1.0):
-            n = seeds if scale < 1.0 else 1  # full stiffness: 10x the steps, one seed
-            runs += [("stiffness", "paper", "A", 5.0, scale, s) for s in range(n)]
+        # At the preset's converged 2 mm/s; x 0.01 there is already a point of the lift study.
+        for scale in (0.1, 0.03):
+            runs += [("stiffness", "paper", "A", 2.0, scale, s) for s in range(seeds)]
     if study in ("fast", "all"):
         # The fast preset at its own lift speed; its reference is paper at 2 mm/s (lift study).
         runs += [("fast", "fast", "A", 5.0, 0.01, s) for s in range(seeds)]
@@ -83,14 +82,14 @@ def plot(summary, path):
     axes[0].legend(fontsize=8)
     axes[0].set_title("paper geometry, stiffness x 0.01")
     st = summary[(summary.study == "stiffness") | ((summary.study == "lift") & (summary.rolling_model == "A")
-                                                   & (summary.lift_speed_mm_s == 5.0))].sort_values("stiffness_scale")
+                                                   & (summary.lift_speed_mm_s == 2.0))].sort_values("stiffness_scale")
     if len(st):
         axes[1].errorbar(st.stiffness_scale, st.angle_mean_deg, yerr=st.angle_sd_deg.fillna(0),
                          marker="o", capsize=3)
         axes[1].set_xscale("log")
         axes[1].set_xlabel("granule stiffness scale (x 15.68 MPa)")
         axes[1].set_ylabel("angle of repose (deg)")
-        axes[1].set_title("lift 5 mm/s, type A")
+        axes[1].set_title("lift 2 mm/s, type A")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
 
@@ -102,6 +101,7 @@ def main(argv=None):
     ap.add_argument("--speeds", default="50,20,10,5,2,1,0.5")
     ap.add_argument("--models", default="A,C", help="rolling models of the lift study")
     ap.add_argument("--out", default="docs/repose")
+    ap.add_argument("--only-seeds", default=None, help="comma list: run just these seeds (to split work)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     speeds = [float(s) for s in a.speeds.split(",")]
@@ -112,6 +112,9 @@ def main(argv=None):
     have = {tuple(r) for r in done[["study", "fidelity", "rolling_model", "lift_speed_mm_s",
                                     "stiffness_scale", "seed"]].itertuples(index=False)}
     todo = [r for r in plan(a.study, a.seeds, speeds, tuple(a.models.split(","))) if r not in have]
+    if a.only_seeds is not None:
+        keep = {int(s) for s in a.only_seeds.split(",")}
+        todo = [r for r in todo if r[-1] in keep]
     log = (lambda *x: print(*x, file=sys.stderr, flush=True)) if a.json else (lambda *x: print(*x, flush=True))
     for k, r in enumerate(todo):
         row = run_one(*r)

@@ -37,11 +37,13 @@ DEFAULT_PARAMETERS = dict(STUDY_CALIBRATED)
 
 FIDELITIES = {
     # The study's geometry at a converged lift speed: in the convergence study (README) the
-    # type-A angle no longer changes beyond its seed scatter below 2 mm/s. Stiffness x 0.01:
-    # the angle at 5 mm/s does not move beyond its scatter between x 0.01 and x 1.
+    # type-A angle no longer changes beyond its seed scatter below 2 mm/s. Stiffness x 0.1:
+    # the angle at 2 mm/s fell from 15.8 (x 0.01) through 14.4 (x 0.03) to 13.0 deg (x 0.1),
+    # so the softer settings are not used here; x 1 remains to be checked (README).
     "paper": {"n_granules": 2100, "cylinder_diameter_mm": 60.0, "cylinder_height_mm": 100.0,
-              "sheet_side_mm": 180.0, "lift_speed_mm_s": 2.0, "stiffness_scale": 0.01},
-    # Smaller and quicker, for calibrator benchmarks; its bias against paper is in the README.
+              "sheet_side_mm": 180.0, "lift_speed_mm_s": 2.0, "stiffness_scale": 0.1},
+    # Smaller, softer (x 0.01) and quicker, for calibrator benchmarks; its bias against paper
+    # is measured in the README.
     "fast": {"n_granules": 600, "cylinder_diameter_mm": 40.0, "cylinder_height_mm": 100.0,
              "sheet_side_mm": 120.0, "lift_speed_mm_s": 5.0, "stiffness_scale": 0.01},
     # For tests: about a second per evaluation; too small for a real pile (it spreads flat).
