@@ -1,7 +1,6 @@
 """One campaign loop for every calibrator and every zbgym environment."""
 from __future__ import annotations
 
-import numpy as np
 import pandas as pd
 
 

@@ -1,6 +1,5 @@
-import numpy as np
 
-from zbgym.dem import EngineConfig, Interaction, Material, Plane, Simulation, make_sphere
+from zbgym.dem import EngineConfig, Interaction, Plane, Simulation, make_sphere
 from zbgym.study import GRANULE, GRANULE_DIAMETER, SILICONE
 
 R = GRANULE_DIAMETER / 2

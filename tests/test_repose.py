@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from zbgym.benches import repose, silhouette
-from zbgym.dem import EngineConfig, Interaction, Plane, Simulation, make_sphere
+from zbgym.dem import Interaction, Plane, Simulation, make_sphere
 from zbgym.study import GRANULE, SILICONE
 
 R = 2.5635e-3

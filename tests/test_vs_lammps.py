@@ -1,6 +1,5 @@
 """zbgym against LAMMPS (pair_style granular, the same Hertz-Mindlin law): an oblique
 sphere-sphere impact and a small settled pile. Skipped, with the reason, without LAMMPS."""
-import math
 import tempfile
 from pathlib import Path
 

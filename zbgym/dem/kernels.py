@@ -14,7 +14,6 @@ from __future__ import annotations
 import math
 import types
 
-import numpy as np
 from numba import njit, prange
 
 from .contact import contact_force
