@@ -41,6 +41,13 @@ def _predict(gp, C):
     return mu, np.nan_to_num(sd)
 
 
+def _noise_sd(gp):
+    """Observation noise s.d. in the observable's units: the fitted WhiteKernel level (the
+    kernel's second term), scaled back from normalised y."""
+    level = float(gp.kernel_.k2.noise_level)
+    return float(np.sqrt(level) * np.atleast_1d(gp.y_train_std_)[0])
+
+
 class GPBO(Calibrator):
     name = "gp"
 
@@ -130,7 +137,7 @@ class GPBO(Calibrator):
         i = int(np.argmin(dev))
         # The solution set: where the target lies within the posterior's one-s.d. band,
         # observation noise (the fitted white-noise level) included.
-        noise = float(np.sqrt(gp.noise_)) * float(getattr(gp, "y_train_std_", 1.0)) if getattr(gp, "noise_", None) else 0.0
+        noise = _noise_sd(gp)
         sol = self.from_unit(C[dev <= np.sqrt(sd**2 + noise**2) + 1e-12])
         unc = ({n: float(s) for n, s in zip(self.names, sol.std(axis=0))} if len(sol) > 1
                else {n: None for n in self.names})
