@@ -2,23 +2,38 @@
 
 For every calibrator and environment and seed, a campaign of --budget evaluations; after
 each evaluation n, the true error of the calibrator's recommendation, estimated by fresh
-simulations at the recommended point (not counted in the budget; single-granule benches are
-deterministic, so one simulation is exact and cached; Repose uses 3 fresh packings). Reports
-the median and interquartile range over seeds, the evaluations needed to reach the target
-accuracy (1 % relative error; 0.25 deg for Repose) and stay there, a convergence plot (PNG)
-and a Markdown table.
+simulations not counted in the budget. Reports the median and interquartile range over
+seeds, the evaluations needed to reach the target accuracy (1 % relative error; 0.25 deg for
+Repose) and stay there, a convergence plot (PNG) and a Markdown table.
 
     python scripts/benchmark_calibrators.py [--envs Drop,Slip,Roll,Repose] [--seeds 10]
-        [--budget 30] [--fidelity fast] [--out DIR] [--json]
+        [--budget 30] [--fidelity fast] [--jobs 2] [--out DIR] [--json]
 
-Roll's default range (the study's 0.011-0.019) cannot reach the measured 241.3 mm with a
-sphere (SPEC section 4); the benchmark widens it to 0.02-0.2 (--roll-range).
+True error. The single-granule benches are deterministic: one fresh simulation at the
+recommended point is exact (cached). Repose scatters by degrees between packings, so repeats
+at one point cannot resolve 0.25 deg; its truth is a reference surface (calibrators.reference):
+a Gaussian process through --reference-sims fresh simulations on a Sobol design over the box,
+independent of every campaign, with its cross-validated error reported next to the results
+(saved as repose_reference.csv and reused when the settings match). The same surface draws
+the Repose solution set "angle = target" (repose_solution_set.png): one angle cannot fix
+three parameters.
+
+Ranges. Roll's study range (0.011-0.019) cannot reach the measured 241.3 mm with a sphere
+(SPEC section 4), and at `fast` fidelity the study's Repose box tops out near the measured
+17.56 deg; --range widens them (defaults: Roll mu_r_pw 0.02-0.2, Repose mu_r_pp 0.011-0.1).
+
+--jobs N runs N campaigns at once, one engine thread each (two parallel engines on two cores
+would otherwise spin against each other); the numbers do not depend on N.
 """
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
+import os
 import sys
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from multiprocessing import get_context
 from pathlib import Path
 
 import gymnasium as gym
@@ -28,6 +43,7 @@ from tqdm import tqdm
 
 import zbgym  # noqa: F401
 from calibrators import CCDRSM, GPBO, GridCurveFit, RandomSearch, calibrate, space_of
+from calibrators.reference import ReferenceSurface, sobol_design
 
 CALIBRATORS = {
     "grid": lambda space, target, seed: GridCurveFit(space, target, seed, levels=5),
@@ -36,26 +52,32 @@ CALIBRATORS = {
     "gp-error": lambda space, target, seed: GPBO(space, target, seed, mode="error"),
     "random": lambda space, target, seed: RandomSearch(space, target, seed),
 }
+DEFAULT_RANGES = ["Roll:mu_r_pw=0.02,0.2", "Repose:mu_r_pp=0.011,0.1"]
+REFERENCE_SEED = 20_000  # packing seeds of the reference simulations: 20000, 20001, ...
+
+
+def env_kwargs(env, ranges, fidelity):
+    kwargs = {}
+    if ranges.get(env):
+        kwargs["ranges"] = ranges[env]
+    if env == "Repose":
+        kwargs["fidelity"] = fidelity
+    return kwargs
 
 
 class TrueError:
-    """Error of a parameter point, by fresh simulations (cached for deterministic benches)."""
+    """Relative error of a parameter point by one fresh simulation (deterministic benches)."""
 
-    def __init__(self, env_id, kwargs, repeats, absolute):
+    def __init__(self, env_id, kwargs):
         self.env = gym.make(env_id, **kwargs).unwrapped
-        self.repeats, self.absolute = repeats, absolute
         self.cache = {}
 
     def __call__(self, params: dict) -> float:
         key = tuple(round(params[n], 12) for n in self.env.varied)
         if key not in self.cache:
-            values = []
-            for r in range(self.repeats):
-                self.env.reset(seed=10_000 + r)
-                info = self.env.step(self.env.to_action(params))[4]
-                values.append(info[self.env.bench.OBSERVABLE])
-            dev = abs(float(np.mean(values)) - self.env.target)
-            self.cache[key] = dev if self.absolute else dev / abs(self.env.target)
+            self.env.reset(seed=10_000)
+            info = self.env.step(self.env.to_action(params))[4]
+            self.cache[key] = abs(info[self.env.bench.OBSERVABLE] - self.env.target) / abs(self.env.target)
         return self.cache[key]
 
 
@@ -68,6 +90,100 @@ def evals_to_target(errors, threshold):
     return int(bad[-1] + 2) if len(bad) else 1
 
 
+# -- work units (top level so that worker processes can run them) -----------------------------
+def run_campaign(env_name, kwargs, cal_name, seed, budget):
+    env = gym.make(f"zbgym/{env_name}-v0", max_episode_steps=budget + 1, **kwargs)
+    cal = CALIBRATORS[cal_name](space_of(env), env.unwrapped.target, seed)
+    return (env_name, kwargs, cal_name, seed, budget), calibrate(env, cal, budget, seed=seed)
+
+
+def run_reference_point(kwargs, params, seed):
+    env = gym.make("zbgym/Repose-v0", **kwargs).unwrapped
+    env.reset(seed=seed)
+    info = env.step(env.to_action(params))[4]
+    return params, seed, info[env.bench.OBSERVABLE]
+
+
+def _pool(jobs):
+    if jobs <= 1:
+        return None
+    # One engine thread per worker; the children inherit this environment at spawn.
+    os.environ["NUMBA_NUM_THREADS"] = "1"
+    os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
+    return ProcessPoolExecutor(jobs, mp_context=get_context("spawn"))
+
+
+def _map(pool, fn, tasks, desc, on_result=None):
+    """fn(*task) for every task, in the pool if there is one, with a progress bar;
+    on_result(result) as each one finishes (to save it at once)."""
+    bar = tqdm(total=len(tasks), desc=desc, file=sys.stderr)
+    if pool is None:
+        futures = None
+        out = []
+        for t in tasks:
+            out.append(fn(*t))
+            if on_result is not None:
+                on_result(out[-1])
+            bar.update(1)
+    else:
+        futures = [pool.submit(fn, *t) for t in tasks]
+        for f in as_completed(futures):
+            if on_result is not None:
+                on_result(f.result())
+            bar.update(1)
+        out = [f.result() for f in futures]
+    bar.close()
+    return out
+
+
+class CampaignStore:
+    """Each finished campaign is saved at once under out/campaigns/ and reused by a rerun
+    with the same settings, so an interrupted benchmark loses nothing already computed."""
+
+    def __init__(self, out: Path):
+        self.dir = out / "campaigns"
+        self.dir.mkdir(parents=True, exist_ok=True)
+
+    def path(self, env, kwargs, cal, seed, budget):
+        key = json.dumps([env, kwargs, cal, seed, budget], sort_keys=True, default=str)
+        return self.dir / f"{env}-{cal}-seed{seed}-{hashlib.sha1(key.encode()).hexdigest()[:10]}.csv"
+
+    def load(self, task):
+        p = self.path(*task)
+        return pd.read_csv(p) if p.exists() else None
+
+    def save(self, task, hist):
+        hist.to_csv(self.path(*task), index=False)
+
+
+def repose_reference(pool, kwargs, n_sims, out: Path):
+    """The reference surface of the Repose angle over the environment's box, from n_sims
+    fresh simulations (read back from repose_reference.csv when it holds the same design)."""
+    env = gym.make("zbgym/Repose-v0", **kwargs).unwrapped
+    names = list(env.varied)
+    bounds = np.array([env.ranges[n] for n in names])
+    X = sobol_design(bounds, n_sims, seed=0)
+    path = out / "repose_reference.csv"
+    cols = names + ["seed", "angle_of_repose_deg", "fidelity"]
+    fid = kwargs.get("fidelity")
+    design = [(REFERENCE_SEED + i, tuple(np.round(x, 10))) for i, x in enumerate(X)]
+    done = {}  # rows of an earlier run of this very design (same points, seeds and fidelity)
+    if path.exists():
+        for _, r in pd.read_csv(path).iterrows():
+            key = (int(r.seed), tuple(np.round([r[n] for n in names], 10)))
+            if r.fidelity == fid:
+                done[key] = r.to_dict()
+    tasks = [(kwargs, dict(zip(names, map(float, x))), seed) for (seed, _), x in zip(design, X)
+             if (seed, tuple(np.round(x, 10))) not in done]
+    for p, seed, v in _map(pool, run_reference_point, tasks, "Repose reference"):
+        done[(seed, tuple(np.round([p[n] for n in names], 10)))] = {**p, "seed": seed,
+                                                                   "angle_of_repose_deg": v, "fidelity": fid}
+    ref = pd.DataFrame([done[key] for key in design], columns=cols)
+    ref.to_csv(path, index=False)
+    surface = ReferenceSurface(bounds, ref[names].to_numpy(float), ref["angle_of_repose_deg"].to_numpy(float))
+    return surface, names, env.target
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--envs", default="Drop,Slip,Roll")
@@ -75,86 +191,199 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--budget", type=int, default=30)
     ap.add_argument("--fidelity", default="fast", help="Repose preset")
-    ap.add_argument("--roll-range", default="0.02,0.2")
+    ap.add_argument("--range", action="append", metavar="ENV:PARAM=LO,HI",
+                    help=f"search range of one parameter (repeatable; default {' '.join(DEFAULT_RANGES)})")
+    ap.add_argument("--reference-sims", type=int, default=128, help="Repose reference simulations")
+    ap.add_argument("--jobs", type=int, default=1, help="campaigns run at once (one engine thread each)")
     ap.add_argument("--out", default="docs/calibrators")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
+    try:
+        envs, cals, ranges = _check(a)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    pool = _pool(a.jobs)
+
+    tasks = []
+    for e in envs:
+        for c in cals:
+            if c == "grid" and len(gym.make(f"zbgym/{e}-v0").unwrapped.varied) > 1:
+                print(f"note: grid + curve fit calibrates one parameter; skipped on {e}", file=sys.stderr)
+                continue
+            tasks += [(e, env_kwargs(e, ranges, a.fidelity), c, seed, a.budget) for seed in range(a.seeds)]
+    reference = None
+    if "Repose" in envs:
+        reference = repose_reference(pool, env_kwargs("Repose", ranges, a.fidelity), a.reference_sims, out)
+    store = CampaignStore(out)
+    todo = [t for t in tasks if store.load(t) is None]
+    _map(pool, run_campaign, todo, "campaigns", on_result=lambda r: store.save(*r))
+    if pool is not None:
+        pool.shutdown()
+    histories = [(t, store.load(t)) for t in tasks]  # fresh or reused, read the same way
+
+    truths = {e: TrueError(f"zbgym/{e}-v0", env_kwargs(e, ranges, a.fidelity)) for e in envs if e != "Repose"}
+    curves = []
+    for (e, _, c, seed, _), hist in histories:
+        names = [col[4:] for col in hist.columns if col.startswith("rec_") and col != "rec_predicted"]
+        recs = [{n: row[f"rec_{n}"] for n in names} for _, row in hist.iterrows()]
+        if e == "Repose":
+            surface, rnames, target = reference
+            mu, se = surface.predict(np.array([[r[n] for n in rnames] for r in recs]))
+            errs, ses = np.abs(mu - target), se
+        else:
+            errs, ses = [truths[e](r) for r in recs], [0.0] * len(recs)
+        for (_, row), rec, err, se in zip(hist.iterrows(), recs, errs, ses):
+            curves.append({"env": e, "calibrator": c, "seed": seed, "n": int(row["n"]), "error": float(err),
+                           "error_se": float(se), **{f"rec_{k}": v for k, v in rec.items()}})
+    df = pd.DataFrame(curves).sort_values(["env", "calibrator", "seed", "n"], kind="stable")
+    df.to_csv(out / "curves.csv", index=False)
+    results = _summarise(df, envs, cals)
+    extra = {}
+    if reference is not None:
+        surface, rnames, target = reference
+        extra["repose_reference"] = {"simulations": len(surface.y), "fidelity": a.fidelity,
+                                     "ranges": dict(zip(rnames, surface.bounds.tolist())),
+                                     **surface.cross_validate()}
+        extra["repose_solution_set"] = _solution_set(surface, rnames, target, out / "repose_solution_set.png")
+    md = _markdown(results, extra)
+    (out / "table.md").write_text(md)
+    pd.DataFrame(results).to_csv(out / "table.csv", index=False)
+    _plot(df, envs, out / "convergence.png")
+    if a.json:
+        print(json.dumps({"results": [{k: r[k] for k in ("calibrator", "env", "evals_to_target_median",
+                                                         "final_error_median")} for r in results], **extra}))
+    else:
+        print(md)
+        print(f"written: {out / 'convergence.png'}, {out / 'table.md'}")
+    return 0
+
+
+def _check(a):
     envs = [e.strip() for e in a.envs.split(",")]
     cals = [c.strip() for c in a.calibrators.split(",")]
     for e in envs:
         if f"zbgym/{e}-v0" not in gym.registry:
-            print(f"error: unknown environment {e!r}; choose from Drop, Slip, Roll, Repose", file=sys.stderr)
-            return 2
+            raise ValueError(f"unknown environment {e!r}; choose from Drop, Slip, Roll, Repose")
     for c in cals:
         if c not in CALIBRATORS:
-            print(f"error: unknown calibrator {c!r}; choose from {', '.join(CALIBRATORS)}", file=sys.stderr)
-            return 2
-    if a.seeds < 1 or a.budget < 2:
-        print("error: --seeds must be >= 1 and --budget >= 2", file=sys.stderr)
-        return 2
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
-    lo, hi = (float(v) for v in a.roll_range.split(","))
-    curves = []
-    total = len(envs) * len(cals) * a.seeds
-    bar = tqdm(total=total, desc="campaigns", file=sys.stderr)
-    for e in envs:
-        env_id = f"zbgym/{e}-v0"
-        kwargs = {"max_episode_steps": a.budget + 1}
-        if e == "Repose":
-            kwargs["fidelity"] = a.fidelity
-        if e == "Roll":
-            kwargs["ranges"] = {"mu_r_pw": (lo, hi)}
-        repose = e == "Repose"
-        truth = TrueError(env_id, {k: v for k, v in kwargs.items() if k != "max_episode_steps"},
-                          3 if repose else 1, absolute=repose)
-        for c in cals:
-            for seed in range(a.seeds):
-                env = gym.make(env_id, **kwargs)
-                cal = CALIBRATORS[c](space_of(env), env.unwrapped.target, seed)
-                hist = calibrate(env, cal, a.budget, seed=seed)
-                names = env.unwrapped.varied
-                for _, row in hist.iterrows():
-                    err = truth({n: row[f"rec_{n}"] for n in names})
-                    curves.append({"env": e, "calibrator": c, "seed": seed, "n": int(row["n"]), "error": err})
-                bar.update(1)
-    bar.close()
-    df = pd.DataFrame(curves)
-    df.to_csv(out / "curves.csv", index=False)
+            raise ValueError(f"unknown calibrator {c!r}; choose from {', '.join(CALIBRATORS)}")
+    if a.seeds < 1 or a.budget < 2 or a.jobs < 1:
+        raise ValueError("--seeds and --jobs must be >= 1 and --budget >= 2")
+    if a.reference_sims < 16:
+        raise ValueError("--reference-sims must be >= 16")
+    ranges = {}
+    for spec in a.range or DEFAULT_RANGES:
+        try:
+            env, rest = spec.split(":")
+            name, bounds = rest.split("=")
+            lo, hi = (float(v) for v in bounds.split(","))
+        except ValueError:
+            raise ValueError(f"--range {spec!r}: expected ENV:PARAM=LO,HI, e.g. Roll:mu_r_pw=0.02,0.2") from None
+        ranges.setdefault(env, {})[name] = (lo, hi)
+    for env, r in ranges.items():  # let the environment validate names and bounds
+        if f"zbgym/{env}-v0" not in gym.registry:
+            raise ValueError(f"--range for unknown environment {env!r}; choose from Drop, Slip, Roll, Repose")
+        gym.make(f"zbgym/{env}-v0", ranges=r)
+    return envs, cals, ranges
+
+
+def _summarise(df, envs, cals):
     results = []
-    for (e, c), g in df.groupby(["env", "calibrator"], sort=False):
-        threshold = 0.25 if e == "Repose" else 0.01
-        per_seed = [evals_to_target(s.sort_values("n")["error"].to_numpy(), threshold) for _, s in g.groupby("seed")]
-        reached = [n for n in per_seed if n is not None]
-        med = float(np.median([n if n is not None else np.inf for n in per_seed]))
-        final = g[g.n == g.n.max()]["error"]
-        results.append({"calibrator": c, "env": e,
-                        "evals_to_target_median": med if np.isfinite(med) else None,
-                        "reached": f"{len(reached)}/{len(per_seed)}",
-                        "final_error_median": float(final.median()),
-                        "final_error_iqr": [float(final.quantile(0.25)), float(final.quantile(0.75))],
-                        "target_accuracy": "0.25 deg" if e == "Repose" else "1 %"})
-    table = pd.DataFrame(results)
+    for e in envs:
+        for c in cals:
+            g = df[(df.env == e) & (df.calibrator == c)]
+            if g.empty:
+                continue
+            threshold = 0.25 if e == "Repose" else 0.01
+            per_seed = [evals_to_target(s["error"].to_numpy(), threshold) for _, s in g.groupby("seed")]
+            reached = [n for n in per_seed if n is not None]
+            med = float(np.median([n if n is not None else np.inf for n in per_seed]))
+            final = g[g.n == g.n.max()]
+            results.append({"calibrator": c, "env": e,
+                            "evals_to_target_median": med if np.isfinite(med) else None,
+                            "reached": f"{len(reached)}/{len(per_seed)}",
+                            "final_error_median": float(final["error"].median()),
+                            "final_error_iqr": [float(final["error"].quantile(0.25)),
+                                                float(final["error"].quantile(0.75))],
+                            "truth_se_median": float(final["error_se"].median()),
+                            "target_accuracy": "0.25 deg" if e == "Repose" else "1 %"})
+    return results
+
+
+def _markdown(results, extra):
     md = ["| env | calibrator | evals to target (median) | seeds reaching it | final error (median) | IQR |",
           "|---|---|---|---|---|---|"]
     for r in results:
-        unit = " deg" if r["env"] == "Repose" else ""
-        scale = 1 if r["env"] == "Repose" else 100
-        pct = "" if r["env"] == "Repose" else " %"
+        deg = r["env"] == "Repose"
+        scale, unit = (1, " deg") if deg else (100, " %")
         n = "-" if r["evals_to_target_median"] is None else f"{r['evals_to_target_median']:.0f}"
         md.append(f"| {r['env']} | {r['calibrator']} | {n} | {r['reached']} | "
-                  f"{r['final_error_median'] * scale:.3g}{unit}{pct} | "
-                  f"{r['final_error_iqr'][0] * scale:.3g} - {r['final_error_iqr'][1] * scale:.3g}{unit}{pct} |")
-    (out / "table.md").write_text("\n".join(md) + "\n")
-    table.to_csv(out / "table.csv", index=False)
-    _plot(df, envs, out / "convergence.png")
-    if a.json:
-        print(json.dumps({"results": [{k: r[k] for k in ("calibrator", "env", "evals_to_target_median",
-                                                         "final_error_median")} for r in results]}))
-    else:
-        print("\n".join(md))
-        print(f"\nwritten: {out / 'convergence.png'}, {out / 'table.md'}")
-    return 0
+                  f"{r['final_error_median'] * scale:.3g}{unit} | "
+                  f"{r['final_error_iqr'][0] * scale:.3g} - {r['final_error_iqr'][1] * scale:.3g}{unit} |")
+    if "repose_reference" in extra:
+        ref = extra["repose_reference"]
+        med_se = np.median([r["truth_se_median"] for r in results if r["env"] == "Repose"])
+        md.append("")
+        md.append(f"Repose truth: reference surface from {ref['simulations']} fresh simulations "
+                  f"(`{ref['fidelity']}`); one simulation scatters by {ref['noise_sd']:.2f} deg (s.d.), "
+                  f"cross-validated RMSE {ref['cv_rmse']:.2f} deg, so the surface itself is good to about "
+                  f"{ref['surface_error']:.2f} deg; standard error of the truth at the final recommendations "
+                  f"(median) {med_se:.2f} deg.")
+        sol = extra["repose_solution_set"]
+        spans = ", ".join(f"{k} {lo:.3g}-{hi:.3g}" for k, (lo, hi) in sol["span"].items() if lo is not None)
+        md.append(f"Solution set (angle = {sol['target']:.3f} deg within the surface's standard error): "
+                  f"{sol['fraction_of_box'] * 100:.1f} % of the box" + (f"; {spans}." if spans else
+                                                                         ": the target is not reached in the box."))
+    return "\n".join(md) + "\n"
+
+
+def _solution_set(surface, names, target, path):
+    """Where the reference surface meets the target: the parameter sets one angle cannot tell
+    apart. Drawn as the contour angle = target in (mu_s_pp, mu_r_pp) at five values of e_pp."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    g = 41
+    axes_vals = [np.linspace(lo, hi, g) for lo, hi in surface.bounds]
+    grid = np.array(np.meshgrid(*axes_vals, indexing="ij")).reshape(len(names), -1).T
+    mu, se = surface.predict(grid)
+    inside = np.abs(mu - target) <= np.maximum(se, 1e-9)
+    sol = grid[inside]
+    span = {n: [float(sol[:, i].min()), float(sol[:, i].max())] if len(sol) else [None, None]
+            for i, n in enumerate(names)}
+    ie, i1, i2 = names.index("e_pp"), names.index("mu_s_pp"), names.index("mu_r_pp")
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    A, B = np.meshgrid(axes_vals[i1], axes_vals[i2], indexing="ij")
+    cmap = plt.get_cmap("viridis")
+    for j, e in enumerate(np.linspace(*surface.bounds[ie], 5)):
+        pts = np.zeros((A.size, len(names)))
+        pts[:, ie], pts[:, i1], pts[:, i2] = e, A.ravel(), B.ravel()
+        m = surface.predict(pts)[0].reshape(A.shape)
+        axes[0].contour(A, B, m, levels=[target], colors=[cmap(j / 4)])
+        axes[0].plot([], [], color=cmap(j / 4), label=f"e_pp = {e:.2f}")  # legend entry
+    axes[0].set_xlabel("mu_s_pp")
+    axes[0].set_ylabel("mu_r_pp")
+    axes[0].set_title(f"angle = {target:.2f} deg on the reference surface")
+    axes[0].legend(fontsize=7)
+    pts = np.zeros((A.size, len(names)))
+    pts[:, ie], pts[:, i1], pts[:, i2] = surface.bounds[ie].mean(), A.ravel(), B.ravel()
+    m = surface.predict(pts)[0].reshape(A.shape)
+    im = axes[1].contourf(A, B, m, levels=15, cmap="magma")
+    axes[1].contour(A, B, m, levels=[target], colors="w")
+    axes[1].scatter(surface.X[:, i1], surface.X[:, i2], c="c", s=6, label="reference simulations (all e_pp)")
+    fig.colorbar(im, ax=axes[1], label="angle of repose (deg)")
+    axes[1].set_xlabel("mu_s_pp")
+    axes[1].set_ylabel("mu_r_pp")
+    axes[1].set_title(f"angle at e_pp = {surface.bounds[ie].mean():.2f}")
+    axes[1].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    return {"target": float(target), "fraction_of_box": float(inside.mean()), "span": span,
+            "figure": str(path)}
 
 
 def _plot(df, envs, path):

@@ -140,3 +140,72 @@ def test_ccd_reports_the_solution_set_in_3d():
     assert rec.solutions is not None and len(rec.solutions) > 10
     assert "not identifiable" in rec.note
     assert angle(np.array([list(rec.parameters.values())]))[0] == pytest.approx(17.5, abs=0.2)
+
+
+def test_reference_surface_recovers_a_noisy_function():
+    """The benchmark's Repose truth: from 128 noisy samples (s.d. 1) of a known smooth function
+    of three parameters, the surface recovers the noise level and the mean to within its own
+    stated standard error."""
+    from calibrators.reference import ReferenceSurface, sobol_design
+
+    bounds = [(0.1, 0.8), (0.4, 0.9), (0.01, 0.1)]
+
+    def f(X):
+        u = (X - np.array(bounds)[:, 0]) / np.ptp(np.array(bounds), axis=1)
+        return 5 + 8 * u[:, 1] + 6 * u[:, 2] ** 2 + 0.5 * u[:, 0]
+
+    X = sobol_design(bounds, 128, seed=0)
+    rng = np.random.default_rng(3)
+    ref = ReferenceSurface(bounds, X, f(X) + rng.normal(0, 1.0, len(X)))
+    assert ref.noise_sd == pytest.approx(1.0, rel=0.25)
+    T = sobol_design(bounds, 200, seed=7)
+    mu, se = ref.predict(T)
+    z = (mu - f(T)) / se
+    assert np.mean(np.abs(z) < 2) > 0.8  # the stated error is honest
+    assert np.sqrt(np.mean((mu - f(T)) ** 2)) < 0.45  # and far below one sample's scatter
+    cv = ref.cross_validate()
+    assert cv["cv_rmse"] == pytest.approx(1.0, rel=0.3) and cv["surface_error"] < 0.6
+    with pytest.raises(ValueError, match="at least"):
+        ReferenceSurface(bounds, X[:5], f(X[:5]))
+
+
+def _benchmark(args, tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "scripts" / "benchmark_calibrators.py"
+    return subprocess.run([sys.executable, str(script), *args, "--out", str(tmp_path)],
+                          capture_output=True, text=True, timeout=600)
+
+
+def test_benchmark_script_json_and_resume(tmp_path):
+    """The competition's --json shape (issue 4), its files, and a rerun that reuses the saved
+    campaigns and gives the same numbers."""
+    import json
+
+    args = ["--envs", "Drop", "--calibrators", "gp,random", "--seeds", "2", "--budget", "4", "--json"]
+    first = _benchmark(args, tmp_path)
+    assert first.returncode == 0, first.stderr
+    out = json.loads(first.stdout)
+    rows = {(r["calibrator"], r["env"]): r for r in out["results"]}
+    assert set(rows) == {("gp", "Drop"), ("random", "Drop")}
+    for r in rows.values():
+        assert set(r) == {"calibrator", "env", "evals_to_target_median", "final_error_median"}
+        assert r["final_error_median"] >= 0
+    for f in ("convergence.png", "table.md", "curves.csv"):
+        assert (tmp_path / f).stat().st_size > 0
+    assert len(list((tmp_path / "campaigns").glob("Drop-*.csv"))) == 4
+    again = _benchmark(args, tmp_path)
+    assert json.loads(again.stdout) == out
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--envs", "Bounce"], "unknown environment 'Bounce'"),
+    (["--calibrators", "gp,anneal"], "unknown calibrator 'anneal'"),
+    (["--range", "Roll:mu_r_pw=0.3,0.2"], "low < high"),
+    (["--range", "Roll:0.3"], "expected ENV:PARAM=LO,HI"),
+])
+def test_benchmark_script_rejects_bad_input(tmp_path, args, message):
+    res = _benchmark(args, tmp_path)
+    assert res.returncode == 2 and message in res.stderr and "Traceback" not in res.stderr

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from zbgym.benches import repose, silhouette
-from zbgym.dem import Interaction, Plane, Simulation, make_sphere
+from zbgym.dem import EngineConfig, Interaction, Plane, Simulation, SimulationError, make_sphere
 from zbgym.study import GRANULE, SILICONE
 
 R = 2.5635e-3
@@ -77,3 +77,45 @@ def test_repose_rejects_overfilling():
 def test_unknown_fidelity():
     with pytest.raises(ValueError, match="unknown fidelity"):
         repose.run(fidelity="huge")
+
+
+def test_unstable_run_is_rerun_at_half_the_time_step(monkeypatch):
+    """An engine failure reruns the test from the start at half the time-step fraction, records
+    it in the details, and gives up with the engine's reason after MAX_STEP_HALVINGS reruns."""
+    calls = []
+    real = repose._run_once
+
+    def flaky(parameters, conditions, seed, config, fidelity, progress, fail_above):
+        calls.append(config.time_step_fraction)
+        if config.time_step_fraction > fail_above:
+            raise SimulationError("overlap of 55% of the radius on body 3")
+        return real(parameters, conditions, seed, config, fidelity, progress)
+
+    monkeypatch.setattr(repose, "_run_once", lambda *a: flaky(*a, fail_above=0.15))
+    res = repose.run(seed=1, fidelity="tiny")
+    assert calls == [0.2, 0.1]
+    assert res.details["time_step_fraction"] == 0.1
+    assert res.details["unstable_reruns"] == ["overlap of 55% of the radius on body 3"]
+    assert res.details["time_step_s"] == pytest.approx(repose.run(seed=1, fidelity="tiny",
+                                                       config=EngineConfig(time_step_fraction=0.1))
+                                                       .details["time_step_s"])
+
+    calls.clear()
+    monkeypatch.setattr(repose, "_run_once", lambda *a: flaky(*a, fail_above=0.0))
+    with pytest.raises(SimulationError, match=r"body 3 \(after 2 reruns with the time step halved\)"):
+        repose.run(seed=1, fidelity="tiny")
+    assert calls == [0.2, 0.1, 0.05]
+
+    calls.clear()  # a fixed time step is the user's choice: no rerun
+    with pytest.raises(SimulationError, match=r"body 3$"):
+        repose.run(seed=1, fidelity="tiny", config=EngineConfig(time_step=1e-4))
+    assert len(calls) == 1
+
+
+@pytest.mark.slow
+def test_strongly_damped_corner_of_the_box_runs():
+    """e_pp 0.1 with mu_s_pp 0.9 (a corner of the study's box) collapses unstably at 20 % of
+    the Rayleigh step at `fast` fidelity; the rerun at 10 % gives a pile."""
+    res = repose.run({"e_pp": 0.1, "mu_s_pp": 0.9, "mu_r_pp": 0.018}, seed=0, fidelity="fast")
+    assert res.details["time_step_fraction"] == 0.1 and len(res.details["unstable_reruns"]) == 1
+    assert 5.0 < res.value < 30.0 and res.details["pile_still"]

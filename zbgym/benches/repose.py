@@ -23,7 +23,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..dem import Cylinder, EngineConfig, Rectangle, Simulation, Translation, make_sphere
+from ..dem import Cylinder, EngineConfig, Rectangle, Simulation, SimulationError, Translation, make_sphere
 from ..study import GRANULE, GRANULE_DIAMETER, GRANULE_ID, SILICONE, STUDY_CALIBRATED, interactions
 from . import silhouette
 from .base import BenchResult, Condition, engine_config, resolve_conditions, resolve_parameters
@@ -60,6 +60,7 @@ STILL_SPEED = 1e-3  # m/s
 CHECK_EVERY = 0.01  # s
 MIN_PHASE_TIME = 0.1  # s
 MAX_SETTLE_TIME = 5.0  # s per settling phase
+MAX_STEP_HALVINGS = 2  # reruns of an unstable run at half the time-step fraction
 
 
 def conditions_for(fidelity: str) -> dict[str, Condition]:
@@ -106,6 +107,30 @@ def _mean_kinetic(sim):
 
 def run(parameters: dict | None = None, conditions: dict | None = None, seed: int = 0,
         config: EngineConfig | None = None, fidelity: str = "paper", progress: bool = False) -> BenchResult:
+    """One repose test. If the engine stops the run as unphysical (in practice: the fill's
+    collapse at strong damping, e_pp near 0.1 with high friction, where 20 % of the Rayleigh
+    step is beyond the damped stability limit of densely packed contacts), it is rerun from
+    the start with half the time-step fraction, at most MAX_STEP_HALVINGS times; the result's
+    details record the fraction used and the failures. A fixed `time_step` is never changed."""
+    cfg = engine_config(config)
+    failures = []
+    while True:
+        try:
+            result = _run_once(parameters, conditions, seed, cfg, fidelity, progress)
+        except SimulationError as err:
+            if cfg.time_step is not None or len(failures) == MAX_STEP_HALVINGS:
+                if failures:
+                    raise SimulationError(f"{err} (after {len(failures)} reruns with the time step halved)") from err
+                raise
+            failures.append(str(err))
+            cfg = replace(cfg, time_step_fraction=cfg.time_step_fraction / 2)
+            continue
+        result.details["time_step_fraction"] = cfg.time_step_fraction
+        result.details["unstable_reruns"] = failures
+        return result
+
+
+def _run_once(parameters, conditions, seed, config, fidelity, progress) -> BenchResult:
     p = resolve_parameters(DEFAULT_PARAMETERS, parameters)
     c = resolve_conditions(NAME, conditions_for(fidelity), conditions)
     if c["n_granules"] != int(c["n_granules"]):
@@ -129,8 +154,7 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
     bodies = [make_sphere(x, r, GRANULE_ID, granule.density) for x in pos]
     lo = (-half_sheet - 0.05, -half_sheet - 0.05, -0.3)
     hi = (half_sheet + 0.05, half_sheet + 0.05, tube_height * 2 + 0.05)
-    sim = Simulation(bodies, [tube, sheet], [granule, SILICONE], interactions(p), (lo, hi),
-                     engine_config(config))
+    sim = Simulation(bodies, [tube, sheet], [granule, SILICONE], interactions(p), (lo, hi), config)
     check_steps = max(1, int(round(CHECK_EVERY / sim.dt)))
     still_ke = 0.5 * float(sim.b_mass[0]) * STILL_SPEED**2
     bar = _progress(progress, fidelity)
