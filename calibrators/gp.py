@@ -35,10 +35,15 @@ def _gp(k, seed):
 
 
 def _predict(gp, C):
+    """Posterior mean and s.d. of the noise-free observable. The kernel's white-noise term
+    is part of predict()'s variance at new points (scikit-optimize removes it only when
+    the GP is built with `noise=`), but one simulation's scatter is not uncertainty about
+    the mean, so it is taken out."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # "predicted variances smaller than 0" at data points
         mu, sd = gp.predict(C, return_std=True)
-    return mu, np.nan_to_num(sd)
+    var = np.nan_to_num(sd) ** 2 - _noise_sd(gp) ** 2
+    return mu, np.sqrt(np.maximum(var, 0.0))
 
 
 def _noise_sd(gp):
@@ -134,13 +139,21 @@ class GPBO(Calibrator):
         gp = self._fit(U, self.y)
         mu, sd = _predict(gp, C)
         dev = np.abs(mu - self.target)
-        i = int(np.argmin(dev))
-        # The solution set: where the target lies within the posterior's one-s.d. band,
-        # observation noise (the fitted white-noise level) included.
-        noise = _noise_sd(gp)
-        sol = self.from_unit(C[dev <= np.sqrt(sd**2 + noise**2) + 1e-12])
-        unc = ({n: float(s) for n, s in zip(self.names, sol.std(axis=0))} if len(sol) > 1
-               else {n: None for n in self.names})
+        # The point whose mean is expected closest to the target, (mu - target)^2 + sd^2: the
+        # Bayes choice under squared loss. Where many points fit (several parameters, one
+        # observable) it prefers those the data pin down over extrapolated corners.
+        i = int(np.argmin(dev**2 + sd**2))
+        # The solution set: where the target lies within one posterior s.d. of the mean.
+        sol = self.from_unit(C[dev <= sd + 1e-12])
+        if len(sol) > 1:
+            unc = {n: float(s) for n, s in zip(self.names, sol.std(axis=0))}
+        elif self.k == 1:  # a set too narrow for the candidates: the mean's s.d. over its slope
+            h = 1e-4
+            slope = (_predict(gp, C[i:i + 1] + h)[0][0] - _predict(gp, C[i:i + 1] - h)[0][0]) / (2 * h)
+            span = self.bounds[0, 1] - self.bounds[0, 0]
+            unc = {self.names[0]: float(sd[i] / abs(slope) * span) if slope != 0 else None}
+        else:
+            unc = {n: None for n in self.names}
         note = f"GP posterior mean meets the target; {len(sol)} candidates within one posterior s.d."
         if self.k > 1:
             note += "; several parameters from one observable are not identifiable: see .solutions"
