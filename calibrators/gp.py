@@ -5,8 +5,9 @@ Latin-hypercube design:
 
 - mode="observable" (default): the GP models the observable itself, which is smooth, and
   the next point minimises the lower confidence bound of the distance to the target,
-  |mu(x) - target| - kappa sigma(x). The recommendation is where the posterior mean meets
-  the target, with the spread of the posterior solution set as its uncertainty.
+  |mu(x) - target| - kappa sigma(x), sigma the s.d. of the mean (not of one simulation). The
+  recommendation minimises (mu(x) - target)^2 + sigma(x)^2, with the spread of the posterior
+  solution set (|mu - target| <= sigma) as its uncertainty.
 - mode="error": scikit-optimize's own Optimizer minimises |observable - target| / |target|
   (the study's objective, with a kink at the solution), acquisition configurable.
 
