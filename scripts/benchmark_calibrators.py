@@ -118,7 +118,6 @@ def _map(pool, fn, tasks, desc, on_result=None):
     on_result(result) as each one finishes (to save it at once)."""
     bar = tqdm(total=len(tasks), desc=desc, file=sys.stderr)
     if pool is None:
-        futures = None
         out = []
         for t in tasks:
             out.append(fn(*t))
@@ -138,11 +137,16 @@ def _map(pool, fn, tasks, desc, on_result=None):
 
 class CampaignStore:
     """Each finished campaign is saved at once under out/campaigns/ and reused by a rerun
-    with the same settings, so an interrupted benchmark loses nothing already computed."""
+    with the same settings, so an interrupted benchmark loses nothing already computed.
+    The key is the settings, not the code: after changing a calibrator or the engine, rerun
+    with --fresh (or delete the folder), or stale campaigns are reused."""
 
-    def __init__(self, out: Path):
+    def __init__(self, out: Path, fresh: bool = False):
         self.dir = out / "campaigns"
         self.dir.mkdir(parents=True, exist_ok=True)
+        if fresh:
+            for f in self.dir.glob("*.csv"):
+                f.unlink()
 
     def path(self, env, kwargs, cal, seed, budget):
         key = json.dumps([env, kwargs, cal, seed, budget], sort_keys=True, default=str)
@@ -156,7 +160,7 @@ class CampaignStore:
         hist.to_csv(self.path(*task), index=False)
 
 
-def repose_reference(pool, kwargs, n_sims, out: Path):
+def repose_reference(pool, kwargs, n_sims, out: Path, fresh: bool = False):
     """The reference surface of the Repose angle over the environment's box, from n_sims
     fresh simulations (read back from repose_reference.csv when it holds the same design)."""
     env = gym.make("zbgym/Repose-v0", **kwargs).unwrapped
@@ -168,7 +172,7 @@ def repose_reference(pool, kwargs, n_sims, out: Path):
     fid = kwargs.get("fidelity")
     design = [(REFERENCE_SEED + i, tuple(np.round(x, 10))) for i, x in enumerate(X)]
     done = {}  # rows of an earlier run of this very design (same points, seeds and fidelity)
-    if path.exists():
+    if path.exists() and not fresh:
         for _, r in pd.read_csv(path).iterrows():
             key = (int(r.seed), tuple(np.round([r[n] for n in names], 10)))
             if r.fidelity == fid:
@@ -196,6 +200,8 @@ def main(argv=None):
     ap.add_argument("--reference-sims", type=int, default=128, help="Repose reference simulations")
     ap.add_argument("--jobs", type=int, default=1, help="campaigns run at once (one engine thread each)")
     ap.add_argument("--out", default="docs/calibrators")
+    ap.add_argument("--fresh", action="store_true",
+                    help="recompute saved campaigns and reference runs (after changing the code)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     try:
@@ -216,8 +222,9 @@ def main(argv=None):
             tasks += [(e, env_kwargs(e, ranges, a.fidelity), c, seed, a.budget) for seed in range(a.seeds)]
     reference = None
     if "Repose" in envs:
-        reference = repose_reference(pool, env_kwargs("Repose", ranges, a.fidelity), a.reference_sims, out)
-    store = CampaignStore(out)
+        reference = repose_reference(pool, env_kwargs("Repose", ranges, a.fidelity), a.reference_sims, out,
+                                     a.fresh)
+    store = CampaignStore(out, a.fresh)
     todo = [t for t in tasks if store.load(t) is None]
     _map(pool, run_campaign, todo, "campaigns", on_result=lambda r: store.save(*r))
     if pool is not None:

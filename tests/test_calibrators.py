@@ -198,6 +198,8 @@ def test_benchmark_script_json_and_resume(tmp_path):
     assert len(list((tmp_path / "campaigns").glob("Drop-*.csv"))) == 4
     again = _benchmark(args, tmp_path)
     assert json.loads(again.stdout) == out
+    fresh = _benchmark(args + ["--fresh"], tmp_path)  # recomputed, and deterministic
+    assert json.loads(fresh.stdout) == out
 
 
 @pytest.mark.parametrize("args, message", [
