@@ -27,6 +27,19 @@ def sobol_design(bounds, n: int, seed: int = 0) -> np.ndarray:
     return bounds[:, 0] + u * (bounds[:, 1] - bounds[:, 0])
 
 
+def focused_design(surface: "ReferenceSurface", target: float, n: int, band: float, seed: int = 1) -> np.ndarray:
+    """n further design points where `surface` puts the observable within `band` of `target`:
+    the first such points of a scrambled Sobol sequence (space-filling inside the band), or,
+    if the band holds fewer, the candidates closest to the target. Spending the second stage
+    of a reference there sharpens it where calibrators' recommendations land."""
+    candidates = sobol_design(surface.bounds, max(4096, 32 * n), seed=seed)
+    mu, _ = surface.predict(candidates)
+    gap = np.abs(mu - target)
+    inside = np.nonzero(gap <= band)[0]
+    pick = inside[:n] if len(inside) >= n else np.argsort(gap, kind="stable")[:n]
+    return candidates[pick]
+
+
 class ReferenceSurface:
     """GP fit (anisotropic Matern 5/2 plus white noise) of y against x in a box."""
 

@@ -4,7 +4,8 @@ For every calibrator and environment and seed, a campaign of --budget evaluation
 each evaluation n, the true error of the calibrator's recommendation, estimated by fresh
 simulations not counted in the budget. Reports the median and interquartile range over
 seeds, the evaluations needed to reach the target accuracy (1 % relative error; 0.25 deg for
-Repose) and stay there, a convergence plot (PNG) and a Markdown table.
+Repose) and stay there, whether each calibrator beats random search (one-sided Mann-Whitney U
+on the final errors over seeds, `vs_random_p`), a convergence plot (PNG) and a Markdown table.
 
     python scripts/benchmark_calibrators.py [--envs Drop,Slip,Roll,Repose] [--seeds 10]
         [--budget 30] [--fidelity fast] [--jobs 2] [--out DIR] [--json]
@@ -12,9 +13,11 @@ Repose) and stay there, a convergence plot (PNG) and a Markdown table.
 True error. The single-granule benches are deterministic: one fresh simulation at the
 recommended point is exact (cached). Repose scatters by degrees between packings, so repeats
 at one point cannot resolve 0.25 deg; its truth is a reference surface (calibrators.reference):
-a Gaussian process through --reference-sims fresh simulations on a Sobol design over the box,
-independent of every campaign, with its cross-validated error reported next to the results
-(saved as repose_reference.csv and reused when the settings match). The same surface draws
+a Gaussian process through --reference-sims fresh simulations on a Sobol design over the box
+and --reference-focus more where that first surface is within two simulations' s.d. of the
+target (where recommendations land), independent of every campaign, with its cross-validated
+error and its standard error at the recommendations reported next to the results (saved as
+repose_reference.csv and reused when the settings match). The same surface draws
 the Repose solution set "angle = target" (repose_solution_set.png): one angle cannot fix
 three parameters.
 
@@ -39,11 +42,12 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pandas as pd
+from scipy.stats import mannwhitneyu
 from tqdm import tqdm
 
 import zbgym  # noqa: F401
 from calibrators import CCDRSM, GPBO, GridCurveFit, RandomSearch, calibrate, space_of
-from calibrators.reference import ReferenceSurface, sobol_design
+from calibrators.reference import ReferenceSurface, focused_design, sobol_design
 
 CALIBRATORS = {
     "grid": lambda space, target, seed: GridCurveFit(space, target, seed, levels=5),
@@ -160,32 +164,47 @@ class CampaignStore:
         hist.to_csv(self.path(*task), index=False)
 
 
-def repose_reference(pool, kwargs, n_sims, out: Path, fresh: bool = False):
-    """The reference surface of the Repose angle over the environment's box, from n_sims
-    fresh simulations (read back from repose_reference.csv when it holds the same design)."""
+def repose_reference(pool, kwargs, n_sims, n_focus, out: Path, fresh: bool = False):
+    """The reference surface of the Repose angle over the environment's box: n_sims fresh
+    simulations on a Sobol design, then n_focus more where that first surface is within two
+    simulations' s.d. of the target (where recommendations land). Runs already in
+    repose_reference.csv (same point, seed and fidelity) are read back, not rerun; each new
+    run is saved as it finishes."""
     env = gym.make("zbgym/Repose-v0", **kwargs).unwrapped
     names = list(env.varied)
     bounds = np.array([env.ranges[n] for n in names])
-    X = sobol_design(bounds, n_sims, seed=0)
     path = out / "repose_reference.csv"
     cols = names + ["seed", "angle_of_repose_deg", "fidelity"]
     fid = kwargs.get("fidelity")
-    design = [(REFERENCE_SEED + i, tuple(np.round(x, 10))) for i, x in enumerate(X)]
-    done = {}  # rows of an earlier run of this very design (same points, seeds and fidelity)
+    done = {}
     if path.exists() and not fresh:
         for _, r in pd.read_csv(path).iterrows():
-            key = (int(r.seed), tuple(np.round([r[n] for n in names], 10)))
             if r.fidelity == fid:
-                done[key] = r.to_dict()
-    tasks = [(kwargs, dict(zip(names, map(float, x))), seed) for (seed, _), x in zip(design, X)
-             if (seed, tuple(np.round(x, 10))) not in done]
-    for p, seed, v in _map(pool, run_reference_point, tasks, "Repose reference"):
+                done[(int(r.seed), tuple(np.round([r[n] for n in names], 10)))] = r.to_dict()
+
+    def keep(result):
+        p, seed, v = result
         done[(seed, tuple(np.round([p[n] for n in names], 10)))] = {**p, "seed": seed,
                                                                    "angle_of_repose_deg": v, "fidelity": fid}
-    ref = pd.DataFrame([done[key] for key in design], columns=cols)
-    ref.to_csv(path, index=False)
-    surface = ReferenceSurface(bounds, ref[names].to_numpy(float), ref["angle_of_repose_deg"].to_numpy(float))
-    return surface, names, env.target
+        pd.DataFrame(list(done.values()), columns=cols).to_csv(path, index=False)
+
+    def simulate(X, first_seed, desc):
+        design = [(first_seed + i, tuple(np.round(x, 10))) for i, x in enumerate(X)]
+        tasks = [(kwargs, dict(zip(names, map(float, x))), key[0]) for key, x in zip(design, X) if key not in done]
+        _map(pool, run_reference_point, tasks, desc, on_result=keep)
+        return pd.DataFrame([done[key] for key in design], columns=cols)
+
+    def fit(ref):
+        return ReferenceSurface(bounds, ref[names].to_numpy(float), ref["angle_of_repose_deg"].to_numpy(float))
+
+    ref = simulate(sobol_design(bounds, n_sims, seed=0), REFERENCE_SEED, "Repose reference")
+    if n_focus:
+        first = fit(ref)
+        X2 = focused_design(first, env.target, n_focus, band=2 * first.noise_sd)
+        ref = pd.concat([ref, simulate(X2, REFERENCE_SEED + n_sims, "Repose reference (focused)")],
+                        ignore_index=True)
+    ref.to_csv(path, index=False)  # exactly this design, in order
+    return fit(ref), names, env.target
 
 
 def main(argv=None):
@@ -197,7 +216,9 @@ def main(argv=None):
     ap.add_argument("--fidelity", default="fast", help="Repose preset")
     ap.add_argument("--range", action="append", metavar="ENV:PARAM=LO,HI",
                     help=f"search range of one parameter (repeatable; default {' '.join(DEFAULT_RANGES)})")
-    ap.add_argument("--reference-sims", type=int, default=128, help="Repose reference simulations")
+    ap.add_argument("--reference-sims", type=int, default=128, help="Repose reference simulations (Sobol)")
+    ap.add_argument("--reference-focus", type=int, default=0,
+                    help="further Repose reference simulations where the first surface is near the target")
     ap.add_argument("--jobs", type=int, default=1, help="campaigns run at once (one engine thread each)")
     ap.add_argument("--out", default="docs/calibrators")
     ap.add_argument("--fresh", action="store_true",
@@ -213,16 +234,18 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
     pool = _pool(a.jobs)
 
+    # Seed-major order: an interrupted run has finished whole seeds for every calibrator, and a
+    # rerun with fewer --seeds reuses them.
     tasks = []
     for e in envs:
-        for c in cals:
-            if c == "grid" and len(gym.make(f"zbgym/{e}-v0").unwrapped.varied) > 1:
-                print(f"note: grid + curve fit calibrates one parameter; skipped on {e}", file=sys.stderr)
-                continue
-            tasks += [(e, env_kwargs(e, ranges, a.fidelity), c, seed, a.budget) for seed in range(a.seeds)]
+        use = [c for c in cals if c != "grid" or len(gym.make(f"zbgym/{e}-v0").unwrapped.varied) == 1]
+        if len(use) < len(cals):
+            print(f"note: grid + curve fit calibrates one parameter; skipped on {e}", file=sys.stderr)
+        tasks += [(e, env_kwargs(e, ranges, a.fidelity), c, seed, a.budget) for seed in range(a.seeds) for c in use]
     reference = None
     if "Repose" in envs:
-        reference = repose_reference(pool, env_kwargs("Repose", ranges, a.fidelity), a.reference_sims, out,
+        reference = repose_reference(pool, env_kwargs("Repose", ranges, a.fidelity), a.reference_sims,
+                                     a.reference_focus, out,
                                      a.fresh)
     store = CampaignStore(out, a.fresh)
     todo = [t for t in tasks if store.load(t) is None]
@@ -261,7 +284,7 @@ def main(argv=None):
     _plot(df, envs, out / "convergence.png")
     if a.json:
         print(json.dumps({"results": [{k: r[k] for k in ("calibrator", "env", "evals_to_target_median",
-                                                         "final_error_median")} for r in results], **extra}))
+                                                         "final_error_median", "vs_random_p")} for r in results], **extra}))
     else:
         print(md)
         print(f"written: {out / 'convergence.png'}, {out / 'table.md'}")
@@ -279,8 +302,8 @@ def _check(a):
             raise ValueError(f"unknown calibrator {c!r}; choose from {', '.join(CALIBRATORS)}")
     if a.seeds < 1 or a.budget < 2 or a.jobs < 1:
         raise ValueError("--seeds and --jobs must be >= 1 and --budget >= 2")
-    if a.reference_sims < 16:
-        raise ValueError("--reference-sims must be >= 16")
+    if a.reference_sims < 16 or a.reference_focus < 0:
+        raise ValueError("--reference-sims must be >= 16 and --reference-focus >= 0")
     ranges = {}
     for spec in a.range or DEFAULT_RANGES:
         try:
@@ -316,20 +339,29 @@ def _summarise(df, envs, cals):
                             "final_error_iqr": [float(final["error"].quantile(0.25)),
                                                 float(final["error"].quantile(0.75))],
                             "truth_se_median": float(final["error_se"].median()),
-                            "target_accuracy": "0.25 deg" if e == "Repose" else "1 %"})
+                            "target_accuracy": "0.25 deg" if e == "Repose" else "1 %",
+                            "final_errors": final.sort_values("seed")["error"].tolist()})
+    # Does each calibrator beat random search? One-sided Mann-Whitney U on the final errors over
+    # seeds (rank-based: no assumption on the errors' distribution).
+    for r in results:
+        rnd = next((q for q in results if q["env"] == r["env"] and q["calibrator"] == "random"), None)
+        r["vs_random_p"] = (None if rnd is None or r is rnd else
+                            float(mannwhitneyu(r["final_errors"], rnd["final_errors"], alternative="less").pvalue))
     return results
 
 
 def _markdown(results, extra):
-    md = ["| env | calibrator | evals to target (median) | seeds reaching it | final error (median) | IQR |",
-          "|---|---|---|---|---|---|"]
+    md = ["| env | calibrator | evals to target (median) | seeds reaching it | final error (median) | IQR "
+          "| p (final error < random) |",
+          "|---|---|---|---|---|---|---|"]
     for r in results:
         deg = r["env"] == "Repose"
         scale, unit = (1, " deg") if deg else (100, " %")
         n = "-" if r["evals_to_target_median"] is None else f"{r['evals_to_target_median']:.0f}"
         md.append(f"| {r['env']} | {r['calibrator']} | {n} | {r['reached']} | "
                   f"{r['final_error_median'] * scale:.3g}{unit} | "
-                  f"{r['final_error_iqr'][0] * scale:.3g} - {r['final_error_iqr'][1] * scale:.3g}{unit} |")
+                  f"{r['final_error_iqr'][0] * scale:.3g} - {r['final_error_iqr'][1] * scale:.3g}{unit} | "
+                  + ("-" if r["vs_random_p"] is None else f"{r['vs_random_p']:.2g}") + " |")
     if "repose_reference" in extra:
         ref = extra["repose_reference"]
         med_se = np.median([r["truth_se_median"] for r in results if r["env"] == "Repose"])

@@ -169,6 +169,38 @@ def test_reference_surface_recovers_a_noisy_function():
         ReferenceSurface(bounds, X[:5], f(X[:5]))
 
 
+def test_focused_reference_stage_sharpens_the_surface_near_the_target():
+    """The second reference stage: its points lie where the first surface is near the target,
+    and adding them there lowers the error on the target's level set more than as many
+    points spread over the whole box would."""
+    from calibrators.reference import ReferenceSurface, focused_design, sobol_design
+
+    bounds = [(0.1, 0.8), (0.4, 0.9), (0.01, 0.1)]
+
+    def f(X):
+        u = (X - np.array(bounds)[:, 0]) / np.ptp(np.array(bounds), axis=1)
+        return 5 + 8 * u[:, 1] + 6 * u[:, 2] ** 2 + 0.5 * u[:, 0]
+
+    rng = np.random.default_rng(3)
+    X1 = sobol_design(bounds, 64, seed=0)
+    y1 = f(X1) + rng.normal(0, 1.0, len(X1))
+    first = ReferenceSurface(bounds, X1, y1)
+    target = 10.0
+    X2 = focused_design(first, target, 64, band=1.5)
+    assert len(X2) == 64 and np.all(np.abs(first.predict(X2)[0] - target) <= 1.5)
+    X3 = sobol_design(bounds, 128, seed=0)[64:]  # the same count spread over the box instead
+    noise = rng.normal(0, 1.0, 64)
+    focused = ReferenceSurface(bounds, np.vstack([X1, X2]), np.concatenate([y1, f(X2) + noise]))
+    spread = ReferenceSurface(bounds, np.vstack([X1, X3]), np.concatenate([y1, f(X3) + noise]))
+    cand = sobol_design(bounds, 4096, seed=9)
+    level = cand[np.abs(f(cand) - target) < 0.5]  # where good recommendations lie
+
+    def rmse(s):
+        return np.sqrt(np.mean((s.predict(level)[0] - f(level)) ** 2))
+
+    assert rmse(focused) < 0.7 * rmse(spread)
+
+
 def _benchmark(args, tmp_path):
     import subprocess
     import sys
@@ -191,8 +223,9 @@ def test_benchmark_script_json_and_resume(tmp_path):
     rows = {(r["calibrator"], r["env"]): r for r in out["results"]}
     assert set(rows) == {("gp", "Drop"), ("random", "Drop")}
     for r in rows.values():
-        assert set(r) == {"calibrator", "env", "evals_to_target_median", "final_error_median"}
+        assert set(r) == {"calibrator", "env", "evals_to_target_median", "final_error_median", "vs_random_p"}
         assert r["final_error_median"] >= 0
+    assert rows[("random", "Drop")]["vs_random_p"] is None and 0 <= rows[("gp", "Drop")]["vs_random_p"] <= 1
     for f in ("convergence.png", "table.md", "curves.csv"):
         assert (tmp_path / f).stat().st_size > 0
     assert len(list((tmp_path / "campaigns").glob("Drop-*.csv"))) == 4
@@ -207,6 +240,7 @@ def test_benchmark_script_json_and_resume(tmp_path):
     (["--calibrators", "gp,anneal"], "unknown calibrator 'anneal'"),
     (["--range", "Roll:mu_r_pw=0.3,0.2"], "low < high"),
     (["--range", "Roll:0.3"], "expected ENV:PARAM=LO,HI"),
+    (["--reference-focus", "-1"], "--reference-focus >= 0"),
 ])
 def test_benchmark_script_rejects_bad_input(tmp_path, args, message):
     res = _benchmark(args, tmp_path)

@@ -29,6 +29,35 @@ def test_silhouette_of_a_cone_gives_its_angle(angle):
             assert side.angle_deg == pytest.approx(angle, abs=0.3)
 
 
+def terraced(angle_deg, layers=4):
+    """A few-layer pile as the benches make them: square layers of touching spheres, each
+    layer's disc smaller so that the terrace edges lie on a cone."""
+    dz, run = 1.64 * R, 1.64 * R / math.tan(math.radians(angle_deg))
+    pts = []
+    for k in range(layers):
+        rad = (layers - k) * run
+        g = np.arange(-rad, rad + 1e-9, 2 * R) + (k % 2) * R
+        x, y = np.meshgrid(g, g)
+        m = np.hypot(x, y) <= rad
+        pts.append(np.column_stack([x[m], y[m], np.full(m.sum(), R + k * dz)]))
+    return np.concatenate(pts)
+
+
+@pytest.mark.parametrize("angle", [12.0, 17.559, 25.0])
+def test_silhouette_angle_is_continuous_in_the_positions(angle):
+    """Raising the top layer by 1 % of a radius at a time must not make the angle jump: a
+    hard height band did (steps of 0.11-0.2 deg here, and a bimodal angle on real piles),
+    since samples crossed its edges in whole terrace steps."""
+    pile = terraced(angle)
+    top = pile[:, 2] == pile[:, 2].max()
+    angles = []
+    for dz in np.linspace(0, 0.6 * R, 61):
+        p = pile.copy()
+        p[top, 2] += dz
+        angles.append(np.mean([v.angle_deg for v in silhouette.measure(p, R)]))
+    assert np.max(np.abs(np.diff(angles))) < 0.02
+
+
 def test_silhouette_of_a_monolayer_is_flat():
     layer = np.array([[x, y, R] for x in np.arange(-0.03, 0.03, 2 * R) for y in np.arange(-0.03, 0.03, 2 * R)])
     views = silhouette.measure(layer, R)

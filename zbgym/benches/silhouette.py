@@ -3,9 +3,19 @@
 For each viewing azimuth the granules are projected onto the vertical plane facing the
 camera; the silhouette's upper boundary is the envelope of the projected discs, sampled on a
 0.1 mm grid. Each side of the pile (left and right of the centre) is fitted with a straight
-line over its slope section: boundary heights between 25 % and 75 % of the pile height, which
+line by weighted least squares over its slope section: weight 1 for boundary heights between
+30 % and 70 % of the pile height, falling smoothly (smoothstep) to 0 at 5 % and 95 %, which
 leaves out the rounded crest and the one-granule-thick toe. The angle of a side is
-atan(|slope|); a view's angle is the mean of its two sides. A pile no higher than two
+atan(|slope|); a view's angle is the mean of its two sides.
+
+Why tapered, not a hard band: a pile of these granules is only 3-6 granules high, so its
+boundary is a staircase of layers. A hard band (first 25-75 %) put its edges where they
+could fall on a step, and one granule more on the crest (which sets the pile height, so the
+band) moved whole steps in or out: the angle jumped between two values. Measured on `fast`
+piles (12 packings at e_pp 0.4, mu_s_pp 0.62, mu_r_pp 0.06; 8 at two other points): the
+hard 25-75 % band scattered 2.80 deg (s.d.) at one point and read 3.6 deg above every wider
+band at another, while tapered and wider bands agreed within 0.6 deg and scattered
+1.2-1.4 deg at all three. The tapered fit is a continuous function of the positions. A pile no higher than two
 granules (a monolayer with a few granules on top) has no slope section: each side's angle is
 then 0 (flat), flagged in SideFit.flat.
 """
@@ -16,7 +26,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-SLOPE_SECTION = (0.25, 0.75)  # fraction of the pile height fitted
+# Fractions of the pile height: weight 0 below the first, 1 from the second to the third,
+# 0 above the fourth (smoothstep between).
+SLOPE_SECTION = (0.05, 0.30, 0.70, 0.95)
 GRID = 1e-4  # m, sampling of the boundary
 
 
@@ -59,14 +71,27 @@ def boundary(u_centres, z_centres, radius, grid=GRID):
     return u, height
 
 
+def _smoothstep(x, a, b):
+    t = np.clip((x - a) / (b - a), 0.0, 1.0)
+    return t * t * (3 - 2 * t)
+
+
+def slope_weights(h, pile_height):
+    """Weight of each boundary sample in the line fit (0 where h is NaN)."""
+    f = np.nan_to_num(h / pile_height, nan=-1.0)
+    a, b, c, d = SLOPE_SECTION
+    return _smoothstep(f, a, b) * (1.0 - _smoothstep(f, c, d))
+
+
 def fit_side(u, h, pile_height, side):
-    """Least-squares line over one side's slope section."""
-    lo, hi = SLOPE_SECTION[0] * pile_height, SLOPE_SECTION[1] * pile_height
-    sel = np.isfinite(h) & (h >= lo) & (h <= hi) & ((u < 0) if side < 0 else (u > 0))
+    """Weighted least-squares line over one side's slope section."""
+    w = slope_weights(h, pile_height)
+    sel = (w > 0) & ((u < 0) if side < 0 else (u > 0))
     if sel.sum() < 5:
         raise ValueError("too few boundary points on the slope section to fit a line "
                          "(the pile is too small or too flat)")
-    slope, intercept = np.polyfit(np.abs(u[sel]), h[sel], 1)
+    # polyfit weights multiply the residuals, so sqrt(w) weights the squares by w.
+    slope, intercept = np.polyfit(np.abs(u[sel]), h[sel], 1, w=np.sqrt(w[sel]))
     toe = -intercept / slope if slope != 0 else math.inf
     return SideFit(math.degrees(math.atan(abs(slope))), float(slope), float(intercept), float(toe), int(sel.sum()))
 
