@@ -28,8 +28,19 @@ from skopt.space import Space
 from .base import Calibrator, Recommendation
 
 
-def _gp(k, seed):
-    kernel = (ConstantKernel(1.0, (1e-3, 1e3)) * Matern(length_scale=[0.3] * k, length_scale_bounds=(1e-2, 1e2), nu=2.5)
+# Shortest correlation length the GP may fit, as a fraction of the box. A bench's response
+# varies smoothly over a box chosen to bracket the target; without this floor, maximum
+# likelihood on 10-20 noisy points often prefers to interpolate them exactly (length scales of
+# a few % of the box, white noise -> 0), and the recommendation then sticks at one lucky
+# observation. Measured on a surrogate Repose (the reference surface plus its 1.5 deg scatter,
+# 12 seeds, budget 20): median final error 1.71 deg with a floor of 0.01, 0.50 with 0.2 and
+# 0.3 (0.45-0.50 already from 8 evaluations with 0.3), against 0.86 for random search.
+MIN_LENGTH_SCALE = 0.3
+
+
+def _gp(k, seed, min_length_scale=MIN_LENGTH_SCALE):
+    kernel = (ConstantKernel(1.0, (1e-3, 1e3))
+              * Matern(length_scale=[max(0.3, min_length_scale)] * k, length_scale_bounds=(min_length_scale, 1e2), nu=2.5)
               + WhiteKernel(1e-4, (1e-8, 1e0)))
     return GaussianProcessRegressor(kernel=kernel, normalize_y=True, n_restarts_optimizer=2,
                                     random_state=int(seed) if seed is not None else None)
@@ -58,11 +69,14 @@ class GPBO(Calibrator):
     name = "gp"
 
     def __init__(self, space, target, seed=None, mode="observable", n_initial=None, kappa=1.0,
-                 acq_func="EI", n_candidates=2000):
+                 acq_func="EI", n_candidates=2000, min_length_scale=MIN_LENGTH_SCALE):
         super().__init__(space, target, seed)
         if mode not in ("observable", "error"):
             raise ValueError("mode must be 'observable' or 'error'")
         self.mode = mode
+        if not 1e-3 <= min_length_scale <= 10:
+            raise ValueError(f"min_length_scale must be in [0.001, 10] (a fraction of the box), got {min_length_scale}")
+        self.min_length_scale = float(min_length_scale)
         self.n_initial = int(n_initial if n_initial is not None else max(3, 2 * self.k + 1))
         self.kappa = float(kappa)
         self.n_candidates = int(n_candidates)
@@ -80,7 +94,7 @@ class GPBO(Calibrator):
 
     # -- observable mode ---------------------------------------------------------------------
     def _fit(self, U, y):
-        gp = _gp(self.k, self._seed)
+        gp = _gp(self.k, self._seed, self.min_length_scale)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # kernel bounds reached on tiny data sets
             gp.fit(U, y)

@@ -142,6 +142,24 @@ def test_ccd_reports_the_solution_set_in_3d():
     assert angle(np.array([list(rec.parameters.values())]))[0] == pytest.approx(17.5, abs=0.2)
 
 
+def test_gp_length_scale_floor_is_applied_and_checked():
+    """GP-BO may not fit correlation lengths below its floor (a fraction of the box): below
+    it, 10-20 noisy points get interpolated exactly and the recommendation sticks at one
+    observation (calibrators/gp.py, scripts/surrogate_repose.py)."""
+    from calibrators import GPBO
+
+    space = {"a": (0.1, 0.8), "b": (0.4, 0.9)}
+    cal = GPBO(space, 1.0, seed=0, min_length_scale=0.3)
+    rng = np.random.default_rng(0)
+    for _ in range(12):
+        x = cal.ask(1)
+        cal.tell(x, [float(np.sin(8 * x[0][0]) + rng.normal(0, 0.3))])  # wiggly: pulls the scale down
+    gp = cal._fit(cal.to_unit(cal.X), cal.y)
+    assert np.all(np.atleast_1d(gp.kernel_.k1.k2.length_scale) >= 0.3 - 1e-9)
+    with pytest.raises(ValueError, match=r"min_length_scale must be in \[0.001, 10\]"):
+        GPBO(space, 1.0, min_length_scale=0.0)
+
+
 def test_reference_surface_recovers_a_noisy_function():
     """The benchmark's Repose truth: from 128 noisy samples (s.d. 1) of a known smooth function
     of three parameters, the surface recovers the noise level and the mean to within its own
