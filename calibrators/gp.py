@@ -28,14 +28,14 @@ from skopt.space import Space
 from .base import Calibrator, Recommendation
 
 
-# Shortest correlation length the GP may fit, as a fraction of the box. A bench's response
-# varies smoothly over a box chosen to bracket the target; without this floor, maximum
-# likelihood on 10-20 noisy points often prefers to interpolate them exactly (length scales of
-# a few % of the box, white noise -> 0), and the recommendation then sticks at one lucky
-# observation. Measured on a surrogate Repose (the reference surface plus its 1.5 deg scatter,
-# 12 seeds, budget 20): median final error 1.71 deg with a floor of 0.01, 0.50 with 0.2 and
-# 0.3 (0.45-0.50 already from 8 evaluations with 0.3), against 0.86 for random search.
-MIN_LENGTH_SCALE = 0.3
+# Shortest correlation length the GP may fit, as a fraction of the box. Maximum likelihood on
+# 10-20 noisy points sometimes interpolates them exactly (length scales of a few % of the box,
+# white noise -> 0), and the recommendation then sticks at one lucky observation (seen in a
+# Repose campaign). A floor of 0.3 was tried against it and measured on a surrogate Repose
+# (scripts/surrogate_repose.py: the reference surface plus its 1.54 deg scatter, 24 seeds,
+# budget 20): median final error 0.58 deg with the floor, 0.40 without, random search 0.78.
+# The floor did not pay, so the default stays at 0.01 (nearly none); it remains settable.
+MIN_LENGTH_SCALE = 0.01
 
 
 def _gp(k, seed, min_length_scale=MIN_LENGTH_SCALE):

@@ -10,8 +10,8 @@ of the calibrators' statistics, not of the physics; the competition itself runs 
     python scripts/surrogate_repose.py [--reference docs/calibrators/repose/repose_reference.csv]
         [--seeds 12] [--budget 20] [--json]
 
-Compares GP-BO with its length-scale floor (calibrators.gp.MIN_LENGTH_SCALE), GP-BO with the
-floor at 0.01 of the box (nearly none), and random search.
+Compares GP-BO as shipped (length-scale floor calibrators.gp.MIN_LENGTH_SCALE), GP-BO with
+the floor raised to 0.3 of the box (a smoother model), and random search.
 """
 from __future__ import annotations
 
@@ -78,8 +78,8 @@ def main(argv=None):
         print(f"error: {err}", file=sys.stderr)
         return 2
     space = dict(zip(NAMES, map(tuple, surface.bounds)))
-    makers = {f"gp (floor {MIN_LENGTH_SCALE:g})": lambda s: GPBO(space, TARGET, s),
-              "gp (floor 0.01)": lambda s: GPBO(space, TARGET, s, min_length_scale=0.01),
+    makers = {f"gp (floor {MIN_LENGTH_SCALE:g}, shipped)": lambda s: GPBO(space, TARGET, s),
+              "gp (floor 0.3)": lambda s: GPBO(space, TARGET, s, min_length_scale=0.3),
               "random": lambda s: RandomSearch(space, TARGET, s)}
     at = [n for n in (8, 12, 16, 20, a.budget) if n <= a.budget]
     at = sorted(set(at))

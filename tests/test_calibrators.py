@@ -143,9 +143,8 @@ def test_ccd_reports_the_solution_set_in_3d():
 
 
 def test_gp_length_scale_floor_is_applied_and_checked():
-    """GP-BO may not fit correlation lengths below its floor (a fraction of the box): below
-    it, 10-20 noisy points get interpolated exactly and the recommendation sticks at one
-    observation (calibrators/gp.py, scripts/surrogate_repose.py)."""
+    """GP-BO may not fit correlation lengths below its floor (a fraction of the box), and a
+    floor outside the accepted range is refused (calibrators/gp.py)."""
     from calibrators import GPBO
 
     space = {"a": (0.1, 0.8), "b": (0.4, 0.9)}
