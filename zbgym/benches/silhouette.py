@@ -15,9 +15,10 @@ band) moved whole steps in or out: the angle jumped between two values. Measured
 piles (12 packings at e_pp 0.4, mu_s_pp 0.62, mu_r_pp 0.06; 8 at two other points): the
 hard 25-75 % band scattered 2.80 deg (s.d.) at one point and read 3.6 deg above every wider
 band at another, while tapered and wider bands agreed within 0.6 deg and scattered
-1.2-1.4 deg at all three. The tapered fit is a continuous function of the positions. A pile no higher than two
-granules (a monolayer with a few granules on top) has no slope section: each side's angle is
-then 0 (flat), flagged in SideFit.flat.
+1.2-1.4 deg at all three. The tapered fit is a continuous function of the positions.
+
+A pile no higher than two granules (a monolayer with a few granules on top) has no slope
+section: each side's angle is then 0 (flat), flagged in SideFit.flat.
 """
 from __future__ import annotations
 
