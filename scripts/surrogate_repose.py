@@ -20,20 +20,22 @@ import json
 import sys
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
+import zbgym  # noqa: F401  (registers the environments)
 from calibrators import GPBO, RandomSearch
 from calibrators.gp import MIN_LENGTH_SCALE
 from calibrators.reference import ReferenceSurface
 
-TARGET = 17.559  # deg, the study's measured angle
-NAMES = ("e_pp", "mu_s_pp", "mu_r_pp")
-
-
-# The competition's box: the study's ranges with mu_r_pp widened (scripts/benchmark_calibrators.py).
-BOX = {"e_pp": (0.1, 0.8), "mu_s_pp": (0.41, 0.9), "mu_r_pp": (0.011, 0.1)}
+# The competition's box and target: the Repose environment's, with mu_r_pp widened as the
+# benchmark's default --range does (scripts/benchmark_calibrators.py, DEFAULT_RANGES).
+_ENV = gym.make("zbgym/Repose-v0", fidelity="fast", ranges={"mu_r_pp": (0.011, 0.1)}).unwrapped
+TARGET = _ENV.target
+NAMES = tuple(_ENV.varied)
+BOX = dict(_ENV.ranges)
 
 
 def surrogate(path):
@@ -81,8 +83,7 @@ def main(argv=None):
     makers = {f"gp (floor {MIN_LENGTH_SCALE:g}, shipped)": lambda s: GPBO(space, TARGET, s),
               "gp (floor 0.3)": lambda s: GPBO(space, TARGET, s, min_length_scale=0.3),
               "random": lambda s: RandomSearch(space, TARGET, s)}
-    at = [n for n in (8, 12, 16, 20, a.budget) if n <= a.budget]
-    at = sorted(set(at))
+    at = sorted({n for n in (8, 12, 16, 20, a.budget) if n <= a.budget})
     results = []
     for name, make in makers.items():
         E = np.array([campaign(surface, make, s, a.budget)

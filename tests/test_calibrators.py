@@ -148,13 +148,17 @@ def test_gp_length_scale_floor_is_applied_and_checked():
     from calibrators import GPBO
 
     space = {"a": (0.1, 0.8), "b": (0.4, 0.9)}
-    cal = GPBO(space, 1.0, seed=0, min_length_scale=0.3)
-    rng = np.random.default_rng(0)
-    for _ in range(12):
-        x = cal.ask(1)
-        cal.tell(x, [float(np.sin(8 * x[0][0]) + rng.normal(0, 0.3))])  # wiggly: pulls the scale down
-    gp = cal._fit(cal.to_unit(cal.X), cal.y)
-    assert np.all(np.atleast_1d(gp.kernel_.k1.k2.length_scale) >= 0.3 - 1e-9)
+
+    def fitted_length_scales(floor):
+        cal = GPBO(space, 1.0, seed=0, min_length_scale=floor)
+        rng = np.random.default_rng(0)
+        for _ in range(12):
+            x = cal.ask(1)
+            cal.tell(x, [float(np.sin(8 * x[0][0]) + rng.normal(0, 0.3))])  # wiggly: pulls the scale down
+        return np.atleast_1d(cal._fit(cal.to_unit(cal.X), cal.y).kernel_.k1.k2.length_scale)
+
+    assert fitted_length_scales(0.01).min() < 0.3  # these data do want a shorter scale...
+    assert np.all(fitted_length_scales(0.3) >= 0.3 - 1e-9)  # ...and the floor holds it back
     with pytest.raises(ValueError, match=r"min_length_scale must be in \[0.001, 10\]"):
         GPBO(space, 1.0, min_length_scale=0.0)
 
