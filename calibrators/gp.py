@@ -3,16 +3,24 @@
 Two ways to use the GP, both with a noise term (the simulator is noisy) and an initial
 Latin-hypercube design:
 
-- mode="observable" (default): the GP models the observable itself, which is smooth, and
-  the next point minimises the lower confidence bound of the distance to the target,
-  |mu(x) - target| - kappa sigma(x), sigma the s.d. of the mean (not of one simulation). The
-  recommendation minimises (mu(x) - target)^2 + sigma(x)^2, with the spread of the posterior
-  solution set (|mu - target| <= sigma) as its uncertainty.
+- mode="observable" (default): the GP models the observable itself, which is smooth. The
+  recommendation minimises the posterior expected squared distance to the target,
+  (mu(x) - target)^2 + sigma(x)^2, sigma the s.d. of the mean (not of one simulation), with
+  the spread of the posterior solution set (|mu - target| <= sigma) as its uncertainty. The
+  next point (acquisition):
+  - "expected-loss" (default): the recommendation itself. Any point of the solution set will
+    do, so the evaluations go where the answer will be read and pin its mean down; on a
+    noisy bench they pile up there as near-replicates, which also lets the GP tell the
+    scatter from the trend.
+  - "lcb": the lower confidence bound of the distance, |mu(x) - target| - kappa sigma(x),
+    which explores the solution set (wider, slower to settle on a noisy bench).
 - mode="error": scikit-optimize's own Optimizer minimises |observable - target| / |target|
   (the study's objective, with a kink at the solution), acquisition configurable.
 
 Batches (ask(n > 1)) use the constant liar: each proposal is told its own predicted value
-before the next is chosen (scikit-optimize's "cl_min" strategy in error mode).
+before the next is chosen (scikit-optimize's "cl_min" strategy in error mode). In observable
+mode the first point of a batch follows the acquisition and the others the lcb: after a
+liar at the recommendation the expected loss would ask for the same point again.
 """
 from __future__ import annotations
 
@@ -36,6 +44,7 @@ from .base import Calibrator, Recommendation
 # budget 20): median final error 0.58 deg with the floor, 0.40 without, random search 0.78.
 # The floor did not pay, so the default stays at 0.01 (nearly none); it remains settable.
 MIN_LENGTH_SCALE = 0.01
+ACQUISITIONS = ("expected-loss", "lcb")
 
 
 def _gp(k, seed, min_length_scale=MIN_LENGTH_SCALE):
@@ -68,12 +77,18 @@ def _noise_sd(gp):
 class GPBO(Calibrator):
     name = "gp"
 
-    def __init__(self, space, target, seed=None, mode="observable", n_initial=None, kappa=1.0,
-                 acq_func="EI", n_candidates=2000, min_length_scale=MIN_LENGTH_SCALE):
+    def __init__(self, space, target, seed=None, mode="observable", n_initial=None,
+                 acquisition="expected-loss", kappa=1.0, acq_func="EI", n_candidates=2000,
+                 min_length_scale=MIN_LENGTH_SCALE):
+        """acquisition and kappa: observable mode's next point (module docstring); acq_func:
+        scikit-optimize's acquisition in error mode."""
         super().__init__(space, target, seed)
         if mode not in ("observable", "error"):
             raise ValueError("mode must be 'observable' or 'error'")
+        if acquisition not in ACQUISITIONS:
+            raise ValueError(f"acquisition must be one of {', '.join(ACQUISITIONS)}, got {acquisition!r}")
         self.mode = mode
+        self.acquisition = acquisition
         if not 1e-3 <= min_length_scale <= 10:
             raise ValueError(f"min_length_scale must be in [0.001, 10] (a fraction of the box), got {min_length_scale}")
         self.min_length_scale = float(min_length_scale)
@@ -100,12 +115,15 @@ class GPBO(Calibrator):
             gp.fit(U, y)
         return gp
 
-    def _propose(self, U, y):
+    def _propose(self, U, y, acquisition):
         gp = self._fit(U, y)
         C = np.vstack([self._candidates, np.clip(U[np.argmin(np.abs(y - self.target))] +
                                                  0.05 * self.rng.standard_normal((200, self.k)), 0, 1)])
         mu, sd = _predict(gp, C)
-        score = np.abs(mu - self.target) - self.kappa * sd
+        if acquisition == "expected-loss":
+            score = (mu - self.target) ** 2 + sd**2
+        else:
+            score = np.abs(mu - self.target) - self.kappa * sd
         return C[int(np.argmin(score))], gp
 
     def ask(self, n: int = 1) -> list[list[float]]:
@@ -121,7 +139,8 @@ class GPBO(Calibrator):
             if len(y_known) < 2:  # initial points still being evaluated: explore
                 out.append(list(self.from_unit(self.rng.uniform(size=self.k))))
                 continue
-            u, gp = self._propose(self.to_unit(np.array(X_known)), np.array(y_known))
+            u, gp = self._propose(self.to_unit(np.array(X_known)), np.array(y_known),
+                                  self.acquisition if len(X_known) == len(self.y) else "lcb")
             x = self.from_unit(u)
             out.append(list(x))
             X_known.append(x)

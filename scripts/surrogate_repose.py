@@ -8,21 +8,28 @@ scatter. The true error of a recommendation is exact here (the mean is known). I
 of the calibrators' statistics, not of the physics; the competition itself runs the bench.
 
     python scripts/surrogate_repose.py [--reference docs/calibrators/repose/repose_reference.csv]
-        [--seeds 12] [--budget 20] [--json]
+        [--seeds 12] [--budget 20] [--jobs 2] [--json]
 
-Compares GP-BO as shipped (length-scale floor calibrators.gp.MIN_LENGTH_SCALE), GP-BO with
-the floor raised to 0.3 of the box (a smoother model), and random search.
+Compares GP-BO as shipped (acquisition "expected-loss", length-scale floor
+calibrators.gp.MIN_LENGTH_SCALE), GP-BO with the lcb acquisition (the default until it lost
+here), GP-BO with the floor raised to 0.3 of the box (a smoother model), and random search:
+the median error after n evaluations, evaluations until the median stays within 0.25 deg,
+and a one-sided Mann-Whitney U of the final errors against random search.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import pandas as pd
+from scipy.stats import mannwhitneyu
 from tqdm import tqdm
 
 import zbgym  # noqa: F401  (registers the environments)
@@ -47,6 +54,25 @@ def surrogate(path):
     return ReferenceSurface(bounds, X, ref["angle_of_repose_deg"].to_numpy(float))
 
 
+def _space():
+    return dict(BOX)
+
+
+CALIBRATORS = {  # name -> calibrator for one seed (functions, so that workers can build them)
+    f"gp (shipped: expected-loss, floor {MIN_LENGTH_SCALE:g})": lambda s: GPBO(_space(), TARGET, s),
+    "gp (lcb)": lambda s: GPBO(_space(), TARGET, s, acquisition="lcb"),
+    "gp (floor 0.3)": lambda s: GPBO(_space(), TARGET, s, min_length_scale=0.3),
+    "random": lambda s: RandomSearch(_space(), TARGET, s),
+}
+_SURFACE = {}
+
+
+def _campaign_task(reference, name, seed, budget):
+    if reference not in _SURFACE:  # one fit per worker process
+        _SURFACE[reference] = surrogate(reference)
+    return campaign(_SURFACE[reference], CALIBRATORS[name], seed, budget)
+
+
 def campaign(surface, make, seed, budget):
     cal = make(seed)
     rng = np.random.default_rng(10_000 + seed)  # the simulator's noise, apart from the calibrator's
@@ -65,10 +91,11 @@ def main(argv=None):
     ap.add_argument("--reference", default="docs/calibrators/repose/repose_reference.csv")
     ap.add_argument("--seeds", type=int, default=12)
     ap.add_argument("--budget", type=int, default=20)
+    ap.add_argument("--jobs", type=int, default=1, help="campaigns run at once (processes)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
-    if a.seeds < 1 or a.budget < 8:
-        print("error: --seeds must be >= 1 and --budget >= 8", file=sys.stderr)
+    if a.seeds < 1 or a.budget < 8 or a.jobs < 1:
+        print("error: --seeds must be >= 1, --budget >= 8 and --jobs >= 1", file=sys.stderr)
         return 2
     if not Path(a.reference).is_file():
         print(f"error: no reference file {a.reference!r} (run scripts/benchmark_calibrators.py "
@@ -79,27 +106,47 @@ def main(argv=None):
     except (ValueError, KeyError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    space = dict(zip(NAMES, map(tuple, surface.bounds)))
-    makers = {f"gp (floor {MIN_LENGTH_SCALE:g}, shipped)": lambda s: GPBO(space, TARGET, s),
-              "gp (floor 0.3)": lambda s: GPBO(space, TARGET, s, min_length_scale=0.3),
-              "random": lambda s: RandomSearch(space, TARGET, s)}
+    tasks = [(a.reference, name, s, a.budget) for name in CALIBRATORS for s in range(a.seeds)]
+    bar = tqdm(total=len(tasks), desc="surrogate campaigns", file=sys.stderr)
+    if a.jobs == 1:
+        _SURFACE[a.reference] = surface
+        errors = []
+        for t in tasks:
+            errors.append(_campaign_task(*t))
+            bar.update(1)
+    else:
+        os.environ["OMP_NUM_THREADS"] = "1"  # one BLAS thread per worker
+        with ProcessPoolExecutor(a.jobs, mp_context=get_context("spawn")) as pool:
+            futures = [pool.submit(_campaign_task, *t) for t in tasks]
+            errors = []
+            for f in futures:
+                errors.append(f.result())
+                bar.update(1)
+    bar.close()
+    E = {name: np.array(errors[i * a.seeds:(i + 1) * a.seeds]) for i, name in enumerate(CALIBRATORS)}
     at = sorted({n for n in (8, 12, 16, 20, a.budget) if n <= a.budget})
     results = []
-    for name, make in makers.items():
-        E = np.array([campaign(surface, make, s, a.budget)
-                      for s in tqdm(range(a.seeds), desc=name, file=sys.stderr)])
-        results.append({"calibrator": name, "median_error_deg": {n: float(np.median(E[:, n - 1])) for n in at},
-                        "final_error_iqr_deg": [float(q) for q in np.percentile(E[:, -1], [25, 75])]})
+    for name, e in E.items():
+        median = np.median(e, axis=0)
+        stays = [n for n in range(1, a.budget + 1) if np.all(median[n - 1:] <= 0.25)]
+        p = (None if name == "random" else
+             float(mannwhitneyu(e[:, -1], E["random"][:, -1], alternative="less").pvalue))
+        results.append({"calibrator": name, "median_error_deg": {n: float(median[n - 1]) for n in at},
+                        "final_error_iqr_deg": [float(q) for q in np.percentile(e[:, -1], [25, 75])],
+                        "evals_to_target_median": stays[0] if stays else None, "vs_random_p": p})
     if a.json:
         print(json.dumps({"noise_sd_deg": surface.noise_sd, "seeds": a.seeds, "results": results}))
         return 0
-    print(f"surrogate Repose: scatter {surface.noise_sd:.2f} deg, {a.seeds} seeds; median error (deg) after n evaluations")
-    print("| calibrator | " + " | ".join(f"n = {n}" for n in at) + " | final IQR |")
-    print("|---|" + "---|" * (len(at) + 1))
+    print(f"surrogate Repose: scatter {surface.noise_sd:.2f} deg, {a.seeds} seeds; median error (deg) "
+          "after n evaluations; evals until the median stays within 0.25 deg; p: final error < random")
+    print("| calibrator | " + " | ".join(f"n = {n}" for n in at) + " | final IQR | evals to 0.25 | p |")
+    print("|---|" + "---|" * (len(at) + 3))
     for r in results:
         q = r["final_error_iqr_deg"]
+        n25 = r["evals_to_target_median"]
+        p = "-" if r["vs_random_p"] is None else f"{r['vs_random_p']:.2g}"
         print(f"| {r['calibrator']} | " + " | ".join(f"{r['median_error_deg'][n]:.2f}" for n in at)
-              + f" | {q[0]:.2f} - {q[1]:.2f} |")
+              + f" | {q[0]:.2f} - {q[1]:.2f} | {n25 if n25 is not None else '-'} | {p} |")
     return 0
 
 

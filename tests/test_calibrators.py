@@ -1,4 +1,8 @@
 """One contract for every calibrator, and the response-surface statistics."""
+import subprocess
+import sys
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pandas as pd
@@ -152,9 +156,8 @@ def test_gp_length_scale_floor_is_applied_and_checked():
     def fitted_length_scales(floor):
         cal = GPBO(space, 1.0, seed=0, min_length_scale=floor)
         rng = np.random.default_rng(0)
-        for _ in range(12):
-            x = cal.ask(1)
-            cal.tell(x, [float(np.sin(8 * x[0][0]) + rng.normal(0, 0.3))])  # wiggly: pulls the scale down
+        X = np.column_stack([rng.uniform(lo, hi, 16) for lo, hi in space.values()])
+        cal.tell(X, np.sin(8 * X[:, 0]) + rng.normal(0, 0.3, 16))  # wiggly: pulls the scale down
         return np.atleast_1d(cal._fit(cal.to_unit(cal.X), cal.y).kernel_.k1.k2.length_scale)
 
     assert fitted_length_scales(0.01).min() < 0.3  # these data do want a shorter scale...
@@ -223,10 +226,6 @@ def test_focused_reference_stage_sharpens_the_surface_near_the_target():
 
 
 def _benchmark(args, tmp_path):
-    import subprocess
-    import sys
-    from pathlib import Path
-
     script = Path(__file__).resolve().parents[1] / "scripts" / "benchmark_calibrators.py"
     return subprocess.run([sys.executable, str(script), *args, "--out", str(tmp_path)],
                           capture_output=True, text=True, timeout=600)
@@ -265,4 +264,37 @@ def test_benchmark_script_json_and_resume(tmp_path):
 ])
 def test_benchmark_script_rejects_bad_input(tmp_path, args, message):
     res = _benchmark(args, tmp_path)
+    assert res.returncode == 2 and message in res.stderr and "Traceback" not in res.stderr
+
+
+def _surrogate(args):
+    script = Path(__file__).resolve().parents[1] / "scripts" / "surrogate_repose.py"
+    return subprocess.run([sys.executable, str(script), *args], capture_output=True, text=True,
+                          timeout=600, cwd=script.parents[1])
+
+
+def test_surrogate_script_json_and_its_determinism():
+    """The surrogate Repose comparison (scripts/surrogate_repose.py) on the shipped reference:
+    its --json shape, errors that are errors, and the same numbers from one or two processes."""
+    import json
+
+    one = _surrogate(["--seeds", "1", "--budget", "8", "--json"])
+    assert one.returncode == 0, one.stderr
+    out = json.loads(one.stdout)
+    assert 1.0 < out["noise_sd_deg"] < 2.5  # the reference's scatter (1.54 deg)
+    names = [r["calibrator"] for r in out["results"]]
+    assert names[-1] == "random" and any("shipped" in n for n in names)
+    for r in out["results"]:
+        assert r["median_error_deg"]["8"] >= 0 and r["final_error_iqr_deg"][0] <= r["final_error_iqr_deg"][1]
+        assert (r["vs_random_p"] is None) == (r["calibrator"] == "random")
+    two = _surrogate(["--seeds", "1", "--budget", "8", "--json", "--jobs", "2"])
+    assert json.loads(two.stdout)["results"] == out["results"]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--seeds", "0"], "--seeds must be >= 1"),
+    (["--reference", "nowhere.csv"], "no reference file 'nowhere.csv'"),
+])
+def test_surrogate_script_rejects_bad_input(args, message):
+    res = _surrogate(args)
     assert res.returncode == 2 and message in res.stderr and "Traceback" not in res.stderr
