@@ -146,6 +146,40 @@ def test_ccd_reports_the_solution_set_in_3d():
     assert angle(np.array([list(rec.parameters.values())]))[0] == pytest.approx(17.5, abs=0.2)
 
 
+def _noisy_plane(X, rng):
+    """A 2-parameter observable with a line of solutions (value 1) and unit-ish scatter."""
+    X = np.atleast_2d(X)
+    return 2 * X[:, 0] + X[:, 1] + rng.normal(0, 0.3, len(X))
+
+
+def test_gp_expected_loss_acquisition_asks_where_it_would_recommend():
+    """acquisition="expected-loss": after the initial design the next point is the
+    recommendation's (mu - target)^2 + sd^2 minimum (up to the candidate sets, which differ);
+    in a batch the later points explore instead of repeating it (calibrators/gp.py)."""
+    from calibrators.gp import _predict
+
+    space = {"a": (0.0, 1.0), "b": (0.0, 1.0)}
+    rng = np.random.default_rng(3)
+    cal = GPBO(space, 1.0, seed=0)
+    assert cal.acquisition == "expected-loss"
+    for _ in range(10):
+        x = cal.ask(1)
+        cal.tell(x, _noisy_plane(x, rng))
+    x = np.array(cal.ask(1))
+    rec = cal.recommend()
+    gp = cal._fit(cal.to_unit(cal.X), cal.y)
+    grid = np.stack(np.meshgrid(np.linspace(0, 1, 41), np.linspace(0, 1, 41)), -1).reshape(-1, 2)
+    mu, sd = _predict(gp, np.vstack([grid, cal.to_unit(x), cal.to_unit([list(rec.parameters.values())])]))
+    loss = (mu - 1.0) ** 2 + sd**2
+    assert loss[-2] <= loss[:-2].min() * 1.05 + 1e-9  # the asked point is as good as the best of a fine grid
+    assert loss[-2] == pytest.approx(loss[-1], rel=0.05, abs=1e-6)  # and as good as the recommendation
+
+    batch = np.array(cal.ask(3))
+    assert np.min(np.linalg.norm(batch[1:] - batch[0], axis=1)) > 0.01  # no repeats within a batch
+    with pytest.raises(ValueError, match="acquisition must be one of expected-loss, lcb"):
+        GPBO(space, 1.0, acquisition="ei")
+
+
 def test_gp_length_scale_floor_is_applied_and_checked():
     """GP-BO may not fit correlation lengths below its floor (a fraction of the box), and a
     floor outside the accepted range is refused (calibrators/gp.py)."""
