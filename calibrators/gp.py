@@ -37,13 +37,16 @@ from .base import Calibrator, Recommendation
 
 
 # Shortest correlation length the GP may fit, as a fraction of the box. Maximum likelihood on
-# 10-20 noisy points sometimes interpolates them exactly (length scales of a few % of the box,
-# white noise -> 0), and the recommendation then sticks at one lucky observation (seen in a
-# Repose campaign). A floor of 0.3 was tried against it and measured on a surrogate Repose
-# (scripts/surrogate_repose.py: the reference surface plus its 1.54 deg scatter, 24 seeds,
-# budget 20): median final error 0.58 deg with the floor, 0.40 without, random search 0.78.
-# The floor did not pay, so the default stays at 0.01 (nearly none); it remains settable.
-MIN_LENGTH_SCALE = 0.01
+# 10-20 noisy points will otherwise explain scatter as signal: the expected-loss acquisition
+# piles evaluations up within ~0.005 of the box around the recommendation, and a Repose
+# campaign then fitted a length of 0.01 in e_pp (the former floor) and ~100 in the other two,
+# so that tiny e_pp differences "explained" its near-replicates' 1.5 deg scatter and the mean
+# was carried unchanged to mu_s_pp 0.45 (it predicted 17.5 deg; the run there gave 5.5). The
+# Repose reference surface (384 runs) fits lengths of 0.48-1.6 of the box, and Roll's ~1/mu_r
+# response, the most curved of the benches, 0.42-0.71 without a floor (its 5 stored GP
+# campaigns), so 0.1 removes only what is noise. (With the lcb acquisition, which spreads its
+# points, a floor of 0.3 had not paid on the surrogate Repose.)
+MIN_LENGTH_SCALE = 0.1
 ACQUISITIONS = ("expected-loss", "lcb")
 
 

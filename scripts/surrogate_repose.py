@@ -11,10 +11,11 @@ of the calibrators' statistics, not of the physics; the competition itself runs 
         [--seeds 12] [--budget 20] [--jobs 2] [--json]
 
 Compares GP-BO as shipped (acquisition "expected-loss", length-scale floor
-calibrators.gp.MIN_LENGTH_SCALE), GP-BO with the lcb acquisition (the default until it lost
-here), GP-BO with the floor raised to 0.3 of the box (a smoother model), and random search:
+calibrators.gp.MIN_LENGTH_SCALE), the same with the former floor 0.01, the former default
+(acquisition "lcb", floor 0.01), and random search:
 the median error after n evaluations, evaluations until the median stays within 0.25 deg,
-and a one-sided Mann-Whitney U of the final errors against random search.
+a one-sided Mann-Whitney U of the final errors against random search, and how many seeds
+recommend a point more than 2 deg off after their 10th evaluation (a model gone astray).
 """
 from __future__ import annotations
 
@@ -60,8 +61,9 @@ def _space():
 
 CALIBRATORS = {  # name -> calibrator for one seed (functions, so that workers can build them)
     f"gp (shipped: expected-loss, floor {MIN_LENGTH_SCALE:g})": lambda s: GPBO(_space(), TARGET, s),
-    "gp (lcb)": lambda s: GPBO(_space(), TARGET, s, acquisition="lcb"),
-    "gp (floor 0.3)": lambda s: GPBO(_space(), TARGET, s, min_length_scale=0.3),
+    "gp (expected-loss, floor 0.01)": lambda s: GPBO(_space(), TARGET, s, min_length_scale=0.01),
+    "gp (lcb, floor 0.01: the former default)": lambda s: GPBO(_space(), TARGET, s, acquisition="lcb",
+                                                                min_length_scale=0.01),
     "random": lambda s: RandomSearch(_space(), TARGET, s),
 }
 _SURFACE = {}
@@ -133,20 +135,23 @@ def main(argv=None):
              float(mannwhitneyu(e[:, -1], E["random"][:, -1], alternative="less").pvalue))
         results.append({"calibrator": name, "median_error_deg": {n: float(median[n - 1]) for n in at},
                         "final_error_iqr_deg": [float(q) for q in np.percentile(e[:, -1], [25, 75])],
-                        "evals_to_target_median": stays[0] if stays else None, "vs_random_p": p})
+                        "evals_to_target_median": stays[0] if stays else None, "vs_random_p": p,
+                        "seeds_astray_after_10": int(np.sum(np.any(e[:, 10:] > 2.0, axis=1)))})
     if a.json:
         print(json.dumps({"noise_sd_deg": surface.noise_sd, "seeds": a.seeds, "results": results}))
         return 0
     print(f"surrogate Repose: scatter {surface.noise_sd:.2f} deg, {a.seeds} seeds; median error (deg) "
-          "after n evaluations; evals until the median stays within 0.25 deg; p: final error < random")
-    print("| calibrator | " + " | ".join(f"n = {n}" for n in at) + " | final IQR | evals to 0.25 | p |")
-    print("|---|" + "---|" * (len(at) + 3))
+          "after n evaluations; evals until the median stays within 0.25 deg; p: final error < random;\n"
+          "astray: seeds recommending a point > 2 deg off after their 10th evaluation")
+    print("| calibrator | " + " | ".join(f"n = {n}" for n in at) + " | final IQR | evals to 0.25 | p | astray |")
+    print("|---|" + "---|" * (len(at) + 4))
     for r in results:
         q = r["final_error_iqr_deg"]
         n25 = r["evals_to_target_median"]
         p = "-" if r["vs_random_p"] is None else f"{r['vs_random_p']:.2g}"
         print(f"| {r['calibrator']} | " + " | ".join(f"{r['median_error_deg'][n]:.2f}" for n in at)
-              + f" | {q[0]:.2f} - {q[1]:.2f} | {n25 if n25 is not None else '-'} | {p} |")
+              + f" | {q[0]:.2f} - {q[1]:.2f} | {n25 if n25 is not None else '-'} | {p} "
+              f"| {r['seeds_astray_after_10']}/{a.seeds} |")
     return 0
 
 

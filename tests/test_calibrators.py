@@ -321,6 +321,7 @@ def test_surrogate_script_json_and_its_determinism():
     for r in out["results"]:
         assert r["median_error_deg"]["8"] >= 0 and r["final_error_iqr_deg"][0] <= r["final_error_iqr_deg"][1]
         assert (r["vs_random_p"] is None) == (r["calibrator"] == "random")
+        assert 0 <= r["seeds_astray_after_10"] <= 1
     two = _surrogate(["--seeds", "1", "--budget", "8", "--json", "--jobs", "2"])
     assert json.loads(two.stdout)["results"] == out["results"]
 
