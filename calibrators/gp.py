@@ -3,7 +3,9 @@
 Two ways to use the GP, both with a noise term (the simulator is noisy) and an initial
 Latin-hypercube design:
 
-- mode="observable" (default): the GP models the observable itself, which is smooth. The
+- mode="observable" (default): the GP (Matern 5/2 on the unit box plus white noise, one
+  correlation length for all parameters by default, floored at a tenth of the box: see
+  _gp and MIN_LENGTH_SCALE) models the observable itself, which is smooth. The
   recommendation minimises the posterior expected squared distance to the target,
   (mu(x) - target)^2 + sigma(x)^2, sigma the s.d. of the mean (not of one simulation), with
   the spread of the posterior solution set (|mu - target| <= sigma) as its uncertainty. The
@@ -19,8 +21,9 @@ Latin-hypercube design:
 
 Batches (ask(n > 1)) use the constant liar: each proposal is told its own predicted value
 before the next is chosen (scikit-optimize's "cl_min" strategy in error mode). In observable
-mode the first point of a batch follows the acquisition and the others the lcb: after a
-liar at the recommendation the expected loss would ask for the same point again.
+mode the first point of a batch follows the acquisition and the others the lcb, at least
+BATCH_SPACING apart: after a liar at the recommendation the expected loss would ask for the
+same point again.
 """
 from __future__ import annotations
 
@@ -48,11 +51,21 @@ from .base import Calibrator, Recommendation
 # points, a floor of 0.3 had not paid on the surrogate Repose.)
 MIN_LENGTH_SCALE = 0.1
 ACQUISITIONS = ("expected-loss", "lcb")
+BATCH_SPACING = 0.05  # least distance (unit box) between the points of one batch
 
 
-def _gp(k, seed, min_length_scale=MIN_LENGTH_SCALE):
+def _gp(k, seed, min_length_scale=MIN_LENGTH_SCALE, per_parameter=False):
+    """The GP: Matern 5/2 on the unit box, one correlation length for all parameters unless
+    per_parameter (ARD). One length: on 10-20 noisy points maximum likelihood over three
+    lengths has several optima close in likelihood, and the fit hopped between them from one
+    evaluation to the next; the recommendation then jumped for a step to a point degrees off
+    (surrogate Repose, 24 seeds: 12 campaigns > 2 deg off after their 10th evaluation with
+    three lengths, 2 with one). The box is the user's scale for each parameter, so one length
+    in box units is a fair prior; the data still set the trend in each direction."""
+    start = max(0.3, min_length_scale)
     kernel = (ConstantKernel(1.0, (1e-3, 1e3))
-              * Matern(length_scale=[max(0.3, min_length_scale)] * k, length_scale_bounds=(min_length_scale, 1e2), nu=2.5)
+              * Matern(length_scale=[start] * k if per_parameter else start,
+                       length_scale_bounds=(min_length_scale, 1e2), nu=2.5)
               + WhiteKernel(1e-4, (1e-8, 1e0)))
     return GaussianProcessRegressor(kernel=kernel, normalize_y=True, n_restarts_optimizer=2,
                                     random_state=int(seed) if seed is not None else None)
@@ -82,9 +95,10 @@ class GPBO(Calibrator):
 
     def __init__(self, space, target, seed=None, mode="observable", n_initial=None,
                  acquisition="expected-loss", kappa=1.0, acq_func="EI", n_candidates=2000,
-                 min_length_scale=MIN_LENGTH_SCALE):
+                 min_length_scale=MIN_LENGTH_SCALE, per_parameter_lengths=False):
         """acquisition and kappa: observable mode's next point (module docstring); acq_func:
-        scikit-optimize's acquisition in error mode."""
+        scikit-optimize's acquisition in error mode; per_parameter_lengths: one correlation
+        length per parameter (ARD) instead of one for all (see _gp)."""
         super().__init__(space, target, seed)
         if mode not in ("observable", "error"):
             raise ValueError("mode must be 'observable' or 'error'")
@@ -95,6 +109,7 @@ class GPBO(Calibrator):
         if not 1e-3 <= min_length_scale <= 10:
             raise ValueError(f"min_length_scale must be in [0.001, 10] (a fraction of the box), got {min_length_scale}")
         self.min_length_scale = float(min_length_scale)
+        self.per_parameter_lengths = bool(per_parameter_lengths)
         self.n_initial = int(n_initial if n_initial is not None else max(3, 2 * self.k + 1))
         self.kappa = float(kappa)
         self.n_candidates = int(n_candidates)
@@ -112,13 +127,17 @@ class GPBO(Calibrator):
 
     # -- observable mode ---------------------------------------------------------------------
     def _fit(self, U, y):
-        gp = _gp(self.k, self._seed, self.min_length_scale)
+        gp = _gp(self.k, self._seed, self.min_length_scale, self.per_parameter_lengths)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # kernel bounds reached on tiny data sets
             gp.fit(U, y)
         return gp
 
-    def _propose(self, U, y, acquisition):
+    def _propose(self, U, y, acquisition, pending=()):
+        """The next point in the unit box. `pending`: points already proposed in this batch
+        (unit box); candidates within BATCH_SPACING of them are left out, so that a batch
+        spends its parallel runs on different points (the liar alone does not always move
+        the lcb's minimum off a noisy model's first pick)."""
         gp = self._fit(U, y)
         C = np.vstack([self._candidates, np.clip(U[np.argmin(np.abs(y - self.target))] +
                                                  0.05 * self.rng.standard_normal((200, self.k)), 0, 1)])
@@ -127,6 +146,8 @@ class GPBO(Calibrator):
             score = (mu - self.target) ** 2 + sd**2
         else:
             score = np.abs(mu - self.target) - self.kappa * sd
+        for p in pending:
+            score[np.linalg.norm(C - p, axis=1) < BATCH_SPACING] = np.inf
         return C[int(np.argmin(score))], gp
 
     def ask(self, n: int = 1) -> list[list[float]]:
@@ -142,8 +163,9 @@ class GPBO(Calibrator):
             if len(y_known) < 2:  # initial points still being evaluated: explore
                 out.append(list(self.from_unit(self.rng.uniform(size=self.k))))
                 continue
+            pending = self.to_unit(np.array(X_known[len(self.y):])) if len(X_known) > len(self.y) else ()
             u, gp = self._propose(self.to_unit(np.array(X_known)), np.array(y_known),
-                                  self.acquisition if len(X_known) == len(self.y) else "lcb")
+                                  "lcb" if len(pending) else self.acquisition, pending)
             x = self.from_unit(u)
             out.append(list(x))
             X_known.append(x)

@@ -11,8 +11,9 @@ of the calibrators' statistics, not of the physics; the competition itself runs 
         [--seeds 12] [--budget 20] [--jobs 2] [--json]
 
 Compares GP-BO as shipped (acquisition "expected-loss", length-scale floor
-calibrators.gp.MIN_LENGTH_SCALE), the same with the former floor 0.01, the former default
-(acquisition "lcb", floor 0.01), and random search:
+calibrators.gp.MIN_LENGTH_SCALE, one correlation length), the same with one length per
+parameter, that with the former floor 0.01 too, the former default (acquisition "lcb",
+floor 0.01, one length per parameter), and random search:
 the median error after n evaluations, evaluations until the median stays within 0.25 deg,
 a one-sided Mann-Whitney U of the final errors against random search, and how many seeds
 recommend a point more than 2 deg off after their 10th evaluation (a model gone astray).
@@ -60,10 +61,12 @@ def _space():
 
 
 CALIBRATORS = {  # name -> calibrator for one seed (functions, so that workers can build them)
-    f"gp (shipped: expected-loss, floor {MIN_LENGTH_SCALE:g})": lambda s: GPBO(_space(), TARGET, s),
-    "gp (expected-loss, floor 0.01)": lambda s: GPBO(_space(), TARGET, s, min_length_scale=0.01),
-    "gp (lcb, floor 0.01: the former default)": lambda s: GPBO(_space(), TARGET, s, acquisition="lcb",
-                                                                min_length_scale=0.01),
+    f"gp (shipped: expected-loss, floor {MIN_LENGTH_SCALE:g}, one length)": lambda s: GPBO(_space(), TARGET, s),
+    "gp (expected-loss, one length per parameter)": lambda s: GPBO(_space(), TARGET, s, per_parameter_lengths=True),
+    "gp (expected-loss, floor 0.01, one length per parameter)":
+        lambda s: GPBO(_space(), TARGET, s, min_length_scale=0.01, per_parameter_lengths=True),
+    "gp (lcb, floor 0.01, one length per parameter: the former default)":
+        lambda s: GPBO(_space(), TARGET, s, acquisition="lcb", min_length_scale=0.01, per_parameter_lengths=True),
     "random": lambda s: RandomSearch(_space(), TARGET, s),
 }
 _SURFACE = {}

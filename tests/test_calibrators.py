@@ -200,6 +200,18 @@ def test_gp_length_scale_floor_is_applied_and_checked():
         GPBO(space, 1.0, min_length_scale=0.0)
 
 
+def test_gp_fits_one_correlation_length_unless_asked_for_one_per_parameter():
+    space = {"a": (0.0, 1.0), "b": (0.0, 1.0), "c": (5.0, 9.0)}
+    rng = np.random.default_rng(1)
+    X = rng.uniform([0, 0, 5], [1, 1, 9], size=(12, 3))
+    y = X[:, 0] + 0.1 * X[:, 2] + rng.normal(0, 0.05, 12)
+    for per_parameter, n_lengths in ((False, 1), (True, 3)):
+        cal = GPBO(space, 1.0, seed=0, per_parameter_lengths=per_parameter)
+        cal.tell(X, y)
+        length = cal._fit(cal.to_unit(cal.X), cal.y).kernel_.k1.k2.length_scale
+        assert np.atleast_1d(length).shape == (n_lengths,)
+
+
 def test_reference_surface_recovers_a_noisy_function():
     """The benchmark's Repose truth: from 128 noisy samples (s.d. 1) of a known smooth function
     of three parameters, the surface recovers the noise level and the mean to within its own
