@@ -59,8 +59,8 @@ def _gp(k, seed, min_length_scale=MIN_LENGTH_SCALE, per_parameter=False):
     per_parameter (ARD). One length: on 10-20 noisy points maximum likelihood over three
     lengths has several optima close in likelihood, and the fit hopped between them from one
     evaluation to the next; the recommendation then jumped for a step to a point degrees off
-    (surrogate Repose, 24 seeds: 12 campaigns > 2 deg off after their 10th evaluation with
-    three lengths, 2 with one). The box is the user's scale for each parameter, so one length
+    (scripts/surrogate_repose.py, 48 seeds: 19 campaigns > 2 deg off after their 10th
+    evaluation with three lengths, 3 with one; final median error 0.44 against 0.38 deg). The box is the user's scale for each parameter, so one length
     in box units is a fair prior; the data still set the trend in each direction."""
     start = max(0.3, min_length_scale)
     kernel = (ConstantKernel(1.0, (1e-3, 1e3))
