@@ -32,6 +32,7 @@ import gymnasium as gym
 import numpy as np
 import pandas as pd
 from scipy.stats import mannwhitneyu
+from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 import zbgym  # noqa: F401  (registers the environments)
@@ -99,6 +100,9 @@ def main(argv=None):
     ap.add_argument("--jobs", type=int, default=1, help="campaigns run at once (processes)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
+    # One BLAS thread here as in the workers: the GP fits then round alike, and --jobs does
+    # not change the numbers.
+    threadpool_limits(1)
     if a.seeds < 1 or a.budget < 8 or a.jobs < 1:
         print("error: --seeds must be >= 1, --budget >= 8 and --jobs >= 1", file=sys.stderr)
         return 2
