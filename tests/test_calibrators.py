@@ -174,8 +174,11 @@ def test_gp_expected_loss_acquisition_asks_where_it_would_recommend():
     assert loss[-2] <= loss[:-2].min() * 1.05 + 1e-9  # the asked point is as good as the best of a fine grid
     assert loss[-2] == pytest.approx(loss[-1], rel=0.05, abs=1e-6)  # and as good as the recommendation
 
-    batch = np.array(cal.ask(3))
-    assert np.min(np.linalg.norm(batch[1:] - batch[0], axis=1)) > 0.01  # no repeats within a batch
+    from calibrators.gp import BATCH_SPACING
+
+    batch = np.array(cal.ask(3))  # the space is the unit box, so distances are in box units
+    apart = [np.linalg.norm(batch[i] - batch[j]) for i in range(3) for j in range(i)]
+    assert min(apart) >= BATCH_SPACING - 1e-12  # no repeats within a batch
     with pytest.raises(ValueError, match="acquisition must be one of expected-loss, lcb"):
         GPBO(space, 1.0, acquisition="ei")
 
@@ -183,8 +186,6 @@ def test_gp_expected_loss_acquisition_asks_where_it_would_recommend():
 def test_gp_length_scale_floor_is_applied_and_checked():
     """GP-BO may not fit correlation lengths below its floor (a fraction of the box), and a
     floor outside the accepted range is refused (calibrators/gp.py)."""
-    from calibrators import GPBO
-
     space = {"a": (0.1, 0.8), "b": (0.4, 0.9)}
 
     def fitted_length_scales(floor):
