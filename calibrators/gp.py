@@ -14,6 +14,14 @@ Latin-hypercube design:
     do, so the evaluations go where the answer will be read and pin its mean down; on a
     noisy bench they pile up there as near-replicates, which also lets the GP tell the
     scatter from the trend.
+  - "knowledge-gradient": the point whose run is expected to lower the recommendation's loss
+    most (knowledge_gradient). It does not re-run a point already known to read off the
+    target, which the expected loss can do when its first good-looking point is off. On the
+    surrogate Repose (scripts/surrogate_repose.py --calibrators gp-kg --seeds 96) it ends level with
+    "expected-loss" (median error 0.31 against 0.32 deg, paired Wilcoxon p = 0.67) with more
+    campaigns astray (10 against 4), and on the deterministic benches it refines more slowly
+    (Roll: 0.25 % after 20 evaluations against 0.03 %, one seed of 5 above 1 %), so it is
+    not the default.
   - "lcb": the lower confidence bound of the distance, |mu(x) - target| - kappa sigma(x),
     which explores the solution set (wider, slower to settle on a noisy bench).
 - mode="error": scikit-optimize's own Optimizer minimises |observable - target| / |target|
@@ -50,7 +58,9 @@ from .base import Calibrator, Recommendation
 # campaigns), so 0.1 removes only what is noise. (With the lcb acquisition, which spreads its
 # points, a floor of 0.3 had not paid on the surrogate Repose.)
 MIN_LENGTH_SCALE = 0.1
-ACQUISITIONS = ("expected-loss", "lcb")
+ACQUISITIONS = ("expected-loss", "knowledge-gradient", "lcb")
+KG_NODES = 16  # Gauss-Hermite nodes for the knowledge gradient's expectation over the outcome
+KG_SET = 500  # points over which the knowledge gradient takes its minimum (and candidates)
 BATCH_SPACING = 0.05  # least distance (unit box) between the points of one batch
 
 
@@ -88,6 +98,34 @@ def _noise_sd(gp):
     kernel's second term), scaled back from normalised y."""
     level = float(gp.kernel_.k2.noise_level)
     return float(np.sqrt(level) * np.atleast_1d(gp.y_train_std_)[0])
+
+
+def knowledge_gradient(gp, S, target):
+    """For each point c of S, how much one simulation there is expected to lower the loss of
+    the recommendation, which is min over S of L(x) = (mu(x) - target)^2 + sd(x)^2.
+
+    After a simulation y at c, mu(x) moves by b(x) Z (Z ~ N(0, 1), b(x) = cov(x, c) /
+    sqrt(sd(c)^2 + noise^2)) and sd(x)^2 falls by b(x)^2, so L(x) becomes (mu(x) + b(x) Z -
+    target)^2 + sd(x)^2 - b(x)^2, whose expectation is L(x) again: a run pays only through the
+    min, by letting the recommendation move. The knowledge gradient of c is min L - E_Z[min L
+    after a run at c] >= 0 (Frazier, Powell & Dayanik 2009, here for this loss), the
+    expectation by Gauss-Hermite quadrature. Unlike the expected loss it does not re-run a
+    point whose mean is already pinned down off the target: that run would hardly move it."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        mu, cov = gp.predict(S, return_cov=True)
+    noise_var = _noise_sd(gp) ** 2
+    cov = cov - np.eye(len(S)) * noise_var  # predict() adds the white-noise term on the diagonal
+    var = np.maximum(np.diag(cov), 0.0)
+    # B[a, c]: how far mu(a) moves per unit Z after a run at c
+    B = cov / np.sqrt(np.maximum(var + noise_var, 1e-300))[None, :]
+    z, w = np.polynomial.hermite_e.hermegauss(KG_NODES)
+    w = w / w.sum()
+    dev = (mu - target)[:, None]
+    after = np.zeros(len(S))
+    for zj, wj in zip(z, w):
+        after += wj * np.min((dev + B * zj) ** 2 + var[:, None] - B**2, axis=0)
+    return np.maximum(np.min(dev[:, 0] ** 2 + var) - after, 0.0)
 
 
 class GPBO(Calibrator):
@@ -141,6 +179,9 @@ class GPBO(Calibrator):
         gp = self._fit(U, y)
         C = np.vstack([self._candidates, np.clip(U[np.argmin(np.abs(y - self.target))] +
                                                  0.05 * self.rng.standard_normal((200, self.k)), 0, 1)])
+        if acquisition == "knowledge-gradient":
+            S = C[-KG_SET:]  # the local candidates and the last of the global ones
+            return S[int(np.argmax(knowledge_gradient(gp, S, self.target)))], gp
         mu, sd = _predict(gp, C)
         if acquisition == "expected-loss":
             score = (mu - self.target) ** 2 + sd**2

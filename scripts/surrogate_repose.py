@@ -8,15 +8,21 @@ scatter. The true error of a recommendation is exact here (the mean is known). I
 of the calibrators' statistics, not of the physics; the competition itself runs the bench.
 
     python scripts/surrogate_repose.py [--reference docs/calibrators/repose/repose_reference.csv]
-        [--seeds 12] [--budget 20] [--jobs 2] [--json]
+        [--seeds 12] [--budget 20] [--jobs 2] [--calibrators gp,gp-kg,...] [--noise-sd DEG] [--json]
 
-Compares GP-BO as shipped (acquisition "expected-loss", length-scale floor
-calibrators.gp.MIN_LENGTH_SCALE, one correlation length), the same with one length per
-parameter, that with the former floor 0.01 too, the former default (acquisition "lcb",
-floor 0.01, one length per parameter), and random search:
-the median error after n evaluations, evaluations until the median stays within 0.25 deg,
-a one-sided Mann-Whitney U of the final errors against random search, and how many seeds
-recommend a point more than 2 deg off after their 10th evaluation (a model gone astray).
+By default it compares GP-BO as shipped (key gp: acquisition "expected-loss", length-scale
+floor calibrators.gp.MIN_LENGTH_SCALE, one correlation length), the knowledge-gradient
+acquisition (gp-kg), one length per parameter (gp-ard), that with the former floor 0.01 too
+(gp-ard-0.01), the former default (gp-former: acquisition "lcb", floor 0.01, one length per
+parameter), and random search (random, always run: the baseline). On request also the CCD
+response surface as in the competition (ccd) and the study's own procedure (ccd-study:
+8-level steepest climb, 19-run rotatable CCD, then check runs; run it with --budget 32 to
+give it the study's 32 evaluations). For each: the median error after n evaluations,
+evaluations until the median stays within 0.25 deg, a one-sided Mann-Whitney U of the final
+errors against random search, and how many seeds recommend a point more than 2 deg off after
+their 10th evaluation (a model gone astray). --noise-sd replaces the reference's scatter
+(the same draws, scaled; several levels comma-separated, "ref" for the reference's own): how
+the calibrators would fare on a quieter or noisier bench. --plot writes the median curves.
 """
 from __future__ import annotations
 
@@ -36,7 +42,7 @@ from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 import zbgym  # noqa: F401  (registers the environments)
-from calibrators import GPBO, RandomSearch
+from calibrators import CCDRSM, GPBO, RandomSearch
 from calibrators.gp import MIN_LENGTH_SCALE
 from calibrators.reference import ReferenceSurface
 
@@ -61,35 +67,84 @@ def _space():
     return dict(BOX)
 
 
-CALIBRATORS = {  # name -> calibrator for one seed (functions, so that workers can build them)
-    f"gp (shipped: expected-loss, floor {MIN_LENGTH_SCALE:g}, one length)": lambda s: GPBO(_space(), TARGET, s),
-    "gp (expected-loss, one length per parameter)": lambda s: GPBO(_space(), TARGET, s, per_parameter_lengths=True),
-    "gp (expected-loss, floor 0.01, one length per parameter)":
-        lambda s: GPBO(_space(), TARGET, s, min_length_scale=0.01, per_parameter_lengths=True),
-    "gp (lcb, floor 0.01, one length per parameter: the former default)":
-        lambda s: GPBO(_space(), TARGET, s, acquisition="lcb", min_length_scale=0.01, per_parameter_lengths=True),
-    "random": lambda s: RandomSearch(_space(), TARGET, s),
+CALIBRATORS = {  # key -> (description, calibrator for one seed; functions, so that workers can build them)
+    "gp": (f"gp (shipped: expected-loss, floor {MIN_LENGTH_SCALE:g}, one length)",
+           lambda s: GPBO(_space(), TARGET, s)),
+    "gp-kg": ("gp (knowledge-gradient acquisition)",
+              lambda s: GPBO(_space(), TARGET, s, acquisition="knowledge-gradient")),
+    "gp-ard": ("gp (expected-loss, one length per parameter)",
+               lambda s: GPBO(_space(), TARGET, s, per_parameter_lengths=True)),
+    "gp-ard-0.01": ("gp (expected-loss, floor 0.01, one length per parameter)",
+                    lambda s: GPBO(_space(), TARGET, s, min_length_scale=0.01, per_parameter_lengths=True)),
+    "gp-former": ("gp (lcb, floor 0.01, one length per parameter: the former default)",
+                  lambda s: GPBO(_space(), TARGET, s, acquisition="lcb", min_length_scale=0.01,
+                                 per_parameter_lengths=True)),
+    "ccd": ("ccd (as in the competition: rotatable CCD, 3 centre points, then check runs)",
+            lambda s: CCDRSM(_space(), TARGET, s, center_points=3)),
+    "ccd-study": ("the study's procedure (8-level steepest climb, rotatable CCD with 5 centre points, "
+                  "then check runs: 32 evaluations)",
+                  lambda s: CCDRSM(_space(), TARGET, s, climb_levels=8, center_points=5)),
+    "random": ("random", lambda s: RandomSearch(_space(), TARGET, s)),
 }
+DEFAULT_CALIBRATORS = ("gp", "gp-kg", "gp-ard", "gp-ard-0.01", "gp-former", "random")
 _SURFACE = {}
 
 
-def _campaign_task(reference, name, seed, budget):
+def _campaign_task(reference, key, seed, budget, noise_sd):
     if reference not in _SURFACE:  # one fit per worker process
         _SURFACE[reference] = surrogate(reference)
-    return campaign(_SURFACE[reference], CALIBRATORS[name], seed, budget)
+    return campaign(_SURFACE[reference], CALIBRATORS[key][1], seed, budget, noise_sd)
 
 
-def campaign(surface, make, seed, budget):
+def campaign(surface, make, seed, budget, noise_sd=None):
+    """Errors of the recommendation after each evaluation; noise_sd: the simulator's scatter
+    (None: the reference's fitted one)."""
+    noise_sd = surface.noise_sd if noise_sd is None else noise_sd
     cal = make(seed)
     rng = np.random.default_rng(10_000 + seed)  # the simulator's noise, apart from the calibrator's
     errors = []
     for _ in range(budget):
         x = cal.ask(1)
-        cal.tell(x, [float(surface.predict(np.array(x))[0][0] + rng.normal(0, surface.noise_sd))])
+        cal.tell(x, [float(surface.predict(np.array(x))[0][0] + rng.normal(0, noise_sd))])
         rec = cal.recommend()
         mu = surface.predict(np.array([[rec.parameters[n] for n in NAMES]]))[0][0]
         errors.append(abs(mu - TARGET))
     return errors
+
+
+def _noise_levels(text):
+    """--noise-sd: comma-separated scatters in deg, "ref" (None) for the reference's own."""
+    if text is None:
+        return [None]
+    try:
+        levels = [None if v.strip() == "ref" else float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise ValueError(f"--noise-sd {text!r}: expected comma-separated numbers in deg or ref, "
+                         "e.g. 0,0.5,1,ref") from None
+    bad = [v for v in levels if v is not None and not 0.0 <= v <= 10.0]
+    if bad or not levels:
+        raise ValueError(f"--noise-sd must be in [0, 10] deg, got {bad[0] if bad else text!r}")
+    return levels
+
+
+def summarise(E, keys, budget):
+    """E: key -> (seeds x budget) errors at one noise level; one row per calibrator."""
+    at = sorted({n for n in (8, 12, 16, 20, 27, budget) if n <= budget})
+    results = []
+    for key in keys:
+        e = E[key]
+        median = np.median(e, axis=0)
+        stays = [n for n in range(1, budget + 1) if np.all(median[n - 1:] <= 0.25)]
+        p = (None if key == "random" else
+             float(mannwhitneyu(e[:, -1], E["random"][:, -1], alternative="less").pvalue))
+        results.append({"calibrator": key, "description": CALIBRATORS[key][0],
+                        "median_error_deg": {n: float(median[n - 1]) for n in at},
+                        "final_error_iqr_deg": [float(q) for q in np.percentile(e[:, -1], [25, 75])],
+                        "evals_to_target_median": stays[0] if stays else None, "vs_random_p": p,
+                        "seeds_astray_after_10": int(np.sum(np.any(e[:, 10:] > 2.0, axis=1))),
+                        "median_error_curve_deg": [float(m) for m in median],  # after n = 1, 2, ...
+                        "final_errors_deg": [float(v) for v in e[:, -1]]})  # one per seed
+    return results
 
 
 def main(argv=None):
@@ -98,24 +153,38 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=12)
     ap.add_argument("--budget", type=int, default=20)
     ap.add_argument("--jobs", type=int, default=1, help="campaigns run at once (processes)")
+    ap.add_argument("--calibrators", default=",".join(DEFAULT_CALIBRATORS),
+                    help=f"comma-separated, of: {', '.join(CALIBRATORS)} (random always runs: the baseline)")
+    ap.add_argument("--noise-sd", default=None,
+                    help="the simulator's scatter in deg, or several comma-separated; ref (the default) "
+                         "is the reference's fitted one: how the calibrators would fare on a quieter bench")
+    ap.add_argument("--plot", default=None, help="write the median-error curves to this PNG")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     # One BLAS thread here as in the workers: the GP fits then round alike, and --jobs does
     # not change the numbers.
     threadpool_limits(1)
-    if a.seeds < 1 or a.budget < 8 or a.jobs < 1:
-        print("error: --seeds must be >= 1, --budget >= 8 and --jobs >= 1", file=sys.stderr)
-        return 2
-    if not Path(a.reference).is_file():
-        print(f"error: no reference file {a.reference!r} (run scripts/benchmark_calibrators.py "
-              "--envs Repose first)", file=sys.stderr)
-        return 2
     try:
+        if a.seeds < 1 or a.budget < 8 or a.jobs < 1:
+            raise ValueError("--seeds must be >= 1, --budget >= 8 and --jobs >= 1")
+        keys = [k.strip() for k in a.calibrators.split(",") if k.strip()]
+        unknown = [k for k in keys if k not in CALIBRATORS]
+        if unknown or not keys:
+            raise ValueError(f"unknown calibrator {', '.join(unknown) or '(none given)'}; choose from: "
+                             f"{', '.join(CALIBRATORS)}")
+        keys = [k for k in CALIBRATORS if k in keys and k != "random"] + ["random"]
+        levels = _noise_levels(a.noise_sd)
+        if a.plot is not None and not a.plot.endswith(".png"):
+            raise ValueError(f"--plot {a.plot!r}: expected a .png path")
+        if not Path(a.reference).is_file():
+            raise ValueError(f"no reference file {a.reference!r} (run scripts/benchmark_calibrators.py "
+                             "--envs Repose first)")
         surface = surrogate(a.reference)
     except (ValueError, KeyError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    tasks = [(a.reference, name, s, a.budget) for name in CALIBRATORS for s in range(a.seeds)]
+    levels = [surface.noise_sd if v is None else v for v in levels]
+    tasks = [(a.reference, key, s, a.budget, sd) for sd in levels for key in keys for s in range(a.seeds)]
     bar = tqdm(total=len(tasks), desc="surrogate campaigns", file=sys.stderr)
     if a.jobs == 1:
         _SURFACE[a.reference] = surface
@@ -132,34 +201,61 @@ def main(argv=None):
                 errors.append(f.result())
                 bar.update(1)
     bar.close()
-    E = {name: np.array(errors[i * a.seeds:(i + 1) * a.seeds]) for i, name in enumerate(CALIBRATORS)}
-    at = sorted({n for n in (8, 12, 16, 20, a.budget) if n <= a.budget})
-    results = []
-    for name, e in E.items():
-        median = np.median(e, axis=0)
-        stays = [n for n in range(1, a.budget + 1) if np.all(median[n - 1:] <= 0.25)]
-        p = (None if name == "random" else
-             float(mannwhitneyu(e[:, -1], E["random"][:, -1], alternative="less").pvalue))
-        results.append({"calibrator": name, "median_error_deg": {n: float(median[n - 1]) for n in at},
-                        "final_error_iqr_deg": [float(q) for q in np.percentile(e[:, -1], [25, 75])],
-                        "evals_to_target_median": stays[0] if stays else None, "vs_random_p": p,
-                        "seeds_astray_after_10": int(np.sum(np.any(e[:, 10:] > 2.0, axis=1)))})
+    errors = np.array(errors).reshape(len(levels), len(keys), a.seeds, a.budget)
+    by_level = [(sd, summarise(dict(zip(keys, errors[i])), keys, a.budget)) for i, sd in enumerate(levels)]
+    if a.plot:
+        _plot(by_level, a.plot)
     if a.json:
-        print(json.dumps({"noise_sd_deg": surface.noise_sd, "seeds": a.seeds, "results": results}))
+        print(json.dumps({"reference_noise_sd_deg": surface.noise_sd, "seeds": a.seeds, "budget": a.budget,
+                          "results": [{"noise_sd_deg": sd, **r} for sd, rows in by_level for r in rows]}))
         return 0
-    print(f"surrogate Repose: scatter {surface.noise_sd:.2f} deg, {a.seeds} seeds; median error (deg) "
-          "after n evaluations; evals until the median stays within 0.25 deg; p: final error < random;\n"
-          "astray: seeds recommending a point > 2 deg off after their 10th evaluation")
-    print("| calibrator | " + " | ".join(f"n = {n}" for n in at) + " | final IQR | evals to 0.25 | p | astray |")
-    print("|---|" + "---|" * (len(at) + 4))
-    for r in results:
-        q = r["final_error_iqr_deg"]
-        n25 = r["evals_to_target_median"]
-        p = "-" if r["vs_random_p"] is None else f"{r['vs_random_p']:.2g}"
-        print(f"| {r['calibrator']} | " + " | ".join(f"{r['median_error_deg'][n]:.2f}" for n in at)
-              + f" | {q[0]:.2f} - {q[1]:.2f} | {n25 if n25 is not None else '-'} | {p} "
-              f"| {r['seeds_astray_after_10']}/{a.seeds} |")
+    for sd, rows in by_level:
+        at = list(rows[0]["median_error_deg"])
+        print(f"surrogate Repose: scatter {sd:.2f} deg, {a.seeds} seeds; median error (deg) after n "
+              "evaluations; evals until the median stays within 0.25 deg; p: final error < random;\n"
+              "astray: seeds recommending a point > 2 deg off after their 10th evaluation")
+        print("| calibrator | " + " | ".join(f"n = {n}" for n in at) + " | final IQR | evals to 0.25 | p | astray |")
+        print("|---|" + "---|" * (len(at) + 4))
+        for r in rows:
+            q = r["final_error_iqr_deg"]
+            n25 = r["evals_to_target_median"]
+            p = "-" if r["vs_random_p"] is None else f"{r['vs_random_p']:.2g}"
+            print(f"| {r['description']} | " + " | ".join(f"{r['median_error_deg'][n]:.2f}" for n in at)
+                  + f" | {q[0]:.2f} - {q[1]:.2f} | {n25 if n25 is not None else '-'} | {p} "
+                  f"| {r['seeds_astray_after_10']}/{a.seeds} |")
+        print()
+    if a.plot:
+        print(f"written: {a.plot}")
     return 0
+
+
+def _plot(by_level, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ncols = min(3, len(by_level))
+    nrows = -(-len(by_level) // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 3.4 * nrows), squeeze=False, sharey=True)
+    for ax in axes.flat[len(by_level):]:
+        ax.set_visible(False)
+    for ax, (sd, rows) in zip(axes.flat, by_level):
+        for r in rows:
+            curve = r["median_error_curve_deg"]
+            ax.plot(range(1, len(curve) + 1), curve, label=r["calibrator"])
+        ax.axhline(0.25, color="k", lw=0.8, ls="--")
+        ax.axvline(8, color="k", lw=0.8, ls=":")
+        ax.set_title(f"scatter {sd:.2f} deg")
+        ax.set_xlabel("evaluations n")
+        ax.set_yscale("log")
+        ax.xaxis.get_major_locator().set_params(integer=True)
+    for row in axes:
+        row[0].set_ylabel("median error (deg)")
+    axes[0][0].legend(fontsize=7)
+    fig.suptitle("surrogate Repose (exact judge): dashed 0.25 deg, dotted n = 8", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 if __name__ == "__main__":

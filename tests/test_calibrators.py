@@ -179,8 +179,59 @@ def test_gp_expected_loss_acquisition_asks_where_it_would_recommend():
     batch = np.array(cal.ask(3))  # the space is the unit box, so distances are in box units
     apart = [np.linalg.norm(batch[i] - batch[j]) for i in range(3) for j in range(i)]
     assert min(apart) >= BATCH_SPACING - 1e-12  # no repeats within a batch
-    with pytest.raises(ValueError, match="acquisition must be one of expected-loss, lcb"):
+    with pytest.raises(ValueError, match="acquisition must be one of expected-loss, knowledge-gradient, lcb"):
         GPBO(space, 1.0, acquisition="ei")
+
+
+def test_knowledge_gradient_matches_refitting_on_simulated_outcomes():
+    """calibrators.gp.knowledge_gradient (closed-form update + Gauss-Hermite) against brute
+    force: draw the outcome of a run at c from the posterior predictive, condition the GP on
+    it by a fresh fit with the same kernel, take the new min of (mu - t)^2 + sd^2, average."""
+    from skopt.learning import GaussianProcessRegressor as SkGP  # what GPBO fits
+    from skopt.learning.gaussian_process.kernels import ConstantKernel as C, Matern, WhiteKernel
+
+    from calibrators.gp import _predict, knowledge_gradient
+
+    rng = np.random.default_rng(7)
+    X = np.array([[0.05], [0.2], [0.35], [0.5], [0.5], [0.52], [0.8]])
+    y = 0.6 + 0.5 * X[:, 0] + rng.normal(0, 0.15, len(X))
+    kernel = C(0.04) * Matern(0.4, nu=2.5) + WhiteKernel(0.15**2)
+    gp = SkGP(kernel, optimizer=None).fit(X, y)  # fixed hyperparameters: a pure conditioning
+    S = np.linspace(0, 1, 41)[:, None]
+    target = 1.0
+    kg = knowledge_gradient(gp, S, target)
+    mu0, sd0 = _predict(gp, S)
+    loss0 = np.min((mu0 - target) ** 2 + sd0**2)
+    assert kg.max() > 0.05 * loss0  # some run is worth making
+    for c in (5, 30, 38):  # on the replicates, near the solution, beyond it
+        m, s = gp.predict(S[c:c + 1], return_std=True)  # predictive s.d.: the noise included
+        draws = m[0] + s[0] * rng.standard_normal(400)
+        after = []
+        for yc in draws:
+            g = SkGP(kernel, optimizer=None).fit(np.vstack([X, S[c:c + 1]]), np.append(y, yc))
+            mu, sd = _predict(g, S)
+            after.append(np.min((mu - target) ** 2 + sd**2))
+        mc = loss0 - np.mean(after)
+        assert kg[c] == pytest.approx(mc, abs=4 * np.std(after) / np.sqrt(len(after)) + 1e-4)
+    # A run on the well-replicated point (x = 0.5, mean ~0.85, far from the target) teaches
+    # less than one where the line is expected to meet the target.
+    assert kg[20] < kg[int(np.argmax(kg))] / 2
+
+
+def test_gp_knowledge_gradient_acquisition_runs_and_is_deterministic():
+    space = {"a": (0.0, 1.0), "b": (0.0, 1.0)}
+
+    def run():
+        rng = np.random.default_rng(3)
+        cal = GPBO(space, 1.0, seed=0, acquisition="knowledge-gradient")
+        for _ in range(10):
+            x = cal.ask(1)
+            cal.tell(x, _noisy_plane(x, rng))
+        return cal.X.tolist(), cal.recommend()
+
+    (X1, r1), (X2, _) = run(), run()
+    assert X1 == X2
+    assert abs(2 * r1.parameters["a"] + r1.parameters["b"] - 1.0) < 0.3  # near the line of solutions
 
 
 def test_gp_length_scale_floor_is_applied_and_checked():
@@ -320,7 +371,7 @@ def _surrogate(args):
                           timeout=600, cwd=script.parents[1])
 
 
-def test_surrogate_script_json_and_its_determinism():
+def test_surrogate_script_json_and_its_determinism(tmp_path):
     """The surrogate Repose comparison (scripts/surrogate_repose.py) on the shipped reference:
     its --json shape, errors that are errors, and the same numbers from one or two processes."""
     import json
@@ -328,20 +379,40 @@ def test_surrogate_script_json_and_its_determinism():
     one = _surrogate(["--seeds", "1", "--budget", "8", "--json"])
     assert one.returncode == 0, one.stderr
     out = json.loads(one.stdout)
-    assert 1.0 < out["noise_sd_deg"] < 2.5  # the reference's scatter (1.54 deg)
+    assert 1.0 < out["reference_noise_sd_deg"] < 2.5  # the reference's scatter (1.54 deg)
+    assert all(r["noise_sd_deg"] == out["reference_noise_sd_deg"] for r in out["results"])
     names = [r["calibrator"] for r in out["results"]]
-    assert names[-1] == "random" and any("shipped" in n for n in names)
+    assert names[0] == "gp" and names[-1] == "random" and "shipped" in out["results"][0]["description"]
     for r in out["results"]:
         assert r["median_error_deg"]["8"] >= 0 and r["final_error_iqr_deg"][0] <= r["final_error_iqr_deg"][1]
         assert (r["vs_random_p"] is None) == (r["calibrator"] == "random")
         assert 0 <= r["seeds_astray_after_10"] <= 1
+        assert len(r["median_error_curve_deg"]) == 8 and r["final_errors_deg"] == [r["median_error_curve_deg"][-1]]
     two = _surrogate(["--seeds", "1", "--budget", "8", "--json", "--jobs", "2"])
     assert json.loads(two.stdout)["results"] == out["results"]
+    # A chosen few on a noise-free and a noisy bench: random search is always the baseline,
+    # and on exact data GP-BO must find the solution set within 20 evaluations (its 48-seed
+    # median is 0.001 deg there, 0.38 deg at the bench's scatter); the figure is written.
+    png = tmp_path / "noise.png"
+    quiet = _surrogate(["--seeds", "1", "--budget", "20", "--json", "--calibrators", "gp",
+                        "--noise-sd", "0,ref", "--plot", str(png)])
+    q = json.loads(quiet.stdout)
+    sd = out["reference_noise_sd_deg"]
+    assert [(r["noise_sd_deg"], r["calibrator"]) for r in q["results"]] == [
+        (0.0, "gp"), (0.0, "random"), (sd, "gp"), (sd, "random")]
+    assert q["results"][0]["median_error_deg"]["20"] < 0.05
+    # at the reference's scatter the first 8 evaluations are those of the run above
+    assert q["results"][2]["median_error_curve_deg"][:8] == out["results"][0]["median_error_curve_deg"]
+    assert png.stat().st_size > 10_000
 
 
 @pytest.mark.parametrize("args, message", [
     (["--seeds", "0"], "--seeds must be >= 1"),
     (["--reference", "nowhere.csv"], "no reference file 'nowhere.csv'"),
+    (["--calibrators", "gp,bogus"], "unknown calibrator bogus; choose from: gp, gp-kg"),
+    (["--noise-sd", "-1"], "--noise-sd must be in [0, 10] deg, got -1.0"),
+    (["--noise-sd", "0,x"], "--noise-sd '0,x': expected comma-separated numbers in deg or ref"),
+    (["--plot", "a.pdf"], "--plot 'a.pdf': expected a .png path"),
 ])
 def test_surrogate_script_rejects_bad_input(args, message):
     res = _surrogate(args)
