@@ -148,3 +148,58 @@ def test_strongly_damped_corner_of_the_box_runs():
     res = repose.run({"e_pp": 0.1, "mu_s_pp": 0.9, "mu_r_pp": 0.018}, seed=0, fidelity="fast")
     assert res.details["time_step_fraction"] == 0.1 and len(res.details["unstable_reruns"]) == 1
     assert 5.0 < res.value < 30.0 and res.details["pile_still"]
+
+
+def _scatter_script():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "repose_scatter.py"
+    spec = importlib.util.spec_from_file_location("repose_scatter", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_scatter_script_fits_the_power_law_it_is_given():
+    """scripts/repose_scatter.py's summary on made-up runs whose s.d. falls exactly as N^-1/2
+    and whose cost grows as N: the fit returns those exponents and the N for 0.5 deg."""
+    mod = _scatter_script()
+    base = np.array([-1.0, 1.0, -1.0, 1.0])  # s.d. of these 4 = 2 / sqrt(3)
+    runs = []
+    for n in (600, 2400, 9600):
+        sd = 1.2 * math.sqrt(600 / n)
+        for s, z in enumerate(base):
+            runs.append({"n_granules": n, "seed": s, "angle_deg": 17 + sd * z * math.sqrt(3) / 2,
+                         "seconds": 0.02 * n, "granules_on_sheet": n, "granules_fallen_off": 0})
+    rows, fit = mod.summarise(runs, [600, 2400, 9600])
+    assert [r["angle_sd_deg"] for r in rows] == pytest.approx([1.2, 0.6, 0.3])
+    lo, hi = rows[0]["angle_sd_90ci_deg"]
+    assert lo < 1.2 < hi
+    assert fit["sd_exponent"] == pytest.approx(-0.5) and fit["seconds_exponent"] == pytest.approx(1.0)
+    need = fit["needed_for_sd_deg"]["0.5"]
+    assert need["n_granules"] == pytest.approx(600 * (1.2 / 0.5) ** 2)
+    assert need["seconds_per_run"] == pytest.approx(0.02 * 600 * (1.2 / 0.5) ** 2)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--sizes", "6x"], "--sizes must be granule counts in [20, 20000]"),
+    (["--seeds", "1"], "--seeds must be >= 2"),
+    (["--point", "e_pp=2"], "e_pp = 2.0 is outside its physical range"),
+    (["--point", "foo=1"], "--point 'foo=1': expected NAME=VALUE"),
+    (["--sheet-factor", "1"], "--sheet-factor must be in [1.5, 20]"),
+])
+def test_scatter_script_rejects_bad_input(args, message, capsys):
+    assert _scatter_script().main(args) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+def test_scatter_script_runs_the_bench(capsys):
+    import json
+
+    assert _scatter_script().main(["--sizes", "300", "--seeds", "2", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    (row,) = out["sizes"]
+    assert row["n_granules"] == 300 and row["seeds"] == 2 and 0 < row["angle_mean_deg"] < 45
+    assert row["angle_sd_deg"] > 0 and row["seconds_median"] > 0 and out["fit"] is None
