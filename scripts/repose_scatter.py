@@ -2,7 +2,8 @@
 quieter Repose bench would cost.
 
     python scripts/repose_scatter.py [--sizes 600,1350,2400] [--seeds 8] [--jobs 2]
-        [--point e_pp=0.6,mu_s_pp=0.76,mu_r_pp=0.075] [--sheet-factor 5] [--csv PATH] [--json]
+        [--point e_pp=0.6,mu_s_pp=0.76,mu_r_pp=0.075] [--sheet-factor 5] [--lift-speed MM_S]
+        [--csv PATH] [--json]
 
 Each size N is the `fast` preset with N granules in a cylinder of 40 mm x sqrt(N / 600) (the
 fill height stays that of `fast`) on a sheet of --sheet-factor times the diameter: the `fast`
@@ -25,6 +26,7 @@ import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -41,14 +43,17 @@ BASE_D = repose.FIDELITIES[BASE]["cylinder_diameter_mm"]
 DEFAULT_POINT = "e_pp=0.6,mu_s_pp=0.76,mu_r_pp=0.075"
 
 
-def conditions(n, sheet_factor):
+def conditions(n, sheet_factor, lift_speed=None):
     d = BASE_D * math.sqrt(n / BASE_N)
-    return {"n_granules": int(n), "cylinder_diameter_mm": d, "sheet_side_mm": sheet_factor * d}
+    c = {"n_granules": int(n), "cylinder_diameter_mm": d, "sheet_side_mm": sheet_factor * d}
+    if lift_speed is not None:
+        c["lift_speed_mm_s"] = float(lift_speed)
+    return c
 
 
-def one_run(point, n, sheet_factor, seed):
+def one_run(point, n, sheet_factor, lift_speed, seed):
     t0 = time.perf_counter()
-    r = repose.run(parameters=point, conditions=conditions(n, sheet_factor), seed=seed, fidelity=BASE)
+    r = repose.run(parameters=point, conditions=conditions(n, sheet_factor, lift_speed), seed=seed, fidelity=BASE)
     return {"n_granules": n, "seed": seed, "angle_deg": float(r.value), "seconds": time.perf_counter() - t0,
             "granules_on_sheet": int(r.details["granules"]), "granules_fallen_off": int(r.details["granules_fallen_off"])}
 
@@ -64,6 +69,8 @@ def parse(a):
         raise ValueError("--seeds must be >= 2 (a scatter needs two packings) and --jobs >= 1")
     if not 1.5 <= a.sheet_factor <= 20:
         raise ValueError(f"--sheet-factor must be in [1.5, 20] cylinder diameters, got {a.sheet_factor}")
+    if a.csv is not None and not Path(a.csv).resolve().parent.is_dir():
+        raise ValueError(f"--csv {a.csv!r}: its folder does not exist")  # checked before the runs
     point = {}
     for item in a.point.split(","):
         name, _, value = item.partition("=")
@@ -72,7 +79,8 @@ def parse(a):
         point[name.strip()] = float(value)
     repose.resolve_parameters(repose.DEFAULT_PARAMETERS, point)  # the bench's own range checks, up front
     for n in sizes:
-        repose.resolve_conditions(repose.NAME, repose.conditions_for(BASE), conditions(n, a.sheet_factor))
+        repose.resolve_conditions(repose.NAME, repose.conditions_for(BASE),
+                                  conditions(n, a.sheet_factor, a.lift_speed))
     return sizes, point
 
 
@@ -112,6 +120,9 @@ def main(argv=None):
     ap.add_argument("--jobs", type=int, default=1, help="runs at once (processes, one engine thread each)")
     ap.add_argument("--point", default=DEFAULT_POINT, help="the particle-particle parameters, NAME=VALUE,...")
     ap.add_argument("--sheet-factor", type=float, default=5.0, help="sheet side in cylinder diameters")
+    ap.add_argument("--lift-speed", type=float, default=None,
+                    help=f"cylinder lift speed in mm/s (default: `{BASE}`'s "
+                         f"{repose.FIDELITIES[BASE]['lift_speed_mm_s']:g})")
     ap.add_argument("--csv", default=None, help="write every run to this CSV")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
@@ -120,7 +131,7 @@ def main(argv=None):
     except (ValueError, KeyError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    tasks = [(point, n, a.sheet_factor, s) for n in sizes for s in range(a.seeds)]
+    tasks = [(point, n, a.sheet_factor, a.lift_speed, s) for n in sizes for s in range(a.seeds)]
     bar = tqdm(total=len(tasks), desc="repose runs", file=sys.stderr)
     runs = []
     if a.jobs == 1:
@@ -139,11 +150,12 @@ def main(argv=None):
         import pandas as pd
         pd.DataFrame(runs).to_csv(a.csv, index=False)
     rows, fit = summarise(runs, sizes)
+    lift = a.lift_speed if a.lift_speed is not None else repose.FIDELITIES[BASE]["lift_speed_mm_s"]
     if a.json:
-        print(json.dumps({"point": point, "sheet_factor": a.sheet_factor, "jobs": a.jobs,
+        print(json.dumps({"point": point, "sheet_factor": a.sheet_factor, "lift_speed_mm_s": lift, "jobs": a.jobs,
                           "engine_threads": 1 if a.jobs > 1 else numba.get_num_threads(), "sizes": rows, "fit": fit}))
         return 0
-    print(f"Repose scatter at {point}, `{BASE}` settings, sheet {a.sheet_factor:g} diameters, "
+    print(f"Repose scatter at {point}, `{BASE}` settings, lift {lift:g} mm/s, sheet {a.sheet_factor:g} diameters, "
           f"{a.seeds} packings per size, {a.jobs} process(es):")
     print("| granules | cylinder (mm) | mean angle (deg) | s.d. (deg) | s.d. 90 % interval | s per run "
           "| fallen off (max) |")

@@ -8,7 +8,8 @@ scatter. The true error of a recommendation is exact here (the mean is known). I
 of the calibrators' statistics, not of the physics; the competition itself runs the bench.
 
     python scripts/surrogate_repose.py [--reference docs/calibrators/repose/repose_reference.csv]
-        [--seeds 12] [--budget 20] [--jobs 2] [--calibrators gp,gp-kg,...] [--noise-sd DEG] [--json]
+        [--seeds 12] [--budget 20] [--jobs 2] [--calibrators gp,gp-kg,...] [--noise-sd 0,0.5,ref]
+        [--plot PNG] [--json]
 
 By default it compares GP-BO as shipped (key gp: acquisition "expected-loss", length-scale
 floor calibrators.gp.MIN_LENGTH_SCALE, one correlation length), the knowledge-gradient
@@ -176,6 +177,8 @@ def main(argv=None):
         levels = _noise_levels(a.noise_sd)
         if a.plot is not None and not a.plot.endswith(".png"):
             raise ValueError(f"--plot {a.plot!r}: expected a .png path")
+        if a.plot is not None and not Path(a.plot).resolve().parent.is_dir():
+            raise ValueError(f"--plot {a.plot!r}: its folder does not exist")  # checked before the work
         if not Path(a.reference).is_file():
             raise ValueError(f"no reference file {a.reference!r} (run scripts/benchmark_calibrators.py "
                              "--envs Repose first)")

@@ -413,6 +413,7 @@ def test_surrogate_script_json_and_its_determinism(tmp_path):
     (["--noise-sd", "-1"], "--noise-sd must be in [0, 10] deg, got -1.0"),
     (["--noise-sd", "0,x"], "--noise-sd '0,x': expected comma-separated numbers in deg or ref"),
     (["--plot", "a.pdf"], "--plot 'a.pdf': expected a .png path"),
+    (["--plot", "no/such/folder/a.png"], "its folder does not exist"),
 ])
 def test_surrogate_script_rejects_bad_input(args, message):
     res = _surrogate(args)

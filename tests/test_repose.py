@@ -188,6 +188,8 @@ def test_scatter_script_fits_the_power_law_it_is_given():
     (["--point", "e_pp=2"], "e_pp = 2.0 is outside its physical range"),
     (["--point", "foo=1"], "--point 'foo=1': expected NAME=VALUE"),
     (["--sheet-factor", "1"], "--sheet-factor must be in [1.5, 20]"),
+    (["--lift-speed", "0"], "lift_speed_mm_s = 0.0 is outside its accepted range"),
+    (["--csv", "no/such/folder/runs.csv"], "its folder does not exist"),
 ])
 def test_scatter_script_rejects_bad_input(args, message, capsys):
     assert _scatter_script().main(args) == 2
