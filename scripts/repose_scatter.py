@@ -74,9 +74,12 @@ def parse(a):
     point = {}
     for item in a.point.split(","):
         name, _, value = item.partition("=")
-        if name.strip() not in repose.VARIED or not value:
-            raise ValueError(f"--point {a.point!r}: expected NAME=VALUE for {', '.join(repose.VARIED)}")
-        point[name.strip()] = float(value)
+        try:
+            if name.strip() not in repose.VARIED:
+                raise ValueError
+            point[name.strip()] = float(value)
+        except ValueError:
+            raise ValueError(f"--point {a.point!r}: expected NAME=VALUE for {', '.join(repose.VARIED)}") from None
     repose.resolve_parameters(repose.DEFAULT_PARAMETERS, point)  # the bench's own range checks, up front
     for n in sizes:
         repose.resolve_conditions(repose.NAME, repose.conditions_for(BASE),

@@ -187,6 +187,7 @@ def test_scatter_script_fits_the_power_law_it_is_given():
     (["--seeds", "1"], "--seeds must be >= 2"),
     (["--point", "e_pp=2"], "e_pp = 2.0 is outside its physical range"),
     (["--point", "foo=1"], "--point 'foo=1': expected NAME=VALUE"),
+    (["--point", "e_pp=high"], "--point 'e_pp=high': expected NAME=VALUE"),
     (["--sheet-factor", "1"], "--sheet-factor must be in [1.5, 20]"),
     (["--lift-speed", "0"], "lift_speed_mm_s = 0.0 is outside its accepted range"),
     (["--csv", "no/such/folder/runs.csv"], "its folder does not exist"),
