@@ -22,7 +22,7 @@ from pathlib import Path
 import pandas as pd
 
 from zbgym.benches import repose
-from zbgym.dem import EngineConfig
+from zbgym.dem import ContactLaw, EngineConfig
 
 COLUMNS = ["study", "fidelity", "rolling_model", "lift_speed_mm_s", "stiffness_scale", "seed",
            "angle_of_repose_deg", "granules", "pile_height_mm", "simulated_time_s", "wall_s"]
@@ -47,7 +47,7 @@ def plan(study, seeds, speeds, models=("A", "C")):
 def run_one(study, fidelity, model, speed, scale, seed):
     t0 = time.perf_counter()
     r = repose.run(conditions={"lift_speed_mm_s": speed, "stiffness_scale": scale}, seed=seed,
-                   fidelity=fidelity, config=EngineConfig(rolling_model=model))
+                   fidelity=fidelity, config=EngineConfig(law=ContactLaw(rolling=model)))
     d = r.details
     return {"study": study, "fidelity": fidelity, "rolling_model": model, "lift_speed_mm_s": speed,
             "stiffness_scale": scale, "seed": seed, "angle_of_repose_deg": r.value,

@@ -29,7 +29,7 @@ def test_bench_plain(capsys):
     (["bench", "drop", "--set", "e_pw=nan"], "(0, 1]"),
     (["bench", "drop", "--set", "e_pw=1.2"], "(0, 1]"),
     (["bench", "slip", "--set", "mu_s_pw=-0.1"], "[0, 10]"),
-    (["bench", "drop", "--condition", "drop_height_mm=0"], "[1, 500]"),
+    (["bench", "drop", "--condition", "drop_height_mm=0"], "[5, 500]"),
     (["bench", "roll", "--condition", "height=3"], "unknown condition"),
     (["bench", "drop", "--seed", "-1"], "--seed"),
 ])

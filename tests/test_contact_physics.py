@@ -9,7 +9,7 @@ from zbgym.dem import (EngineConfig, Interaction, Simulation, effective_youngs_m
                        hertz_contact_time, make_sphere)
 from zbgym.study import GRANULE, SILICONE
 
-from .helpers import R, sphere_on_plane
+from .helpers import R, engine_config, sphere_on_plane
 
 E_LEVELS = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9]
 SPEED = 0.886  # m/s, the impact speed of the 40 mm drop
@@ -31,7 +31,7 @@ def pair_impact(e, clamp=False, frac=0.05, speed=1.0):
     a = make_sphere((-R, 0, 0), R, 0, GRANULE.density, velocity=(speed / 2, 0, 0))
     b = make_sphere((R, 0, 0), R, 0, GRANULE.density, velocity=(-speed / 2, 0, 0))
     sim = Simulation([a, b], [], [GRANULE], {(0, 0): Interaction(e, 0.0)}, ((-0.05,) * 3, (0.05,) * 3),
-                     EngineConfig(gravity=(0, 0, 0), time_step_fraction=frac, clamp_normal=clamp))
+                     engine_config(gravity=(0, 0, 0), time_step_fraction=frac, clamp_normal=clamp))
     while not (sim.b_pos[1, 0] - sim.b_pos[0, 0] > 2 * R and sim.b_vel[1, 0] > sim.b_vel[0, 0]):
         sim.run(1)
     return (sim.b_vel[1, 0] - sim.b_vel[0, 0]) / speed

@@ -11,7 +11,7 @@ from zbgym.dem.neighbors import build_pairs, cell_grid, transfer_history
 from zbgym.dem.scenes import bed_simulation
 from zbgym.study import GRANULE, SILICONE
 
-from .helpers import R, sphere_on_plane
+from .helpers import R, engine_config, sphere_on_plane
 
 RHO = GRANULE.density
 
@@ -50,7 +50,7 @@ def test_spinning_clump_conserves_angular_momentum_and_energy():
     clump = make_clump([(0, 0, 0), (2 * R, 0, 0), (0, 1.5 * R, 0)], [R, R, 0.8 * R], 0, RHO,
                        angular_velocity=(3.0, 20.0, 7.0))
     sim = Simulation([clump], [], [GRANULE], {(0, 0): Interaction(0.5, 0.5)}, ((-1,) * 3, (1,) * 3),
-                     EngineConfig(gravity=(0, 0, 0)))
+                     engine_config(gravity=(0, 0, 0)))
     L0, ke0 = sim.b_angmom[0].copy(), sim.kinetic_energy()
     sim.run(20000)
     np.testing.assert_allclose(sim.b_angmom[0], L0, rtol=1e-12)
@@ -77,7 +77,7 @@ def test_cylinder_inner_surface_reflects_and_translation_moves_it():
     tube = Cylinder((0, 0, 0), (0, 0, 1), 0.02, 0.05, 1, motion=Translation((0, 0, 0.01)))
     ball = make_sphere((0.0, 0.0, 0.025), R, 0, RHO, velocity=(0.3, 0, 0))
     sim = Simulation([ball], [tube], [GRANULE, SILICONE], {(0, 0): inter, (0, 1): inter},
-                     ((-0.1,) * 3, (0.1,) * 3), EngineConfig(gravity=(0, 0, 0)))
+                     ((-0.1,) * 3, (0.1,) * 3), engine_config(gravity=(0, 0, 0)))
     sim.run_for(0.1)  # one bounce, at about 0.06 s
     assert sim.b_vel[0, 0] == pytest.approx(-0.9 * 0.3, rel=0.02)  # bounced off the inner wall
     assert abs(sim.b_pos[0, 0]) < 0.02 - R * 0.5

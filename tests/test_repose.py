@@ -7,6 +7,7 @@ import pytest
 from zbgym.benches import repose, silhouette
 from zbgym.dem import EngineConfig, Interaction, Plane, Simulation, SimulationError, make_sphere
 from zbgym.study import GRANULE, SILICONE
+from zbgym.dem.model import M_WIDTH
 
 R = 2.5635e-3
 
@@ -82,7 +83,7 @@ def test_removing_bodies_keeps_the_rest_running():
     sim.run(2000)
     kept = sim.b_pos[[0, 2, 4]].copy()
     assert sim.remove_bodies([1, 3]) == 2
-    assert sim.n_bodies == 3 and len(sim.s_radius) == 3 and sim.w_hist.shape == (3, 6)
+    assert sim.n_bodies == 3 and len(sim.s_radius) == 3 and sim.w_hist.shape == (3, sim.model[M_WIDTH])
     np.testing.assert_array_equal(sim.b_pos, kept)
     sim.run(2000)
     assert np.all(np.isfinite(sim.b_pos))
@@ -114,11 +115,11 @@ def test_unstable_run_is_rerun_at_half_the_time_step(monkeypatch):
     calls = []
     real = repose._run_once
 
-    def flaky(parameters, conditions, seed, config, fidelity, progress, fail_above):
+    def flaky(parameters, conditions, seed, config, fidelity, progress, granule, fail_above):
         calls.append(config.time_step_fraction)
         if config.time_step_fraction > fail_above:
             raise SimulationError("overlap of 55% of the radius on body 3")
-        return real(parameters, conditions, seed, config, fidelity, progress)
+        return real(parameters, conditions, seed, config, fidelity, progress, granule)
 
     monkeypatch.setattr(repose, "_run_once", lambda *a: flaky(*a, fail_above=0.15))
     res = repose.run(seed=1, fidelity="tiny")

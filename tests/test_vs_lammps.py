@@ -11,6 +11,8 @@ from zbgym.dem.materials import effective_shear_modulus, effective_youngs_modulu
 from zbgym.dem.scenes import BED_DIAMETER, BED_MATERIAL, bed_simulation
 from zbgym.verify import lammps as lmp
 
+from .helpers import engine_config
+
 pytestmark = [pytest.mark.lammps,
               pytest.mark.skipif(lmp.lmp_executable() is None,
                                  reason="LAMMPS is not installed (pip install 'lammps[mpi]')")]
@@ -38,7 +40,7 @@ def test_oblique_impact_matches_lammps():
     vel = np.array([[0.5, 0.0, 0.0], [-0.5, 0.0, 0.0]])
     bodies = [make_sphere(p, R, 0, M.density, velocity=v) for p, v in zip(pos, vel)]
     sim = Simulation(bodies, [], [M], {(0, 0): Interaction(e, mu)}, ((-0.05,) * 3, (0.05,) * 3),
-                     EngineConfig(gravity=(0, 0, 0), time_step_fraction=0.02, rolling_model="none"))
+                     engine_config(gravity=(0, 0, 0), time_step_fraction=0.02, rolling_model="none"))
     steps = int(round(1.5e-3 / sim.dt))
     sim.run(steps)
     law = lmp.granular_law(M.youngs_modulus, e, M.poisson_ratio, XT, mu)
@@ -58,7 +60,7 @@ def test_settled_pile_matches_lammps():
     # trajectories are chaotic, so the packing is compared: mean height and coordination.
     e, mu = 0.4, 0.6
     sim = bed_simulation(504, per_side=6, interaction=Interaction(e, mu),
-                         config=EngineConfig(rolling_model="none"))
+                         config=engine_config(rolling_model="none"))
     pos0, vel0 = sim.b_pos.copy(), sim.b_vel.copy()
     steps = int(round(0.5 / sim.dt))
     sim.run(steps)

@@ -1,7 +1,8 @@
 """The `zbgym` command.
 
     zbgym bench drop|slip|roll|repose --set NAME=VALUE ... [--condition NAME=VALUE ...]
-          [--fidelity paper|fast|tiny] [--seed N] [--json] [--png FILE]
+          [--effect NAME=S | PARAMETER=VALUE ...] [--fidelity paper|fast|tiny] [--seed N]
+          [--json] [--png FILE]
 
 Exit codes: 0 success; 2 bad input (one line naming the problem and the accepted range);
 1 a simulation that failed (the message says why).
@@ -61,6 +62,11 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help=f"contact parameter ({', '.join(PARAMETER_NAMES)})")
     b.add_argument("--condition", action="append", metavar="NAME=VALUE", help="condition variable of the bench")
+    from .effects import EFFECTS
+
+    b.add_argument("--effect", action="append", metavar="NAME=S",
+                   help=f"switch on an unmodelled effect at strength S in [0, 1] ({', '.join(EFFECTS)}), "
+                        "or set its physical parameter by name (e.g. drag_coefficient=4.7)")
     b.add_argument("--seed", default="0", help="random seed (integer >= 0)")
     b.add_argument("--fidelity", default=None, help="repose only: paper (default), fast or tiny")
     b.add_argument("--json", action="store_true", help="print one JSON object")
@@ -82,7 +88,7 @@ def cmd_bench(a) -> int:
         raise UsageError(f"--seed must be an integer >= 0, got {a.seed!r}") from None
     params = _numbers(_pairs(a.set, "--set"), "--set")
     conds = _numbers(_pairs(a.condition, "--condition"), "--condition")
-    extra = {}
+    extra = {"effects": _numbers(_pairs(a.effect, "--effect"), "--effect")}
     if a.fidelity is not None:
         if a.bench != "repose":
             raise UsageError("--fidelity applies to the repose bench only")
@@ -100,7 +106,9 @@ def cmd_bench(a) -> int:
 
         save_png(result, a.png)
     if a.json:
-        print(json.dumps(result.to_dict()))
+        out = result.to_dict()
+        out["effects"] = extra["effects"]
+        print(json.dumps(out))
     else:
         shown = ", ".join(f"{k}={v:g}" for k, v in result.parameters.items())
         cond = ", ".join(f"{k}={v:g}" for k, v in result.conditions.items())

@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 
 from .dem import Interaction, Material
+from .granule import Granule
 
 GRANULE_DIAMETER = 5.127e-3  # m, equivalent sphere (LWT)^(1/3)
 GRANULE_LWT = (5.512e-3, 4.999e-3, 4.892e-3)  # m
@@ -15,6 +16,8 @@ SILICONE = Material("silicone", youngs_modulus=63.5e3, poisson_ratio=0.127, dens
 GRANULE_ID = 0
 SILICONE_ID = 1
 MATERIALS = [GRANULE, SILICONE]
+# The study's granule: one sphere of the equivalent diameter, all of one size, no adhesion.
+STUDY_GRANULE = Granule(GRANULE, GRANULE_DIAMETER)
 
 # Accepted range of each parameter: (low, high, low is open). Restitution in (0, 1],
 # friction coefficients >= 0; the upper bounds of friction are generous physical limits.
@@ -60,10 +63,11 @@ def validate_parameters(params: dict) -> dict:
     return {k: validate_parameter(k, v) for k, v in params.items()}
 
 
-def interactions(params: dict) -> dict:
-    """Interaction table of the study's two materials from the six named parameters."""
+def interactions(params: dict, work_of_adhesion: float = 0.0) -> dict:
+    """Interaction table of the study's two materials from the six named parameters (and the
+    granule's work of adhesion, for both of its contacts)."""
     p = validate_parameters(params)
     return {
-        (GRANULE_ID, GRANULE_ID): Interaction(p["e_pp"], p["mu_s_pp"], p["mu_r_pp"]),
-        (GRANULE_ID, SILICONE_ID): Interaction(p["e_pw"], p["mu_s_pw"], p["mu_r_pw"]),
+        (GRANULE_ID, GRANULE_ID): Interaction(p["e_pp"], p["mu_s_pp"], p["mu_r_pp"], work_of_adhesion),
+        (GRANULE_ID, SILICONE_ID): Interaction(p["e_pw"], p["mu_s_pw"], p["mu_r_pw"], work_of_adhesion),
     }

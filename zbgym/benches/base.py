@@ -69,6 +69,19 @@ def resolve_conditions(bench: str, declared: dict[str, Condition], given: dict |
     return out
 
 
+def resolve_physics(granule, config: EngineConfig | None, effects: dict | None):
+    """(granule, engine settings) of a run: the study's sphere and EDEM's law unless given,
+    with `effects` (zbgym.effects) switched on. Adhesion needs the JKR normal sub-model."""
+    from .. import effects as fx
+    from ..study import STUDY_GRANULE
+
+    granule, config = fx.apply(effects, granule or STUDY_GRANULE, config)
+    if granule.work_of_adhesion > 0.0 and config.law.normal != "jkr":
+        raise ValueError("a granule with a work of adhesion needs the 'jkr' normal sub-model "
+                         "(ContactLaw(normal='jkr'), or the cohesion effect)")
+    return granule, config
+
+
 def engine_config(config: EngineConfig | None, **overrides) -> EngineConfig:
     """The caller's engine settings, or the defaults, with bench-specific overrides applied."""
     from dataclasses import replace

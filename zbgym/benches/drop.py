@@ -1,18 +1,20 @@
 """Drop test (particle-wall restitution): a granule released from rest above a silicone sheet.
 
-Definition: the sphere's lowest point starts `drop_height_mm` above the sheet; the observable
+Definition: the granule's lowest point (of its component spheres) starts `drop_height_mm` above the sheet; the observable
 `rebound_height_mm` is the greatest height of the lowest point above the sheet after the
 first impact. Once the granule has left the sheet moving up, it flies ballistically (gravity
 only), so the apex is z + v_z^2 / (2 g) exactly; velocity Verlet integrates a constant force
-exactly, so this equals what stepping on to the apex would give.
+exactly, so this equals what stepping on to the apex would give. With air drag, or for a
+clump (whose lowest point moves as it turns), the flight is stepped through to the apex.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ..dem import EngineConfig, Plane, Simulation, make_sphere
-from ..study import GRANULE, GRANULE_DIAMETER, GRANULE_ID, SILICONE_ID, MATERIALS, interactions
-from .base import BenchResult, Condition, engine_config, resolve_conditions, resolve_parameters
+from ..dem import EngineConfig, Plane, Simulation
+from ..granule import Granule
+from ..study import GRANULE_ID, MATERIALS, SILICONE_ID, interactions
+from .base import BenchResult, Condition, engine_config, resolve_conditions, resolve_parameters, resolve_physics
 
 NAME = "drop"
 OBSERVABLE = "rebound_height_mm"
@@ -22,45 +24,82 @@ VARIED = ("e_pw",)
 DEFAULT_PARAMETERS = {"e_pw": 0.437, "mu_s_pw": 0.0, "mu_r_pw": 0.0,
                       "e_pp": 0.437, "mu_s_pp": 0.0, "mu_r_pp": 0.0}
 CONDITIONS = {
-    "drop_height_mm": Condition(40.0, 1.0, 500.0, "mm", "release height of the lowest point above the sheet"),
+    "drop_height_mm": Condition(40.0, 5.0, 500.0, "mm", "release height of the lowest point above the sheet"),
 }
 _CHUNK = 20  # steps between looks at the state
 
 
 def run(parameters: dict | None = None, conditions: dict | None = None, seed: int = 0,
-        config: EngineConfig | None = None) -> BenchResult:
+        config: EngineConfig | None = None, granule: Granule | None = None,
+        effects: dict | None = None) -> BenchResult:
     p = resolve_parameters(DEFAULT_PARAMETERS, parameters)
     c = resolve_conditions(NAME, CONDITIONS, conditions)
-    r = GRANULE_DIAMETER / 2
+    granule, cfg = resolve_physics(granule, config, effects)
+    # The sheet is 250 times softer than the granule: a 500 mm drop sinks a sphere 80 % of
+    # its radius into it (Hertz well past its small-strain range, but still a contact).
+    cfg = engine_config(cfg, max_overlap_fraction=max(cfg.max_overlap_fraction, 0.95))
+    rng = np.random.default_rng([seed, 1])  # size and orientation of this repeat
+    d = float(granule.draw_diameters(rng, 1)[0])
+    q = granule.orientation(rng)
+    offsets, radii = granule.spheres_at(d, q)
+    below = float(np.min(offsets[:, 2] - radii))  # lowest point relative to the centre of mass
     h0 = c["drop_height_mm"] * 1e-3
-    granule = make_sphere((0.0, 0.0, h0 + r), r, GRANULE_ID, GRANULE.density)
+    body = granule.body((0.0, 0.0, h0 - below), GRANULE_ID, d, q)
+    reach = granule.bounding_radius(d)
     sheet = Plane((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), SILICONE_ID)
-    domain = ((-0.1, -0.1, -r), (0.1, 0.1, h0 + 4 * r + 0.01))
-    sim = Simulation([granule], [sheet], MATERIALS, interactions(p), domain, engine_config(config))
+    domain = ((-0.1 - h0, -0.1 - h0, -reach), (0.1 + h0, 0.1 + h0, h0 + 4 * reach + 0.01))
+    sim = Simulation([body], [sheet], MATERIALS, interactions(p, granule.work_of_adhesion), domain, cfg)
     g = -sim.gravity[2]
+    # Without drag a sphere's flight is ballistic: its apex follows from one state exactly.
+    ballistic = granule.is_sphere and cfg.body_forces.drag_coefficient == 0.0
 
     def lowest():
-        return float(sim.b_pos[0, 2]) - r
+        return float(np.min(sim.s_pos[:, 2] - sim.s_radius))
 
     fall_time = np.sqrt(2 * h0 / g)
     limit = sim.time + 4 * fall_time + 1.0
     touched = False
+    details = {"diameter_mm": d * 1e3, "time_step_s": sim.dt}
     while sim.time < limit:
         sim.run(_CHUNK)
         z, vz = lowest(), float(sim.b_vel[0, 2])
         if z < 0.0:
             touched = True
         elif touched and vz > 0.0:
-            rebound = z + vz * vz / (2 * g)
-            details = {"impact_speed_m_s": float(np.sqrt(2 * g * h0)),
-                       "rebound_speed_m_s": float(np.sqrt(2 * g * rebound)),
-                       "contact_time_s": _contact_time_estimate(sim, h0, rebound),
-                       "time_step_s": sim.dt}
+            if ballistic:
+                rebound = z + vz * vz / (2 * g)
+            else:
+                rebound = _apex_by_stepping(sim, lowest, reach)
+            if ballistic:  # the speeds and contact time follow from the ballistic flights
+                details.update({"impact_speed_m_s": float(np.sqrt(2 * g * h0)),
+                                "rebound_speed_m_s": float(np.sqrt(2 * g * rebound)),
+                                "contact_time_s": _contact_time_estimate(sim, h0, rebound)})
             return BenchResult(NAME, OBSERVABLE, rebound * 1e3, p, c, seed, details)
         elif touched and vz <= 0.0:
             # Left the sheet and already falling: the granule did not bounce at all.
-            return BenchResult(NAME, OBSERVABLE, 0.0, p, c, seed, {"time_step_s": sim.dt})
+            return BenchResult(NAME, OBSERVABLE, 0.0, p, c, seed, details)
+    if touched and float(np.linalg.norm(sim.b_vel[0])) < 1e-3:
+        details["stuck"] = True  # held by adhesion: no rebound
+        return BenchResult(NAME, OBSERVABLE, 0.0, p, c, seed, details)
     raise RuntimeError("drop bench: the granule neither hit nor left the sheet in the time allowed")
+
+
+def _apex_by_stepping(sim, lowest, reach):
+    """Greatest height of the lowest point in flight, stepping one step at a time (drag, or a
+    turning clump). The lowest point never lies above the centre of mass, and at the centre's
+    apex it lies at most `reach` below it, so once the centre has fallen `reach` below its apex
+    nothing higher can follow."""
+    best = lowest()
+    apex = float(sim.b_pos[0, 2])
+    while True:
+        sim.run(1)
+        z = lowest()
+        if z < 0.0:
+            return best
+        best = max(best, z)
+        apex = max(apex, float(sim.b_pos[0, 2]))
+        if sim.b_vel[0, 2] < 0.0 and sim.b_pos[0, 2] < apex - reach:
+            return best
 
 
 def _contact_time_estimate(sim, h0, rebound):

@@ -33,7 +33,8 @@ def repose_side_view(result, ax):
     a = math.radians(view.azimuth_deg)
     p = result.positions
     u = -p[:, 0] * math.sin(a) + p[:, 1] * math.cos(a)
-    ax.add_collection(PatchCollection([Circle((ui * 1e3, zi * 1e3), result.radius * 1e3) for ui, zi in zip(u, p[:, 2])],
+    radii = result.extra.get("radii", np.full(len(p), result.radius))
+    ax.add_collection(PatchCollection([Circle((ui * 1e3, zi * 1e3), ri * 1e3) for ui, zi, ri in zip(u, p[:, 2], radii)],
                                       facecolor="0.25", edgecolor="none"))
     for sign, side in zip((-1, 1), view.sides):
         x = np.linspace(0, side.toe, 20) if math.isfinite(side.toe) else np.linspace(0, 0.1, 20)

@@ -23,10 +23,11 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..dem import Cylinder, EngineConfig, Rectangle, Simulation, SimulationError, Translation, make_sphere
-from ..study import GRANULE, GRANULE_DIAMETER, GRANULE_ID, SILICONE, STUDY_CALIBRATED, interactions
+from ..dem import Cylinder, EngineConfig, Rectangle, Simulation, SimulationError, Translation
+from ..granule import Granule
+from ..study import GRANULE_ID, SILICONE, STUDY_CALIBRATED, interactions
 from . import silhouette
-from .base import BenchResult, Condition, engine_config, resolve_conditions, resolve_parameters
+from .base import BenchResult, Condition, engine_config, resolve_conditions, resolve_parameters, resolve_physics
 
 NAME = "repose"
 OBSERVABLE = "angle_of_repose_deg"
@@ -106,17 +107,19 @@ def _mean_kinetic(sim):
 
 
 def run(parameters: dict | None = None, conditions: dict | None = None, seed: int = 0,
-        config: EngineConfig | None = None, fidelity: str = "paper", progress: bool = False) -> BenchResult:
+        config: EngineConfig | None = None, fidelity: str = "paper", progress: bool = False,
+        granule: Granule | None = None, effects: dict | None = None) -> BenchResult:
     """One repose test. If the engine stops the run as unphysical (in practice: the fill's
     collapse at strong damping, e_pp near 0.1 with high friction, where 20 % of the Rayleigh
     step is beyond the damped stability limit of densely packed contacts), it is rerun from
     the start with half the time-step fraction, at most MAX_STEP_HALVINGS times; the result's
     details record the fraction used and the failures. A fixed `time_step` is never changed."""
-    cfg = engine_config(config)
+    granule, cfg = resolve_physics(granule, config, effects)
+    cfg = engine_config(cfg)
     failures = []
     while True:
         try:
-            result = _run_once(parameters, conditions, seed, cfg, fidelity, progress)
+            result = _run_once(parameters, conditions, seed, cfg, fidelity, progress, granule)
         except SimulationError as err:
             if cfg.time_step is not None or len(failures) == MAX_STEP_HALVINGS:
                 if failures:
@@ -130,18 +133,22 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
         return result
 
 
-def _run_once(parameters, conditions, seed, config, fidelity, progress) -> BenchResult:
+def _run_once(parameters, conditions, seed, config, fidelity, progress, granule) -> BenchResult:
     p = resolve_parameters(DEFAULT_PARAMETERS, parameters)
     c = resolve_conditions(NAME, conditions_for(fidelity), conditions)
     if c["n_granules"] != int(c["n_granules"]):
         raise ValueError(f"n_granules must be a whole number, got {c['n_granules']}")
     n = int(c["n_granules"])
-    r = GRANULE_DIAMETER / 2
+    # Sizes and orientations come from their own stream, so the packing's draws are the same
+    # with and without a size spread or a shape.
+    shape_rng = np.random.default_rng([seed, 1])
+    diameters = granule.draw_diameters(shape_rng, n)
+    r = max(granule.bounding_radius(d) for d in np.unique(diameters))  # the fill's lattice fits the largest
     rc = c["cylinder_diameter_mm"] / 2e3
     half_sheet = c["sheet_side_mm"] / 2e3
     if half_sheet <= rc:
         raise ValueError("sheet_side_mm must exceed cylinder_diameter_mm")
-    granule = replace(GRANULE, youngs_modulus=GRANULE.youngs_modulus * c["stiffness_scale"])
+    material = replace(granule.material, youngs_modulus=granule.material.youngs_modulus * c["stiffness_scale"])
     rng = np.random.default_rng(seed)
     pos = fill_positions(n, rc, r, rng)
     # The tube reaches above the fill: pouring into a taller tube is the same as filling the
@@ -151,12 +158,13 @@ def _run_once(parameters, conditions, seed, config, fidelity, progress) -> Bench
     tube = Cylinder((0, 0, 0), (0, 0, 1), rc, tube_height, 1,
                     motion=Translation((0, 0, lift), t_start=math.inf))
     sheet = Rectangle((0, 0, 0), (1, 0, 0), (0, 1, 0), half_sheet, half_sheet, 1)
-    bodies = [make_sphere(x, r, GRANULE_ID, granule.density) for x in pos]
+    bodies = [granule.body(x, GRANULE_ID, d, granule.orientation(shape_rng)) for x, d in zip(pos, diameters)]
     lo = (-half_sheet - 0.05, -half_sheet - 0.05, -0.3)
     hi = (half_sheet + 0.05, half_sheet + 0.05, tube_height * 2 + 0.05)
-    sim = Simulation(bodies, [tube, sheet], [granule, SILICONE], interactions(p), (lo, hi), config)
+    sim = Simulation(bodies, [tube, sheet], [material, SILICONE], interactions(p, granule.work_of_adhesion),
+                     (lo, hi), config)
     check_steps = max(1, int(round(CHECK_EVERY / sim.dt)))
-    still_ke = 0.5 * float(sim.b_mass[0]) * STILL_SPEED**2
+    still_ke = 0.5 * float(np.median(sim.b_mass)) * STILL_SPEED**2
     bar = _progress(progress, fidelity)
     removed = 0
 
@@ -180,7 +188,7 @@ def _run_once(parameters, conditions, seed, config, fidelity, progress) -> Bench
 
     phase = "filling"
     filled_still = settle()
-    fill_top = float((sim.b_pos[:, 2] + r).max())
+    fill_top = float((sim.s_pos[:, 2] + sim.s_radius).max())
     if fill_top > c["cylinder_height_mm"] * 1e-3:
         raise ValueError(f"{n} granules fill the cylinder to {fill_top * 1e3:.0f} mm, above its "
                          f"height {c['cylinder_height_mm']:g} mm: use fewer granules")
@@ -190,8 +198,8 @@ def _run_once(parameters, conditions, seed, config, fidelity, progress) -> Bench
     while True:
         advance()
         rim = lift * (sim.time - lift_start)
-        inside = np.hypot(sim.b_pos[:, 0], sim.b_pos[:, 1]) < rc + r
-        if not inside.any() or rim > float((sim.b_pos[inside, 2] + r).max()):
+        inside = np.hypot(sim.s_pos[:, 0], sim.s_pos[:, 1]) < rc + sim.s_radius
+        if not inside.any() or rim > float((sim.s_pos[inside, 2] + sim.s_radius[inside]).max()):
             sim.stop_wall(0)
             break
         if rim > tube_height:
@@ -202,7 +210,7 @@ def _run_once(parameters, conditions, seed, config, fidelity, progress) -> Bench
     if bar is not None:
         bar.close()
 
-    views = silhouette.measure(sim.b_pos, r)
+    views = silhouette.measure(sim.s_pos, sim.s_radius)
     angles = [v.angle_deg for v in views]
     details = {
         "view_angles_deg": angles,
@@ -215,10 +223,11 @@ def _run_once(parameters, conditions, seed, config, fidelity, progress) -> Bench
         "fill_height_mm": fill_top * 1e3, "lifted_mm": lifted_mm,
         "fill_still": filled_still, "pile_still": pile_still,
         "simulated_time_s": sim.time, "steps": sim.steps, "time_step_s": sim.dt,
-        "fidelity": fidelity, "rolling_model": sim.config.rolling_model,
+        "fidelity": fidelity, "rolling_model": sim.config.law.rolling,
     }
     return BenchResult(NAME, OBSERVABLE, float(np.mean(angles)), p, c, seed, details,
-                       positions=sim.b_pos.copy(), radius=r, extra={"views": views})
+                       positions=sim.s_pos.copy(), radius=float(np.median(sim.s_radius)),
+                       extra={"views": views, "radii": sim.s_radius.copy()})
 
 
 def _finite_or_none(x):

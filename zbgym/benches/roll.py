@@ -3,7 +3,8 @@
 A granule starts at rest touching a silicone slope (`slope_angle_deg`), its contact point
 `slope_length_mm` along the slope above the slope's foot; it rolls down onto a horizontal
 silicone sheet. `rolling_distance_mm` is the horizontal distance from the foot to its final
-contact point once it is at rest on the sheet. At rest means: on the sheet, off the slope,
+contact point once it is at rest on the sheet (for a clump: the mean of its component spheres
+touching the sheet; a clump starts in a random orientation, its deepest sphere on the slope). At rest means: on the sheet, off the slope,
 speed below 0.1 mm/s and spin below 0.1 mm/s / R, for 0.05 s.
 
 Reference (SPEC): with constant-torque rolling friction and no loss at the foot, energy gives
@@ -16,9 +17,10 @@ import math
 
 import numpy as np
 
-from ..dem import EngineConfig, Plane, Rectangle, Simulation, make_sphere
-from ..study import GRANULE, GRANULE_DIAMETER, GRANULE_ID, MATERIALS, SILICONE_ID, interactions
-from .base import BenchResult, Condition, engine_config, resolve_conditions, resolve_parameters
+from ..dem import EngineConfig, Plane, Rectangle, Simulation
+from ..granule import Granule
+from ..study import GRANULE_ID, MATERIALS, SILICONE_ID, interactions
+from .base import BenchResult, Condition, engine_config, resolve_conditions, resolve_parameters, resolve_physics
 
 NAME = "roll"
 OBSERVABLE = "rolling_distance_mm"
@@ -46,12 +48,17 @@ def loss_free_distance_mm(slope_angle_deg: float, slope_length_mm: float, mu_r: 
 
 
 def run(parameters: dict | None = None, conditions: dict | None = None, seed: int = 0,
-        config: EngineConfig | None = None) -> BenchResult:
+        config: EngineConfig | None = None, granule: Granule | None = None,
+        effects: dict | None = None) -> BenchResult:
     p = resolve_parameters(DEFAULT_PARAMETERS, parameters)
     c = resolve_conditions(NAME, CONDITIONS, conditions)
+    granule, cfg = resolve_physics(granule, config, effects)
     if p["mu_r_pw"] <= 0.0:
         raise ValueError("roll bench: mu_r_pw must be > 0, or the granule never stops")
-    r = GRANULE_DIAMETER / 2
+    rng = np.random.default_rng([seed, 1])  # size and orientation of this repeat
+    d = float(granule.draw_diameters(rng, 1)[0])
+    q = granule.orientation(rng)
+    r = granule.bounding_radius(d)  # the sphere's radius; a clump's reach from its centre
     beta = math.radians(c["slope_angle_deg"])
     length = c["slope_length_mm"] * 1e-3
     down = np.array([math.cos(beta), 0.0, -math.sin(beta)])  # down-slope unit vector
@@ -61,27 +68,34 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
     face = length + 4 * r + 0.01
     slope = Rectangle(tuple(-down * face / 2), tuple(down), (0, 1, 0), face / 2, 0.05, SILICONE_ID)
     sheet = Plane((0, 0, 0), (0, 0, 1), SILICONE_ID)
-    start = -down * length + normal * r
-    granule = make_sphere(tuple(start), r, GRANULE_ID, GRANULE.density)
+    # The component sphere deepest along the slope's normal touches the slope at the start.
+    offsets, radii = granule.spheres_at(d, q)
+    s = int(np.argmin(offsets @ normal - radii))
+    start = -down * length - (offsets[s] - normal * radii[s])
+    body = granule.body(tuple(start), GRANULE_ID, d, q)
     top = float(-down[2] * face) + 4 * r
     domain = ((-face - 0.02, -0.5, -r), (SHEET_LENGTH, 0.5, top))
-    sim = Simulation([granule], [slope, sheet], MATERIALS, interactions(p), domain, engine_config(config))
+    sim = Simulation([body], [slope, sheet], MATERIALS, interactions(p, granule.work_of_adhesion), domain,
+                     engine_config(cfg))
 
     still_since = None
     while sim.time < MAX_TIME:
         sim.run(_CHUNK)
         x = sim.b_pos[0]
-        on_sheet = x[0] > r and x[2] < r * 1.01  # past the foot's corner, touching the sheet
+        # Every component sphere past the foot's corner, one at least touching the sheet.
+        touching = sim.s_pos[:, 2] < sim.s_radius * 1.01
+        on_sheet = bool((sim.s_pos[:, 0] > sim.s_radius).all() and touching.any())
         speed = float(np.linalg.norm(sim.b_vel[0]))
         spin = float(np.linalg.norm(sim.b_omega[0])) * r
         if on_sheet and speed < REST_SPEED and spin < REST_SPEED:
             still_since = sim.time if still_since is None else still_since
             if sim.time - still_since >= REST_TIME:
-                details = {"lateral_drift_mm": float(x[1]) * 1e3, "time_to_rest_s": still_since,
+                contact = sim.s_pos[touching]  # the final contact point(s) on the sheet
+                details = {"lateral_drift_mm": float(np.mean(contact[:, 1])) * 1e3, "time_to_rest_s": still_since,
                            "loss_free_distance_mm": loss_free_distance_mm(
                                c["slope_angle_deg"], c["slope_length_mm"], p["mu_r_pw"]),
-                           "time_step_s": sim.dt}
-                return BenchResult(NAME, OBSERVABLE, float(x[0]) * 1e3, p, c, seed, details)
+                           "diameter_mm": d * 1e3, "time_step_s": sim.dt}
+                return BenchResult(NAME, OBSERVABLE, float(np.mean(contact[:, 0])) * 1e3, p, c, seed, details)
         else:
             still_since = None
     raise RuntimeError(f"roll bench: the granule was still moving after {MAX_TIME:g} s simulated "

@@ -56,12 +56,14 @@ class View:
 
 
 def boundary(u_centres, z_centres, radius, grid=GRID):
-    """Upper envelope of discs (u_i, z_i, radius) sampled every `grid` metres."""
-    lo, hi = u_centres.min() - radius, u_centres.max() + radius
+    """Upper envelope of discs (u_i, z_i, radius_i) sampled every `grid` metres (`radius`
+    one number, or one per disc: component spheres of clumps, mixed sizes)."""
+    radius = np.broadcast_to(np.asarray(radius, dtype=np.float64), u_centres.shape)
+    lo, hi = (u_centres - radius).min(), (u_centres + radius).max()
     u = np.arange(lo, hi + grid, grid)
     height = np.full(u.shape, -np.inf)
     idx = np.searchsorted(u, u_centres)
-    half = int(math.ceil(radius / grid)) + 1
+    half = int(math.ceil(radius.max() / grid)) + 1
     for k in range(-half, half + 1):  # vectorised over granules, looping over the disc width
         j = np.clip(idx + k, 0, len(u) - 1)
         du = u[j] - u_centres
@@ -102,7 +104,8 @@ def flat_side() -> SideFit:
 
 
 def measure(positions, radius, center=(0.0, 0.0), azimuths_deg=(0.0, 45.0, 90.0, 135.0), floor=0.0):
-    """Views of the pile of spheres at `positions` (N, 3) from each azimuth."""
+    """Views of the pile of spheres at `positions` (N, 3), radius one number or one per
+    sphere, from each azimuth. A pile no higher than two typical diameters is flat."""
     p = np.asarray(positions, dtype=np.float64)
     x, y, z = p[:, 0] - center[0], p[:, 1] - center[1], p[:, 2] - floor
     views = []
@@ -112,7 +115,7 @@ def measure(positions, radius, center=(0.0, 0.0), azimuths_deg=(0.0, 45.0, 90.0,
         u_c = -x * math.sin(a) + y * math.cos(a)
         u, h = boundary(u_c, z, radius)
         pile_height = float(np.nanmax(h))
-        if pile_height <= 4 * radius:
+        if pile_height <= 4 * float(np.median(radius)):
             sides = (flat_side(), flat_side())
         else:
             sides = (fit_side(u, h, pile_height, -1), fit_side(u, h, pile_height, +1))

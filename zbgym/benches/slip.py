@@ -5,7 +5,7 @@ sits at the middle of a silicone plate `plate_length_mm` long. After 0.2 s of se
 plate turns about a hinge at one end so that its other end rises at `lift_speed_mm_s`
 (angular velocity lift_speed / plate_length, so the rise speed is exact at the start and
 cos(angle) of it later). `slip_angle_deg` is the plate angle when the board's speed relative
-to the plate under it first exceeds 1 mm/s.
+to the plate under it, along the plate, first exceeds 1 mm/s.
 
 How far that criterion lags the true onset: past the onset at tan(a0) = mu, the board
 accelerates at g (sin a - mu cos a) ~ g (cos a0 + mu sin a0) w t, so it needs
@@ -19,8 +19,9 @@ import math
 import numpy as np
 
 from ..dem import EngineConfig, Rectangle, Rotation, Simulation, make_clump
-from ..study import GRANULE, GRANULE_DIAMETER, GRANULE_ID, MATERIALS, SILICONE_ID, interactions
-from .base import BenchResult, Condition, engine_config, resolve_conditions, resolve_parameters
+from ..granule import Granule, rigid_union
+from ..study import GRANULE_DIAMETER, GRANULE_ID, MATERIALS, SILICONE_ID, interactions
+from .base import BenchResult, Condition, engine_config, resolve_conditions, resolve_parameters, resolve_physics
 
 NAME = "slip"
 OBSERVABLE = "slip_angle_deg"
@@ -47,20 +48,42 @@ def board_centres(side: int = BOARD_SIDE, d: float = GRANULE_DIAMETER) -> np.nda
     return np.stack([x.ravel(), y.ravel(), np.zeros(side * side)], axis=1)
 
 
+def make_board(granule: Granule, rng, x_centre: float):
+    """The board: BOARD_SIDE x BOARD_SIDE granules glued in a square, each with its lowest
+    point on the plate (z = 0). Spheres of one size touch, as in the study; other granules
+    lie at a pitch of their largest extent, long axes horizontal at random azimuths."""
+    n = BOARD_SIDE**2
+    diameters = granule.draw_diameters(rng, n)
+    if granule.is_sphere and granule.size_sd == 0.0:
+        r = granule.diameter / 2
+        return make_clump(board_centres(d=granule.diameter), np.full(n, r), GRANULE_ID, granule.material.density,
+                          position=(x_centre, 0.0, r))
+    pitch = 2 * max(granule.bounding_radius(d) for d in diameters)
+    parts = []
+    for (x, y, _), d in zip(board_centres(d=pitch), diameters):
+        a = rng.uniform(0, 2 * np.pi)
+        q = (math.cos(a / 2), 0.0, 0.0, math.sin(a / 2))  # long axis horizontal
+        offsets, radii = granule.spheres_at(d, q)
+        parts.append(granule.body((x_centre + x, y, -float(np.min(offsets[:, 2] - radii))), GRANULE_ID, d, q))
+    return rigid_union(parts, GRANULE_ID)
+
+
 def run(parameters: dict | None = None, conditions: dict | None = None, seed: int = 0,
-        config: EngineConfig | None = None) -> BenchResult:
+        config: EngineConfig | None = None, granule: Granule | None = None,
+        effects: dict | None = None) -> BenchResult:
     p = resolve_parameters(DEFAULT_PARAMETERS, parameters)
     c = resolve_conditions(NAME, CONDITIONS, conditions)
-    r = GRANULE_DIAMETER / 2
+    granule, cfg = resolve_physics(granule, config, effects)
     length = c["plate_length_mm"] * 1e-3
     omega = c["lift_speed_mm_s"] * 1e-3 / length
     axis = np.array([0.0, -1.0, 0.0])  # turning about -y lifts the +x end
-    board = make_clump(board_centres(), np.full(BOARD_SIDE**2, r), GRANULE_ID, GRANULE.density,
-                       position=(length / 2, 0.0, r))
+    board = make_board(granule, np.random.default_rng([seed, 1]), length / 2)
     plate = Rectangle((length / 2, 0.0, 0.0), (1, 0, 0), (0, 1, 0), length / 2, 0.05, SILICONE_ID,
                       motion=Rotation((0, 0, 0), axis, omega, t_start=SETTLE_TIME))
     domain = ((-0.05, -0.1, -0.05), (length + 0.05, 0.1, length + 0.05))
-    sim = Simulation([board], [plate], MATERIALS, interactions(p), domain, engine_config(config))
+    sim = Simulation([board], [plate], MATERIALS, interactions(p, granule.work_of_adhesion), domain,
+                     engine_config(cfg))
+    side = float(np.ptp(sim.s_pos[:, 0]) + 2 * sim.s_radius.max())
     g = -sim.gravity[2]
 
     max_angle = math.radians(MAX_ANGLE_DEG)
@@ -73,7 +96,10 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
         w = omega * axis
         v_plate = np.cross(w, x)  # hinge at the origin
         v_rel = sim.b_vel[0] - v_plate
-        speed = float(np.linalg.norm(v_rel))
+        # Sliding is motion along the plate: the normal part (the board following the
+        # plate's sudden start, rocking on granules of mixed sizes) is left out.
+        n = np.array([-math.sin(angle), 0.0, math.cos(angle)])
+        speed = float(np.linalg.norm(v_rel - (v_rel @ n) * n))
         if speed > SLIDE_SPEED:
             break
         if angle > max_angle:
@@ -85,6 +111,6 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
     lag = omega * math.sqrt(2 * SLIDE_SPEED / (g * omega * (math.cos(a0) + mu * math.sin(a0))))
     details = {"coulomb_angle_deg": math.degrees(a0), "criterion_lag_deg": math.degrees(lag),
                # A board turning relative to the plate at onset is tipping over, not sliding.
-               "tipping": spin_rel * GRANULE_DIAMETER * BOARD_SIDE / 2 > SLIDE_SPEED / 2,
+               "tipping": spin_rel * side / 2 > SLIDE_SPEED / 2,
                "time_step_s": sim.dt}
     return BenchResult(NAME, OBSERVABLE, math.degrees(angle), p, c, seed, details)

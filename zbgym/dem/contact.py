@@ -1,12 +1,12 @@
-"""The contact law, one small numba function per sub-model (SPEC section 2).
+"""The contact law, one small numba function per sub-model (SPEC section 2; the catalogue
+and its tables are in model.py).
 
-normal: Hertz; damping: EDEM's restitution-based dashpot; tangential: Mindlin no-slip with
-Coulomb cap; rolling: type A (constant directional torque) or type C (elastic-plastic
-spring-dashpot, Ai et al. 2011). `contact_force` composes them for one contact; sphere-sphere
-and sphere-wall contacts both call it, so the law exists once.
-
-History layout, one row of 6 floats per contact: [0:3] accumulated tangential displacement,
-[3:6] rolling spring torque (type C only).
+normal: Hertz or JKR; damping: EDEM's restitution-based dashpot or the speed-dependent power
+dashpot; tangential: Mindlin no-slip with Coulomb cap; rolling: type A (constant directional
+torque) or type C (elastic-plastic spring-dashpot, Ai et al. 2011). `contact_force` composes
+the sub-models the model table names for one contact; sphere-sphere and sphere-wall contacts
+both call it, so the law exists once. Each sub-model with history reads and writes its own
+columns of the contact's history row, starting at the offset the model table gives.
 """
 from __future__ import annotations
 
@@ -14,10 +14,10 @@ import math
 
 from numba import njit
 
-ROLLING_NONE = 0
-ROLLING_A = 1
-ROLLING_C = 2
-ROLLING_MODELS = {"none": ROLLING_NONE, "A": ROLLING_A, "C": ROLLING_C}
+from .model import (C_BETA, C_DAMP_D_REF, C_DAMP_EXP, C_E_STAR, C_G_STAR, C_MU_R, C_MU_S,
+                    C_ROLL_DAMP, C_V_REF, C_WORK_ADH, DAMPING_POWER, M_CLAMP, M_DAMPING,
+                    M_H_NORMAL, M_H_ROLLING, M_H_TANGENTIAL, M_NORMAL, M_ROLLING, NORMAL_JKR,
+                    ROLLING_A, ROLLING_C)
 
 _TWO_SQRT_5_6 = 2.0 * math.sqrt(5.0 / 6.0)
 _TINY = 1e-300
@@ -25,9 +25,80 @@ _TINY = 1e-300
 
 @njit(cache=True, inline="always")
 def hertz_normal(e_star, r_eff, delta):
-    """Elastic normal force 4/3 E* sqrt(R*) delta^1.5 and normal stiffness S_n = 2 E* sqrt(R* delta)."""
+    """Elastic normal force 4/3 E* sqrt(R*) delta^1.5, normal stiffness S_n = 2 E* sqrt(R* delta)
+    and the contact radius a = sqrt(R* delta)."""
     a = math.sqrt(r_eff * delta)
-    return 4.0 / 3.0 * e_star * a * delta, 2.0 * e_star * a
+    return 4.0 / 3.0 * e_star * a * delta, 2.0 * e_star * a, a
+
+
+@njit(cache=True)  # not inlined: keeps the common path small
+def jkr_normal(e_star, r_eff, delta, gamma):
+    """JKR: contact radius a on the stable branch of delta = a^2/R* - sqrt(2 pi Gamma a / E*),
+    elastic force 4 E* a^3 / (3 R*) - sqrt(8 pi Gamma E* a^3), stiffness 2 E* a.
+
+    With x = sqrt(a) the overlap is the convex quartic x^4 / R* - c x - delta; Newton's method
+    from a point where it is positive descends monotonically onto its largest root.
+    """
+    c = math.sqrt(2.0 * math.pi * gamma / e_star)
+    x = (r_eff * abs(delta)) ** 0.25 + (c * r_eff) ** (1.0 / 3.0)
+    for _ in range(100):
+        x3 = x * x * x
+        step = (x3 * x / r_eff - c * x - delta) / (4.0 * x3 / r_eff - c)
+        x -= step
+        if step <= 1e-14 * x:
+            break
+    a = x * x
+    a3 = a * a * a
+    return 4.0 * e_star * a3 / (3.0 * r_eff) - math.sqrt(8.0 * math.pi * gamma * e_star * a3), 2.0 * e_star * a, a
+
+
+@njit(cache=True)  # not inlined: keeps the common path small
+def jkr_break_overlap(e_star, r_eff, gamma):
+    """The negative overlap where a JKR contact ends (displacement control)."""
+    c = math.sqrt(2.0 * math.pi * gamma / e_star)
+    return -0.75 * c * (c * r_eff / 4.0) ** (1.0 / 3.0)
+
+
+@njit(cache=True, inline="always")
+def clear_history(hist, k, model):
+    """Zero a contact's history, each sub-model its own columns (fixed counts, so the
+    compiler unrolls them: this runs for every pair out of contact, every step)."""
+    h = model[M_H_TANGENTIAL]
+    for c in range(3):
+        hist[k, h + c] = 0.0
+    if model[M_ROLLING] == ROLLING_C:
+        h = model[M_H_ROLLING]
+        for c in range(3):
+            hist[k, h + c] = 0.0
+    if model[M_NORMAL] == NORMAL_JKR:
+        hist[k, model[M_H_NORMAL]] = 0.0
+
+
+@njit(cache=True, inline="always")
+def pair_coefficients(coef, ma, mb):
+    """The coefficient row of materials (ma, mb) as a tuple (model.COLUMNS), passed by value."""
+    return (coef[ma, mb, 0], coef[ma, mb, 1], coef[ma, mb, 2], coef[ma, mb, 3], coef[ma, mb, 4],
+            coef[ma, mb, 5], coef[ma, mb, 6], coef[ma, mb, 7], coef[ma, mb, 8], coef[ma, mb, 9])
+
+
+@njit(cache=True)  # not inlined: keeps the common path small
+def jkr_holds(hist, k, model, cf, r_eff, delta):
+    """Whether a contact at zero or negative overlap still acts: only a JKR contact made
+    before and not yet pulled past its breaking overlap (the kernel asks this, not just
+    delta > 0, before it drops a contact)."""
+    if model[M_NORMAL] != NORMAL_JKR or hist[k, model[M_H_NORMAL]] <= 0.0:
+        return False
+    gamma = cf[C_WORK_ADH]
+    return gamma > 0.0 and delta > jkr_break_overlap(cf[C_E_STAR], r_eff, gamma)
+
+
+@njit(cache=True)  # not inlined: keeps the common path small
+def power_dashpot(e_star, r_eff, m_eff, a, n, d_ref, v_ref):
+    """C delta^n, with C such that an impact at v_ref has the pair's restitution (model.py:
+    D_ref = C d0^(n+1) / (m* v_ref), d0 = (m* v_ref^2 / k)^(2/5), k = 4/3 E* sqrt(R*))."""
+    k = 4.0 / 3.0 * e_star * math.sqrt(r_eff)
+    d0 = (m_eff * v_ref * v_ref / k) ** 0.4
+    return d_ref * m_eff * v_ref / d0 ** (n + 1.0) * (a * a / r_eff) ** n
 
 
 @njit(cache=True, inline="always")
@@ -37,16 +108,16 @@ def dashpot_coefficient(beta, stiffness, m_eff):
 
 
 @njit(cache=True, inline="always")
-def mindlin_tangential(hist, k, nx, ny, nz, vtx, vty, vtz, s_t, c_t, f_cap, dt):
+def mindlin_tangential(hist, k, h, nx, ny, nz, vtx, vty, vtz, s_t, c_t, f_cap, dt):
     """Mindlin no-slip spring + dashpot with a Coulomb cap; updates the displacement history.
 
     The stored displacement is first turned into the current tangent plane (keeping its
     length), then grown by v_t dt. If the total tangential force exceeds the cap, it is
     scaled onto the cap and the spring is reset to what gives exactly that force.
     """
-    hx = hist[k, 0]
-    hy = hist[k, 1]
-    hz = hist[k, 2]
+    hx = hist[k, h]
+    hy = hist[k, h + 1]
+    hz = hist[k, h + 2]
     hn = hx * nx + hy * ny + hz * nz
     if hn != 0.0:
         mag0 = math.sqrt(hx * hx + hy * hy + hz * hz)
@@ -80,9 +151,9 @@ def mindlin_tangential(hist, k, nx, ny, nz, vtx, vty, vtz, s_t, c_t, f_cap, dt):
             hx = -(fx + c_t * vtx) / s_t
             hy = -(fy + c_t * vty) / s_t
             hz = -(fz + c_t * vtz) / s_t
-    hist[k, 0] = hx
-    hist[k, 1] = hy
-    hist[k, 2] = hz
+    hist[k, h] = hx
+    hist[k, h + 1] = hy
+    hist[k, h + 2] = hz
     return fx, fy, fz
 
 
@@ -103,7 +174,7 @@ def rolling_type_a(wx, wy, wz, mu_r, fn_abs, arm, inv_i_sum, dt):
 
 
 @njit(cache=True, inline="always")
-def rolling_type_c(hist, k, nx, ny, nz, wx, wy, wz, mu_r, fn_abs, r_eff, s_n, inv_ir, eta_r, dt):
+def rolling_type_c(hist, k, h, nx, ny, nz, wx, wy, wz, mu_r, fn_abs, r_eff, s_n, inv_ir, eta_r, dt):
     """Elastic-plastic spring-dashpot rolling resistance as LIGGGHTS codes Ai et al. (2011).
 
     k_r = 2.25 S_n mu_r^2 R*^2; the spring torque grows by -k_r w_roll dt and is capped at
@@ -114,9 +185,9 @@ def rolling_type_c(hist, k, nx, ny, nz, wx, wy, wz, mu_r, fn_abs, r_eff, s_n, in
     rx = wx - wn * nx
     ry = wy - wn * ny
     rz = wz - wn * nz
-    mx = hist[k, 3]
-    my = hist[k, 4]
-    mz = hist[k, 5]
+    mx = hist[k, h]
+    my = hist[k, h + 1]
+    mz = hist[k, h + 2]
     # Keep the stored torque in the current contact plane, as with the tangential spring.
     mn = mx * nx + my * ny + mz * nz
     if mn != 0.0:
@@ -141,48 +212,68 @@ def rolling_type_c(hist, k, nx, ny, nz, wx, wy, wz, mu_r, fn_abs, r_eff, s_n, in
         mx *= s
         my *= s
         mz *= s
-        hist[k, 3] = mx
-        hist[k, 4] = my
-        hist[k, 5] = mz
+        hist[k, h] = mx
+        hist[k, h + 1] = my
+        hist[k, h + 2] = mz
         return mx, my, mz
-    hist[k, 3] = mx
-    hist[k, 4] = my
-    hist[k, 5] = mz
+    hist[k, h] = mx
+    hist[k, h + 1] = my
+    hist[k, h + 2] = mz
     c_r = 2.0 * eta_r * math.sqrt(k_r / inv_ir) if inv_ir > 0.0 else 0.0
     return mx - c_r * rx, my - c_r * ry, mz - c_r * rz
 
 
-@njit(cache=True)
-def contact_force(hist, k, nx, ny, nz, delta, vx, vy, vz, wx, wy, wz,
-                  r_eff, m_eff, arm, inv_i_sum, inv_ir,
-                  e_star, g_star, beta, mu_s, mu_r,
-                  rolling_model, eta_r, clamp_normal, dt):
-    """Force and torques of one contact on body i.
+@njit(cache=True, inline="always")
+def contact_force(hist, k, model, cf, nx, ny, nz, delta, vx, vy, vz, wx, wy, wz,
+                  r_eff, m_eff, arm, inv_i_sum, inv_ir, dt):
+    """Force and torques of one contact on body i, with the sub-models `model` names and the
+    coefficients `cf` of the two materials (`pair_coefficients`).
 
     n points from j (or the wall) to i; v is the velocity of i relative to j at the contact
     point, w the relative angular velocity; arm is the distance from i's centre to the
     contact point. Returns (F on i: normal + tangential; the tangential part alone, whose
     moment the caller takes about each centre; the rolling torque on i).
     """
-    f_el, s_n = hertz_normal(e_star, r_eff, delta)
+    e_star = cf[C_E_STAR]
+    gamma = cf[C_WORK_ADH]
+    if model[M_NORMAL] == NORMAL_JKR:
+        hist[k, model[M_H_NORMAL]] = 1.0
+        f_el, s_n, a = jkr_normal(e_star, r_eff, delta, gamma)
+    else:
+        f_el, s_n, a = hertz_normal(e_star, r_eff, delta)
+    s_t = 8.0 * cf[C_G_STAR] * a
     vn = vx * nx + vy * ny + vz * nz
-    fn = f_el - dashpot_coefficient(beta, s_n, m_eff) * vn
-    if clamp_normal and fn < 0.0:
+    if model[M_DAMPING] == DAMPING_POWER:
+        c_n = power_dashpot(e_star, r_eff, m_eff, a, cf[C_DAMP_EXP],
+                            cf[C_DAMP_D_REF], cf[C_V_REF])
+        # Tangential dashpot in EDEM's proportion to the normal one, sqrt(S_t / S_n).
+        c_t = c_n * math.sqrt(s_t / s_n) if s_n > 0.0 else 0.0
+    else:
+        beta = cf[C_BETA]
+        c_n = dashpot_coefficient(beta, s_n, m_eff)
+        c_t = dashpot_coefficient(beta, s_t, m_eff)
+    fn = f_el - c_n * vn
+    if model[M_CLAMP] and fn < 0.0:
         fn = 0.0
-    fn_abs = abs(fn)
+    if model[M_NORMAL] == NORMAL_JKR:
+        # Friction and rolling caps from F_el + 2 F_pull-off, as LAMMPS's jkr (Thornton).
+        fn_abs = abs(f_el + 3.0 * math.pi * gamma * r_eff)
+    else:
+        fn_abs = abs(fn)
 
     vtx = vx - vn * nx
     vty = vy - vn * ny
     vtz = vz - vn * nz
-    s_t = 8.0 * g_star * math.sqrt(r_eff * delta)
-    c_t = dashpot_coefficient(beta, s_t, m_eff)
-    ftx, fty, ftz = mindlin_tangential(hist, k, nx, ny, nz, vtx, vty, vtz, s_t, c_t, mu_s * fn_abs, dt)
+    ftx, fty, ftz = mindlin_tangential(hist, k, model[M_H_TANGENTIAL], nx, ny, nz, vtx, vty, vtz,
+                                       s_t, c_t, cf[C_MU_S] * fn_abs, dt)
 
-    if rolling_model == ROLLING_A:
-        mx, my, mz = rolling_type_a(wx, wy, wz, mu_r, fn_abs, arm, inv_i_sum, dt)
-    elif rolling_model == ROLLING_C:
-        mx, my, mz = rolling_type_c(hist, k, nx, ny, nz, wx, wy, wz, mu_r, fn_abs, r_eff, s_n,
-                                    inv_ir, eta_r, dt)
+    rolling = model[M_ROLLING]
+    if rolling == ROLLING_A:
+        mx, my, mz = rolling_type_a(wx, wy, wz, cf[C_MU_R], fn_abs, arm, inv_i_sum, dt)
+    elif rolling == ROLLING_C:
+        mx, my, mz = rolling_type_c(hist, k, model[M_H_ROLLING], nx, ny, nz, wx, wy, wz,
+                                    cf[C_MU_R], fn_abs, r_eff, s_n, inv_ir,
+                                    cf[C_ROLL_DAMP], dt)
     else:
         mx, my, mz = 0.0, 0.0, 0.0
     return (fn * nx + ftx, fn * ny + fty, fn * nz + ftz, ftx, fty, ftz, mx, my, mz)

@@ -16,7 +16,8 @@ import types
 
 from numba import njit, prange
 
-from .contact import contact_force
+from .contact import clear_history, contact_force, jkr_holds, pair_coefficients
+from .model import M_NORMAL, NORMAL_JKR
 from .walls import PLANE, update_wall_poses, wall_closest_point, wall_point_velocity
 
 OK = 0
@@ -75,18 +76,20 @@ def rotate_quaternion(q, wx, wy, wz, dt):
     q[0], q[1], q[2], q[3] = nw / norm, nx / norm, ny / norm, nz / norm
 
 
-def _run_steps(n_steps, mode, t, dt, gravity,
+def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                b_pos, b_vel, b_quat, b_angmom, b_omega, b_mass, b_inv_inertia, b_i_scalar,
                b_sph_start, b_force, b_torque, b_status, b_bad_value,
                s_body, s_offset, s_radius, s_material, s_pos, s_vel, s_force, s_torque,
                s_pos_build, s_disp2, s_overlap,
                row_start, pair_j, pair_hist, inc_start, inc_code, pair_out,
                w_type, w_geom0, w_motion, w_mparam, w_material, w_now, w_hist,
-               e_star, g_star, beta, mu_s, mu_r, rolling_model, eta_r, clamp_normal,
+               model, coef,
                lo, hi, ncell, cell_size, skin, use_pairs, max_overlap):
     """Advance up to n_steps; mode PRIME only computes the forces at the current state.
 
-    Returns (status, steps done, offending body, its value, time). Status REBUILD means a
+    `model` and `coef` are the contact law's tables (model.assemble); `gravity` and `b_drag`
+    (1/2 rho C_d A per body) the body forces. Returns (status, steps done, offending body,
+    its value, time). Status REBUILD means a
     sphere has moved half the skin: the caller rebuilds the pair list and calls again with
     mode RESUME, which finishes the interrupted step without drifting twice.
     """
@@ -94,6 +97,10 @@ def _run_steps(n_steps, mode, t, dt, gravity,
     ns = s_pos.shape[0]
     nw = w_type.shape[0]
     prime = mode == PRIME
+    jkr = model[M_NORMAL] == NORMAL_JKR  # contacts may outlive zero overlap
+    # The model's codes as a tuple of scalars: passed by value to the contact law, so the
+    # threads share no array (and no reference count) for them.
+    law = (model[0], model[1], model[2], model[3], model[4], model[5], model[6], model[7], model[8])
     n_iter = 1 if prime else n_steps
     half = 0.0 if prime else 0.5 * dt
     step_dt = 0.0 if prime else dt
@@ -155,9 +162,11 @@ def _run_steps(n_steps, mode, t, dt, gravity,
                 dz = s_pos[i, 2] - s_pos[j, 2]
                 rsum = ri + rj
                 d2 = dx * dx + dy * dy + dz * dz
-                if d2 >= rsum * rsum:
-                    for c in range(6):
-                        pair_hist[k, c] = 0.0
+                ma = s_material[i]
+                mb = s_material[j]
+                if d2 >= rsum * rsum and not (jkr and jkr_holds(pair_hist, k, law, pair_coefficients(coef, ma, mb), ri * rj / rsum,
+                                                                rsum - math.sqrt(d2))):
+                    clear_history(pair_hist, k, law)
                     for c in range(PAIR_OUT_WIDTH):
                         pair_out[k, c] = 0.0
                     continue
@@ -176,15 +185,12 @@ def _run_steps(n_steps, mode, t, dt, gravity,
                 mj = b_mass[bj]
                 ii = b_i_scalar[bi]
                 ij = b_i_scalar[bj]
-                ma = s_material[i]
-                mb = s_material[j]
                 fx, fy, fz, tx, ty, tz, mx, my, mz = contact_force(
-                    pair_hist, k, nx, ny, nz, delta, vx, vy, vz,
+                    pair_hist, k, law, pair_coefficients(coef, ma, mb), nx, ny, nz, delta, vx, vy, vz,
                     wix - wjx, wiy - wjy, wiz - wjz,
                     ri * rj / rsum, mi * mj / (mi + mj), arm_i,
                     1.0 / ii + 1.0 / ij, 1.0 / (ii + mi * arm_i * arm_i) + 1.0 / (ij + mj * arm_j * arm_j),
-                    e_star[ma, mb], g_star[ma, mb], beta[ma, mb], mu_s[ma, mb], mu_r[ma, mb],
-                    rolling_model, eta_r, clamp_normal, step_dt)
+                    step_dt)
                 cx = ny * tz - nz * ty
                 cy = nz * tx - nx * tz
                 cz = nx * ty - ny * tx
@@ -239,9 +245,10 @@ def _run_steps(n_steps, mode, t, dt, gravity,
                     if dist > 0.0:
                         nx, ny, nz = ex / dist, ey / dist, ez / dist
                 delta = r - dist
-                if delta <= 0.0:
-                    for c in range(6):
-                        w_hist[h, c] = 0.0
+                ma = s_material[s]
+                mb = w_material[w]
+                if delta <= 0.0 and not (jkr and jkr_holds(w_hist, h, law, pair_coefficients(coef, ma, mb), r, delta)):
+                    clear_history(w_hist, h, law)
                     continue
                 arm = r - delta
                 vwx, vwy, vwz, wwx, wwy, wwz = wall_point_velocity(
@@ -252,14 +259,10 @@ def _run_steps(n_steps, mode, t, dt, gravity,
                 vz = s_vel[s, 2] - arm * (wix * ny - wiy * nx) - vwz
                 m = b_mass[b]
                 ii = b_i_scalar[b]
-                ma = s_material[s]
-                mb = w_material[w]
                 cfx, cfy, cfz, ctx, cty, ctz, mx, my, mz = contact_force(
-                    w_hist, h, nx, ny, nz, delta, vx, vy, vz,
+                    w_hist, h, law, pair_coefficients(coef, ma, mb), nx, ny, nz, delta, vx, vy, vz,
                     wix - wwx, wiy - wwy, wiz - wwz,
-                    r, m, arm, 1.0 / ii, 1.0 / (ii + m * arm * arm),
-                    e_star[ma, mb], g_star[ma, mb], beta[ma, mb], mu_s[ma, mb], mu_r[ma, mb],
-                    rolling_model, eta_r, clamp_normal, step_dt)
+                    r, m, arm, 1.0 / ii, 1.0 / (ii + m * arm * arm), step_dt)
                 fx += cfx
                 fy += cfy
                 fz += cfz
@@ -277,6 +280,13 @@ def _run_steps(n_steps, mode, t, dt, gravity,
             fx = m * gravity[0]
             fy = m * gravity[1]
             fz = m * gravity[2]
+            if b_drag[b] > 0.0:
+                # Quadratic air drag on the (half-step) velocity, like the contact dashpots.
+                vx, vy, vz = b_vel[b, 0], b_vel[b, 1], b_vel[b, 2]
+                drag = b_drag[b] * math.sqrt(vx * vx + vy * vy + vz * vz)
+                fx -= drag * vx
+                fy -= drag * vy
+                fz -= drag * vz
             tx = 0.0
             ty = 0.0
             tz = 0.0

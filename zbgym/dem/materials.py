@@ -35,11 +35,13 @@ class Material:
 
 @dataclass(frozen=True)
 class Interaction:
-    """Contact parameters of one pair of materials: restitution, static and rolling friction."""
+    """Contact parameters of one pair of materials: restitution, static and rolling friction,
+    and the work of adhesion Gamma (J/m^2), read only by the `jkr` normal sub-model."""
 
     restitution: float
     static_friction: float
     rolling_friction: float = 0.0
+    work_of_adhesion: float = 0.0
 
     def __post_init__(self):
         if not (0.0 < self.restitution <= 1.0):
@@ -48,6 +50,8 @@ class Interaction:
             raise ValueError(f"static friction must be >= 0, got {self.static_friction}")
         if not (self.rolling_friction >= 0.0 and math.isfinite(self.rolling_friction)):
             raise ValueError(f"rolling friction must be >= 0, got {self.rolling_friction}")
+        if not (self.work_of_adhesion >= 0.0 and math.isfinite(self.work_of_adhesion)):
+            raise ValueError(f"work of adhesion must be >= 0 J/m^2, got {self.work_of_adhesion}")
 
 
 def effective_youngs_modulus(a: Material, b: Material) -> float:
@@ -83,7 +87,8 @@ def hertz_contact_time(m_eff: float, r_eff: float, e_eff: float, speed: float) -
 
 
 class InteractionTable:
-    """Per material-pair constants the kernels read: E*, G*, beta, mu_s, mu_r.
+    """Per material-pair constants: E*, G*, restitution and beta, mu_s, mu_r, Gamma
+    (`model.assemble` turns them into the kernel's coefficient table).
 
     Indexed [i, j] by material id; walls use the same ids. Every pair that can touch must
     have an Interaction; a missing one is an error at set-up, not a silent zero.
@@ -97,6 +102,8 @@ class InteractionTable:
         self.beta = np.zeros((n, n))
         self.mu_s = np.zeros((n, n))
         self.mu_r = np.zeros((n, n))
+        self.restitution = np.ones((n, n))
+        self.work_of_adhesion = np.zeros((n, n))
         self.defined = np.zeros((n, n), dtype=np.bool_)
         for (i, j), inter in interactions.items():
             if not (0 <= i < n and 0 <= j < n):
@@ -107,4 +114,6 @@ class InteractionTable:
                 self.beta[a, b] = damping_beta(inter.restitution)
                 self.mu_s[a, b] = inter.static_friction
                 self.mu_r[a, b] = inter.rolling_friction
+                self.restitution[a, b] = inter.restitution
+                self.work_of_adhesion[a, b] = inter.work_of_adhesion
                 self.defined[a, b] = True

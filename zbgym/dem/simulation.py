@@ -5,14 +5,14 @@ what went wrong and the likely cause. No loop over particles lives here.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import kernels
 from .bodies import Body
-from .contact import ROLLING_MODELS
 from .materials import Interaction, InteractionTable, Material, rayleigh_time_step
+from .model import M_NORMAL, M_WIDTH, NORMAL_JKR, BodyForces, ContactLaw, assemble, jkr_separation_overlap
 from .neighbors import build_pairs, cell_grid, incidence, transfer_history
 from .walls import pack_walls
 
@@ -24,16 +24,15 @@ class SimulationError(RuntimeError):
 
 @dataclass
 class EngineConfig:
-    """Numerical settings. Defaults follow EDEM's (time step 20 % of Rayleigh)."""
+    """The physics (contact law, body forces) and the numerical settings. Defaults follow
+    EDEM's: Hertz-Mindlin no slip, rolling type A, time step 20 % of Rayleigh."""
 
+    law: ContactLaw = field(default_factory=ContactLaw)
+    body_forces: BodyForces = field(default_factory=BodyForces)
     time_step_fraction: float = 0.2
     time_step: float | None = None  # seconds; overrides time_step_fraction when given
-    rolling_model: str = "A"  # "A" constant directional torque, "C" elastic-plastic, "none"
-    rolling_damping: float = 0.3  # type C viscous damping ratio eta_r
-    clamp_normal: bool = False  # clamp the total normal force at zero (off as in SPEC)
     skin: float | None = None  # Verlet skin in metres; default 0.3 x smallest radius
     max_overlap_fraction: float = 0.5  # overlap / radius beyond which the run is stopped
-    gravity: tuple = (0.0, 0.0, -9.81)
     parallel: bool | None = None  # None: parallel when there are 200 spheres or more
 
     def __post_init__(self):
@@ -41,8 +40,8 @@ class EngineConfig:
             raise ValueError(f"time_step_fraction must lie in (0, 1], got {self.time_step_fraction}")
         if self.time_step is not None and not (self.time_step > 0 and math.isfinite(self.time_step)):
             raise ValueError(f"time_step must be a positive number of seconds, got {self.time_step}")
-        if self.rolling_model not in ROLLING_MODELS:
-            raise ValueError(f"rolling_model must be one of {sorted(ROLLING_MODELS)}, got {self.rolling_model!r}")
+        if not isinstance(self.law, ContactLaw) or not isinstance(self.body_forces, BodyForces):
+            raise ValueError("law must be a ContactLaw and body_forces a BodyForces")
         if not (0.0 < self.max_overlap_fraction < 1.0):
             raise ValueError("max_overlap_fraction must lie in (0, 1)")
 
@@ -105,7 +104,9 @@ class Simulation:
 
         (self.w_type, self.w_geom0, self.w_motion, self.w_mparam, self.w_material) = pack_walls(self.walls)
         self.w_now = self.w_geom0.copy()
-        self.w_hist = np.zeros((ns * len(self.walls), 6))
+        self.model, self.coef = assemble(self.config.law, self.table)
+        width = int(self.model[M_WIDTH])
+        self.w_hist = np.zeros((ns * len(self.walls), width))
 
         particle_materials = sorted(set(int(m) for m in self.s_material))
         self.rayleigh_time_step = min(rayleigh_time_step(float(self.s_radius[self.s_material == m].min()),
@@ -113,11 +114,16 @@ class Simulation:
         self.dt = (self.config.time_step if self.config.time_step is not None
                    else self.config.time_step_fraction * self.rayleigh_time_step)
         self.skin = self.config.skin if self.config.skin is not None else 0.3 * float(self.s_radius.min())
-        self.ncell, self.cell_size = cell_grid(self.lo, self.hi, 2.0 * float(self.s_radius.max()) + self.skin)
+        # A JKR contact acts until its (negative) breaking overlap: the pair list reaches that
+        # much further, so no acting pair is missing from it.
+        self.reach = self._cohesive_reach()
+        self.ncell, self.cell_size = cell_grid(self.lo, self.hi, 2.0 * float(self.s_radius.max()) + self.skin + self.reach)
         self.use_pairs = nb > 1
         parallel = self.config.parallel if self.config.parallel is not None else ns >= 200
         self._kernel = kernels.run_steps_parallel if parallel else kernels.run_steps_serial
-        self.gravity = np.asarray(self.config.gravity, dtype=np.float64)
+        self.gravity = np.asarray(self.config.body_forces.gravity, dtype=np.float64)
+        densities = np.array([self.materials[b.material].density for b in bodies])
+        self.b_drag = np.ascontiguousarray(self.config.body_forces.drag_factor(self.b_mass, densities), dtype=np.float64)
         self.time = 0.0
         self.steps = 0
         self.n_rebuilds = 0
@@ -125,13 +131,22 @@ class Simulation:
 
         if self.use_pairs:
             self.row_start, self.pair_j = build_pairs(self.s_pos, self.s_radius, self.s_body, self.lo,
-                                                      self.cell_size, self.ncell, self.skin)
+                                                      self.cell_size, self.ncell, self.skin + self.reach)
         else:
             self.row_start, self.pair_j = np.zeros(ns + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)
-        self.pair_hist = np.zeros((len(self.pair_j), 6))
+        self.pair_hist = np.zeros((len(self.pair_j), width))
         self.inc_start, self.inc_code = incidence(self.row_start, self.pair_j)
         self.pair_out = np.zeros((len(self.pair_j), kernels.PAIR_OUT_WIDTH))
         self._call(0, kernels.PRIME)
+
+    def _cohesive_reach(self) -> float:
+        if self.model[M_NORMAL] != NORMAL_JKR:
+            return 0.0
+        gamma, e_star = self.table.work_of_adhesion, self.table.e_star
+        pairs = [(a, b) for a in range(len(self.materials)) for b in range(len(self.materials))
+                 if self.table.defined[a, b] and gamma[a, b] > 0]
+        r_max = float(self.s_radius.max())  # R* of two such spheres is r_max / 2 < r_max
+        return max([-jkr_separation_overlap(gamma[a, b], r_max, e_star[a, b]) for a, b in pairs], default=0.0)
 
     def _check_interactions(self, bodies):
         used = sorted(set(b.material for b in bodies))
@@ -147,7 +162,7 @@ class Simulation:
     # -- running -------------------------------------------------------------------------
     def _rebuild(self):
         new_start, new_j = build_pairs(self.s_pos, self.s_radius, self.s_body, self.lo,
-                                       self.cell_size, self.ncell, self.skin)
+                                       self.cell_size, self.ncell, self.skin + self.reach)
         self.pair_hist = transfer_history(self.row_start, self.pair_j, self.pair_hist, new_start, new_j)
         self.row_start, self.pair_j = new_start, new_j
         self.inc_start, self.inc_code = incidence(self.row_start, self.pair_j)
@@ -170,9 +185,8 @@ class Simulation:
             raise SimulationError(self._failed)
 
     def _kernel_call(self, n_steps, mode):
-        tb = self.table
         status, done, bad_body, bad_value, self.time = self._kernel(
-            n_steps, mode, self.time, self.dt, self.gravity,
+            n_steps, mode, self.time, self.dt, self.gravity, self.b_drag,
             self.b_pos, self.b_vel, self.b_quat, self.b_angmom, self.b_omega, self.b_mass,
             self.b_inv_inertia, self.b_i_scalar, self.b_sph_start, self.b_force, self.b_torque,
             self.b_status, self.b_bad_value,
@@ -180,8 +194,7 @@ class Simulation:
             self.s_force, self.s_torque, self.s_pos_build, self.s_disp2, self.s_overlap,
             self.row_start, self.pair_j, self.pair_hist, self.inc_start, self.inc_code, self.pair_out,
             self.w_type, self.w_geom0, self.w_motion, self.w_mparam, self.w_material, self.w_now, self.w_hist,
-            tb.e_star, tb.g_star, tb.beta, tb.mu_s, tb.mu_r, ROLLING_MODELS[self.config.rolling_model],
-            float(self.config.rolling_damping), bool(self.config.clamp_normal),
+            self.model, self.coef,
             self.lo, self.hi, self.ncell, self.cell_size, self.skin, self.use_pairs,
             float(self.config.max_overlap_fraction))
         self.steps += done
@@ -235,7 +248,7 @@ class Simulation:
         keep_s = keep_b[self.s_body]
         ns_old, nw = len(self.s_radius), len(self.walls)
         for name in ("b_pos", "b_vel", "b_quat", "b_angmom", "b_omega", "b_mass", "b_inv_inertia",
-                     "b_i_scalar", "b_force", "b_torque", "b_status", "b_bad_value"):
+                     "b_i_scalar", "b_force", "b_torque", "b_status", "b_bad_value", "b_drag"):
             setattr(self, name, np.ascontiguousarray(getattr(self, name)[keep_b]))
         counts = np.diff(self.b_sph_start)[keep_b]
         self.b_sph_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
@@ -244,7 +257,8 @@ class Simulation:
         for name in ("s_offset", "s_radius", "s_material", "s_pos", "s_vel", "s_force", "s_torque",
                      "s_pos_build", "s_disp2", "s_overlap"):
             setattr(self, name, np.ascontiguousarray(getattr(self, name)[keep_s]))
-        self.w_hist = np.ascontiguousarray(self.w_hist.reshape(ns_old, nw, 6)[keep_s].reshape(-1, 6))
+        width = self.w_hist.shape[1]
+        self.w_hist = np.ascontiguousarray(self.w_hist.reshape(ns_old, nw, width)[keep_s].reshape(-1, width))
         # The pair list stays valid without the removed spheres: filter it, renumber it (the
         # renumbering keeps the order, so rows stay sorted and i < j).
         sphere_index = np.cumsum(keep_s) - 1

@@ -1,0 +1,46 @@
+"""The cases whose results must not change by a single bit while every effect is off.
+
+`compute()` runs them through the public API only; tests/data/effects_off_reference.json
+holds what the engine gave before the physics became switchable (commit 4182820), as
+float.hex strings. Regenerate only on purpose:
+
+    python -m tests.effects_off_cases > tests/data/effects_off_reference.json
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+
+import numpy as np
+
+
+def _digest(*arrays) -> str:
+    h = hashlib.sha256()
+    for a in arrays:
+        h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+    return h.hexdigest()
+
+
+def compute() -> dict:
+    from zbgym.benches import drop, repose, roll, slip
+    from zbgym.dem import ContactLaw, EngineConfig
+    from zbgym.dem.scenes import bed_simulation
+
+    out = {}
+    for h in (10.0, 40.0, 100.0):
+        r = drop.run({"e_pw": 0.437}, {"drop_height_mm": h})
+        out[f"drop_{h:g}"] = r.value.hex()
+    out["slip"] = slip.run().value.hex()
+    out["roll_A"] = roll.run().value.hex()
+    out["roll_C"] = roll.run(config=EngineConfig(law=ContactLaw(rolling="C"))).value.hex()
+    r = repose.run(seed=1, fidelity="tiny")
+    out["repose_tiny"] = r.value.hex()
+    out["repose_tiny_positions"] = _digest(r.positions)
+    sim = bed_simulation(300, seed=2)
+    sim.run(400)
+    out["bed_300"] = _digest(sim.b_pos, sim.b_vel, sim.b_angmom)
+    return out
+
+
+if __name__ == "__main__":
+    print(json.dumps(compute(), indent=1))

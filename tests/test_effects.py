@@ -1,0 +1,91 @@
+"""Every effect in every bench: it runs, strength 0 is the sphere model exactly, and the
+granule description (shape, sizes) is what it says."""
+import math
+
+import numpy as np
+import pytest
+
+from zbgym import effects
+from zbgym.benches import BENCHES
+from zbgym.granule import Granule
+from zbgym.study import GRANULE, GRANULE_DIAMETER, STUDY_GRANULE
+
+# Repose at `tiny` is too small for a real pile, but it runs every phase of the procedure.
+KW = {"repose": {"fidelity": "tiny"}}
+# Strength 0.5, except cohesion on the slip board: at 0.5 it holds the board even upright.
+STRENGTH = {("cohesion", "slip"): 0.2}
+
+
+@pytest.mark.parametrize("bench", sorted(BENCHES))
+@pytest.mark.parametrize("effect", sorted(effects.EFFECTS))
+def test_every_effect_runs_in_every_bench(effect, bench):
+    m = BENCHES[bench]
+    s = STRENGTH.get((effect, bench), 0.5)
+    r = m.run(seed=2, effects={effect: s}, **KW.get(bench, {}))
+    lo, hi = m.OBSERVABLE_RANGE
+    assert math.isfinite(r.value) and lo <= r.value <= hi
+    if bench in ("drop", "roll"):  # the cheap ones: same seed, same bits
+        assert m.run(seed=2, effects={effect: s}).value == r.value
+
+
+@pytest.mark.parametrize("effect", sorted(effects.EFFECTS))
+def test_strength_zero_is_the_sphere_model(effect):
+    for bench in ("drop", "roll"):
+        m = BENCHES[bench]
+        assert m.run(seed=1, effects={effect: 0.0}).value == m.run(seed=1).value
+
+
+@pytest.mark.parametrize("effect", ["air_drag", "restitution_speed", "shape", "cohesion"])
+def test_effects_move_the_drop_rebound(effect):
+    base = BENCHES["drop"].run(conditions={"drop_height_mm": 160}).value
+    assert BENCHES["drop"].run(conditions={"drop_height_mm": 160}, effects={effect: 1.0}, seed=3).value != base
+
+
+def test_air_drag_lowers_the_rebound_more_from_higher_drops():
+    drop = BENCHES["drop"]
+    ratio = [drop.run(conditions={"drop_height_mm": h}, effects={"air_drag": 1.0}).value
+             / drop.run(conditions={"drop_height_mm": h}).value for h in (20, 320)]
+    assert ratio[1] < ratio[0] < 1.0
+
+
+def test_size_distribution_has_the_stated_moments():
+    g = Granule(GRANULE, GRANULE_DIAMETER, size_sd=0.15)
+    d = g.draw_diameters(np.random.default_rng(0), 200_000)
+    assert d.mean() == pytest.approx(GRANULE_DIAMETER, rel=2e-3)
+    assert d.std() / d.mean() == pytest.approx(0.15, rel=1e-2)
+    assert d.min() > 0
+
+
+@pytest.mark.parametrize("aspect_ratio", [1.3, 2.0])
+def test_clump_has_the_volume_of_its_equivalent_sphere_and_the_stated_elongation(aspect_ratio):
+    g = Granule(GRANULE, GRANULE_DIAMETER, aspect_ratio=aspect_ratio, spheres=3)
+    body = g.body((0, 0, 0), 0)
+    sphere_mass = GRANULE.density * math.pi / 6 * GRANULE_DIAMETER**3
+    assert body.mass == pytest.approx(sphere_mass, rel=1e-12)
+    offsets, radii = g.spheres_at(GRANULE_DIAMETER)
+    length = np.ptp(offsets[:, 0]) + 2 * radii.max()
+    assert length / (2 * radii.max()) == pytest.approx(aspect_ratio, rel=1e-9)
+    # The inertia of the union (grid integral) against a rod-like bound: the long axis is
+    # the axis of least inertia.
+    w = np.linalg.eigvalsh(body.inertia)
+    assert w[0] < w[1] == pytest.approx(w[2], rel=1e-3)
+
+
+def test_rigid_union_keeps_mass_and_centre():
+    from zbgym.granule import rigid_union
+
+    g = Granule(GRANULE, GRANULE_DIAMETER, aspect_ratio=1.5, spheres=3)
+    parts = [g.body((x, 0, 0), 0) for x in (0.0, 0.01)]
+    u = rigid_union(parts, 0)
+    assert u.mass == pytest.approx(2 * parts[0].mass)
+    assert np.allclose(u.position, (0.005, 0, 0))
+    assert len(u.radii) == 6
+
+
+def test_adhesion_without_jkr_is_refused():
+    from dataclasses import replace
+
+    from zbgym.benches import drop
+
+    with pytest.raises(ValueError, match="jkr"):
+        drop.run(granule=replace(STUDY_GRANULE, work_of_adhesion=0.01))
