@@ -9,7 +9,7 @@ import pytest
 
 from zbgym import effects
 from zbgym.dem import BodyForces, ContactLaw, EngineConfig, Interaction, Plane, Simulation, make_sphere
-from zbgym.dem.model import (SUB_MODELS, dimensionless_restitution, jkr_force_from_overlap,
+from zbgym.dem.model import (dimensionless_restitution, jkr_force_from_overlap,
                              jkr_pull_off_force, jkr_separation_overlap, power_dashpot_constant,
                              power_law_restitution)
 from zbgym.study import GRANULE, SILICONE
@@ -35,9 +35,13 @@ def test_contact_law_rejects_unknown_sub_models_and_coefficients():
 def test_history_width_is_the_sum_of_the_sub_models():
     assert ContactLaw().history_width == 3
     assert ContactLaw(rolling="C", normal="jkr").history_width == 7
-    for slot, models in SUB_MODELS.items():
-        for name, sm in models.items():
-            assert sm.history >= 0 and isinstance(sm.code, int), (slot, name)
+    # Every sub-model's history columns get their own offset in the assembled table.
+    from zbgym.dem.materials import InteractionTable
+    from zbgym.dem.model import M_H_NORMAL, M_H_ROLLING, M_H_TANGENTIAL, M_WIDTH, assemble
+
+    model, _ = assemble(ContactLaw(rolling="C", normal="jkr"), InteractionTable([GRANULE], {(0, 0): Interaction(0.5, 0.3)}))
+    assert sorted([model[M_H_TANGENTIAL], model[M_H_ROLLING], model[M_H_NORMAL]]) == [0, 3, 6]
+    assert model[M_WIDTH] == 7
 
 
 # -- air drag -------------------------------------------------------------------------------

@@ -143,7 +143,7 @@ def _run_once(parameters, conditions, seed, config, fidelity, progress, granule)
     # with and without a size spread or a shape.
     shape_rng = np.random.default_rng([seed, 1])
     diameters = granule.draw_diameters(shape_rng, n)
-    r = max(granule.bounding_radius(d) for d in np.unique(diameters))  # the fill's lattice fits the largest
+    r = granule.bounding_radius(float(diameters.max()))  # the fill's lattice fits the largest
     rc = c["cylinder_diameter_mm"] / 2e3
     half_sheet = c["sheet_side_mm"] / 2e3
     if half_sheet <= rc:

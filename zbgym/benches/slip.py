@@ -58,7 +58,7 @@ def make_board(granule: Granule, rng, x_centre: float):
         r = granule.diameter / 2
         return make_clump(board_centres(d=granule.diameter), np.full(n, r), GRANULE_ID, granule.material.density,
                           position=(x_centre, 0.0, r))
-    pitch = 2 * max(granule.bounding_radius(d) for d in diameters)
+    pitch = 2 * granule.bounding_radius(float(diameters.max()))
     parts = []
     for (x, y, _), d in zip(board_centres(d=pitch), diameters):
         a = rng.uniform(0, 2 * np.pi)

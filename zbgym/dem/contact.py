@@ -14,7 +14,7 @@ import math
 
 from numba import njit
 
-from .model import (C_BETA, C_DAMP_D_REF, C_DAMP_EXP, C_E_STAR, C_G_STAR, C_MU_R, C_MU_S,
+from .model import (COLUMNS, C_BETA, C_DAMP_D_REF, C_DAMP_EXP, C_E_STAR, C_G_STAR, C_MU_R, C_MU_S,
                     C_ROLL_DAMP, C_V_REF, C_WORK_ADH, DAMPING_POWER, M_CLAMP, M_DAMPING,
                     M_H_NORMAL, M_H_ROLLING, M_H_TANGENTIAL, M_NORMAL, M_ROLLING, NORMAL_JKR,
                     ROLLING_A, ROLLING_C)
@@ -72,6 +72,9 @@ def clear_history(hist, k, model):
             hist[k, h + c] = 0.0
     if model[M_NORMAL] == NORMAL_JKR:
         hist[k, model[M_H_NORMAL]] = 0.0
+
+
+assert len(COLUMNS) == 10, "pair_coefficients below unpacks exactly len(COLUMNS) columns"
 
 
 @njit(cache=True, inline="always")

@@ -17,8 +17,10 @@ import types
 from numba import njit, prange
 
 from .contact import clear_history, contact_force, jkr_holds, pair_coefficients
-from .model import M_NORMAL, NORMAL_JKR
+from .model import M_NORMAL, MODEL_LENGTH, NORMAL_JKR
 from .walls import PLANE, update_wall_poses, wall_closest_point, wall_point_velocity
+
+assert MODEL_LENGTH == 9, "the kernel unpacks exactly MODEL_LENGTH model entries into `law`"
 
 OK = 0
 NON_FINITE = 1
@@ -100,7 +102,7 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
     jkr = model[M_NORMAL] == NORMAL_JKR  # contacts may outlive zero overlap
     # The model's codes as a tuple of scalars: passed by value to the contact law, so the
     # threads share no array (and no reference count) for them.
-    law = (model[0], model[1], model[2], model[3], model[4], model[5], model[6], model[7], model[8])
+    law = (model[0], model[1], model[2], model[3], model[4], model[5], model[6], model[7], model[8])  # MODEL_LENGTH
     n_iter = 1 if prime else n_steps
     half = 0.0 if prime else 0.5 * dt
     step_dt = 0.0 if prime else dt

@@ -40,7 +40,7 @@ import numpy as np
 # -- the kernel's integer table -----------------------------------------------------------
 M_NORMAL, M_DAMPING, M_TANGENTIAL, M_ROLLING, M_CLAMP = 0, 1, 2, 3, 4
 M_H_NORMAL, M_H_TANGENTIAL, M_H_ROLLING, M_WIDTH = 5, 6, 7, 8
-MODEL_LENGTH = 9
+MODEL_LENGTH = 9  # kernels.py unpacks exactly this many into a tuple
 
 # -- the kernel's per-pair coefficient columns ---------------------------------------------
 COLUMNS = ("e_star", "g_star", "beta", "mu_s", "mu_r", "work_of_adhesion", "rolling_damping",
@@ -200,24 +200,20 @@ def jkr_pull_off_force(work_of_adhesion: float, r_eff: float) -> float:
 
 
 def jkr_separation_overlap(work_of_adhesion: float, r_eff: float, e_star: float) -> float:
-    """The (negative) overlap at which a JKR contact breaks under displacement control (m)."""
-    c = math.sqrt(2.0 * math.pi * work_of_adhesion / e_star)
-    return -0.75 * c * (c * r_eff / 4.0) ** (1.0 / 3.0)
+    """The (negative) overlap at which a JKR contact breaks under displacement control (m):
+    the kernel's own function, called from Python."""
+    from .contact import jkr_break_overlap
+
+    return jkr_break_overlap.py_func(e_star, r_eff, work_of_adhesion)
 
 
 def jkr_force_from_overlap(work_of_adhesion: float, r_eff: float, e_star: float, delta: float):
-    """(contact radius a, elastic force F) on the stable JKR branch at overlap delta; for
-    checks and tests (the kernel solves the same quartic)."""
-    c = math.sqrt(2.0 * math.pi * work_of_adhesion / e_star)
-    x = (r_eff * abs(delta)) ** 0.25 + (c * r_eff) ** (1.0 / 3.0)
-    for _ in range(200):
-        f = x**4 / r_eff - c * x - delta
-        step = f / (4.0 * x**3 / r_eff - c)
-        x -= step
-        if abs(step) <= 1e-15 * x:
-            break
-    a = x * x
-    return a, 4.0 * e_star * a**3 / (3.0 * r_eff) - math.sqrt(8.0 * math.pi * work_of_adhesion * e_star * a**3)
+    """(contact radius a, elastic force F) on the stable JKR branch at overlap delta: the
+    kernel's own solver, called from Python (the tests check it against the curve)."""
+    from .contact import jkr_normal
+
+    f, _, a = jkr_normal.py_func(e_star, r_eff, delta, work_of_adhesion)
+    return a, f
 
 
 # -- the speed-dependent dashpot --------------------------------------------------------
