@@ -43,6 +43,12 @@ class Calibrator:
     def k(self) -> int:
         return len(self.names)
 
+    @classmethod
+    def min_budget(cls, k: int) -> int:
+        """Fewest evaluations after which recommend() rests on the calibrator's own method
+        (not only its initial design) for k parameters."""
+        return 1
+
     # helpers for subclasses
     def to_unit(self, X):
         return (np.asarray(X, dtype=np.float64) - self.bounds[:, 0]) / (self.bounds[:, 1] - self.bounds[:, 0])

@@ -129,7 +129,11 @@ def knowledge_gradient(gp, S, target):
 
 
 class GPBO(Calibrator):
-    name = "gp"
+    name = "gpbo"
+
+    @classmethod
+    def min_budget(cls, k: int) -> int:
+        return max(3, 2 * k + 1) + 1  # the initial design, then one model-based point
 
     def __init__(self, space, target, seed=None, mode="observable", n_initial=None,
                  acquisition="expected-loss", kappa=1.0, acq_func="EI", n_candidates=2000,

@@ -17,6 +17,10 @@ from .base import Calibrator, Recommendation
 class GridCurveFit(Calibrator):
     name = "grid"
 
+    @classmethod
+    def min_budget(cls, k: int) -> int:
+        return 5  # one pass of the default 5 levels
+
     def __init__(self, space, target, seed=None, levels=5, repeats=1, max_degree=3):
         super().__init__(space, target, seed)
         if self.k != 1:

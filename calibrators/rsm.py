@@ -161,7 +161,11 @@ class CCDRSM(Calibrator):
     box centre), then check runs at the recommendation. `step` is the physical change per
     coded unit (default: the box fits inside +-alpha)."""
 
-    name = "ccd"
+    name = "rsm"
+
+    @classmethod
+    def min_budget(cls, k: int) -> int:
+        return len(central_composite(k, "rotatable", 3))  # the design (3 centre points)
 
     def __init__(self, space, target, seed=None, climb_levels: int = 0, alpha="rotatable",
                  center_points: int = 3, step=None):

@@ -31,8 +31,6 @@ import argparse
 import json
 import os
 import sys
-from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_context
 from pathlib import Path
 
 import gymnasium as gym
@@ -46,6 +44,7 @@ import zbgym  # noqa: F401  (registers the environments)
 from calibrators import CCDRSM, GPBO, RandomSearch
 from calibrators.gp import MIN_LENGTH_SCALE
 from calibrators.reference import ReferenceSurface
+from zbgym.pool import WorkerPool
 
 # The competition's box and target: the Repose environment's, with mu_r_pp widened as the
 # benchmark's default --range does (scripts/benchmark_calibrators.py, DEFAULT_RANGES).
@@ -95,6 +94,10 @@ def _campaign_task(reference, key, seed, budget, noise_sd):
     if reference not in _SURFACE:  # one fit per worker process
         _SURFACE[reference] = surrogate(reference)
     return campaign(_SURFACE[reference], CALIBRATORS[key][1], seed, budget, noise_sd)
+
+
+def _task(task):
+    return _campaign_task(*task)
 
 
 def campaign(surface, make, seed, budget, noise_sd=None):
@@ -189,20 +192,13 @@ def main(argv=None):
     levels = [surface.noise_sd if v is None else v for v in levels]
     tasks = [(a.reference, key, s, a.budget, sd) for sd in levels for key in keys for s in range(a.seeds)]
     bar = tqdm(total=len(tasks), desc="surrogate campaigns", file=sys.stderr)
-    if a.jobs == 1:
-        _SURFACE[a.reference] = surface
-        errors = []
-        for t in tasks:
-            errors.append(_campaign_task(*t))
+    _SURFACE[a.reference] = surface  # this process's fit (workers fit their own once)
+    os.environ["OMP_NUM_THREADS"] = "1"  # one BLAS thread per worker
+    errors = [None] * len(tasks)
+    with WorkerPool(a.jobs) as pool:
+        for i, e in pool.map(_task, tasks):
+            errors[i] = e
             bar.update(1)
-    else:
-        os.environ["OMP_NUM_THREADS"] = "1"  # one BLAS thread per worker
-        with ProcessPoolExecutor(a.jobs, mp_context=get_context("spawn")) as pool:
-            futures = [pool.submit(_campaign_task, *t) for t in tasks]
-            errors = []
-            for f in futures:
-                errors.append(f.result())
-                bar.update(1)
     bar.close()
     errors = np.array(errors).reshape(len(levels), len(keys), a.seeds, a.budget)
     by_level = [(sd, summarise(dict(zip(keys, errors[i])), keys, a.budget)) for i, sd in enumerate(levels)]

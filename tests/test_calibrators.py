@@ -72,7 +72,7 @@ def test_driver_respects_the_budget(name):
     assert hist["rebound_height_mm"].notna().all() and "rec_e_pw" in hist
 
 
-@pytest.mark.parametrize("name", ["grid", "ccd", "gp"])
+@pytest.mark.parametrize("name", ["grid", "rsm", "gpbo"])
 def test_model_based_calibrators_solve_the_drop(name):
     # Drop is deterministic and smooth: 10 evaluations must pin e_pw to well under 1 %.
     env = gym.make("zbgym/Drop-v0", max_episode_steps=1000)
@@ -324,26 +324,26 @@ def test_focused_reference_stage_sharpens_the_surface_near_the_target():
 
 
 def _benchmark(args, tmp_path):
-    script = Path(__file__).resolve().parents[1] / "scripts" / "benchmark_calibrators.py"
-    return subprocess.run([sys.executable, str(script), *args, "--out", str(tmp_path)],
+    """`zbgym compete` (the competition; scripts/benchmark_calibrators.py calls it)."""
+    return subprocess.run([sys.executable, "-m", "zbgym.cli", "compete", *args, "--out", str(tmp_path)],
                           capture_output=True, text=True, timeout=600)
 
 
-def test_benchmark_script_json_and_resume(tmp_path):
+def test_compete_json_and_resume(tmp_path):
     """The competition's --json shape (issue 4), its files, and a rerun that reuses the saved
     campaigns and gives the same numbers."""
     import json
 
-    args = ["--envs", "Drop", "--calibrators", "gp,random", "--seeds", "2", "--budget", "4", "--json"]
+    args = ["--envs", "Drop", "--calibrators", "gpbo,random", "--seeds", "2", "--budget", "4", "--json"]
     first = _benchmark(args, tmp_path)
     assert first.returncode == 0, first.stderr
     out = json.loads(first.stdout)
     rows = {(r["calibrator"], r["env"]): r for r in out["results"]}
-    assert set(rows) == {("gp", "Drop"), ("random", "Drop")}
+    assert set(rows) == {("gpbo", "Drop"), ("random", "Drop")}
     for r in rows.values():
         assert set(r) == {"calibrator", "env", "evals_to_target_median", "final_error_median", "vs_random_p"}
         assert r["final_error_median"] >= 0
-    assert rows[("random", "Drop")]["vs_random_p"] is None and 0 <= rows[("gp", "Drop")]["vs_random_p"] <= 1
+    assert rows[("random", "Drop")]["vs_random_p"] is None and 0 <= rows[("gpbo", "Drop")]["vs_random_p"] <= 1
     for f in ("convergence.png", "table.md", "curves.csv"):
         assert (tmp_path / f).stat().st_size > 0
     assert len(list((tmp_path / "campaigns").glob("Drop-*.csv"))) == 4
@@ -355,12 +355,12 @@ def test_benchmark_script_json_and_resume(tmp_path):
 
 @pytest.mark.parametrize("args, message", [
     (["--envs", "Bounce"], "unknown environment 'Bounce'"),
-    (["--calibrators", "gp,anneal"], "unknown calibrator 'anneal'"),
+    (["--calibrators", "gpbo,anneal"], "unknown calibrator 'anneal'"),
     (["--range", "Roll:mu_r_pw=0.3,0.2"], "low < high"),
     (["--range", "Roll:0.3"], "expected ENV:PARAM=LO,HI"),
     (["--reference-focus", "-1"], "--reference-focus >= 0"),
 ])
-def test_benchmark_script_rejects_bad_input(tmp_path, args, message):
+def test_compete_rejects_bad_input(tmp_path, args, message):
     res = _benchmark(args, tmp_path)
     assert res.returncode == 2 and message in res.stderr and "Traceback" not in res.stderr
 

@@ -168,3 +168,24 @@ def test_drop_rebound_on_silicone_matches_lammps(height):
 
     ours = drop.run(conditions={"drop_height_mm": height}, config=EngineConfig(time_step=5e-6)).value
     assert ours == pytest.approx(lmp.drop_rebound_mm(height, dt=5e-6), rel=1e-8)
+
+
+def test_exported_material_card_reproduces_the_drop_in_lammps(tmp_path):
+    """`zbgym export lammps` of a calibrated card, its wall line run in LAMMPS on the drop
+    bench, against zbgym's drop with the same card at the same time step."""
+    from zbgym.benches import drop
+    from zbgym.export import wall_law
+    from zbgym.material import MaterialCard
+
+    card = MaterialCard({"e_pw": 0.354, "mu_s_pw": 0.751, "mu_r_pw": 0.0632, "e_pp": 0.44, "mu_s_pp": 0.45,
+                         "mu_r_pp": 0.077})
+    law = wall_law(card)
+    assert law.startswith("granular ")
+    for height in (40.0, 160.0):
+        ours = drop.run(conditions={"drop_height_mm": height}, material=card,
+                        config=EngineConfig(time_step=5e-6)).value
+        theirs = lmp.drop_rebound_mm(height, dt=5e-6, law=law[len("granular "):])
+        assert ours == pytest.approx(theirs, rel=1e-6)
+        # and the card's e_pw is what moves it: the study's e gives another rebound
+        assert abs(ours - drop.run(conditions={"drop_height_mm": height},
+                                   config=EngineConfig(time_step=5e-6)).value) > 0.5

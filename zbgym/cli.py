@@ -8,6 +8,11 @@
           [--fidelity fast] [--workers N] --out FILE [--json]
     zbgym diagnose FILE [--effects all|LIST] [--budget N] [--workers N] [--out DIR] [--quick]
           [--noise-sd TEST=SD ...] [--seed N] [--json]
+    zbgym calibrate [--data FILE] [--calibrator gpbo|rsm|grid|random] [--budget N]
+          [--repose-budget FAST,PAPER] [--workers N] [--scheduler ADDRESS] [--out DIR] [--resume]
+          [--quick] [--seed N] [--range NAME=LO,HI ...] [--tests LIST] [--vtk DIR] [--json]
+    zbgym export lammps MATERIAL.json [--out FILE]
+    zbgym compete [--envs Drop,Slip,Roll,Repose] [--calibrators LIST] [--seeds N] [--budget N] ...
 
 Exit codes: 0 success; 2 bad input (one line naming the problem and the accepted range);
 1 a simulation that failed (the message says why).
@@ -73,6 +78,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"switch on an unmodelled effect at strength S in [0, 1] ({', '.join(EFFECTS)}), "
                         "or set its physical parameter by name (e.g. drag_coefficient=4.7)")
     b.add_argument("--seed", default="0", help="random seed (integer >= 0)")
+    b.add_argument("--material", metavar="FILE", help="a material card (material.json of zbgym calibrate): its "
+                                                      "parameters, granule and contact law; --set overrides")
+    b.add_argument("--vtk", metavar="DIR", help="write the run's particle states for ParaView (a .pvd time series)")
     b.add_argument("--fidelity", default=None, help="repose only: paper (default), fast or tiny")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.add_argument("--png", metavar="FILE", help="write the bench's picture (repose: side view with fitted lines)")
@@ -106,6 +114,37 @@ def build_parser() -> argparse.ArgumentParser:
                    help="measurement noise s.d. per repeat (default " + ", ".join(f"{k}={v:g}" for k, v in NOISE_SD.items()) + ")")
     d.add_argument("--seed", default="0", help="seed of the bootstrap (integer >= 0)")
     d.add_argument("--json", action="store_true", help="print one JSON object")
+
+    from calibrators import CALIBRATORS
+
+    from .campaign import BUDGET, DEFAULT_CALIBRATOR, REPOSE_BUDGET
+
+    c = sub.add_parser("calibrate", help="calibrate the six contact parameters: report, results.json, material.json")
+    c.add_argument("--data", metavar="FILE", help="measurement file (docs/measurements.md); default: the shipped study data")
+    c.add_argument("--calibrator", default=DEFAULT_CALIBRATOR, help=f"one of {', '.join(CALIBRATORS)} (default %(default)s)")
+    c.add_argument("--budget", default=None, help=f"evaluations per single-parameter stage (default {BUDGET['full']}; "
+                                                  f"--quick {BUDGET['quick']})")
+    c.add_argument("--repose-budget", default=None, metavar="FAST,PAPER",
+                   help="low- and high-fidelity runs of the repose stage (default "
+                        f"{','.join(map(str, REPOSE_BUDGET['full']))}; --quick {','.join(map(str, REPOSE_BUDGET['quick']))})")
+    c.add_argument("--workers", default=None, help="local processes, one engine thread each (default: the cores)")
+    c.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (tcp://HOST:PORT): run the evaluations there")
+    c.add_argument("--out", default="calibration", metavar="DIR", help="output folder (default %(default)s)")
+    c.add_argument("--resume", action="store_true", help="continue the campaign stored in --out")
+    c.add_argument("--quick", action="store_true", help="smaller budgets and no paper runs (repose uncorrected)")
+    c.add_argument("--seed", default="0", help="campaign seed (integer >= 0)")
+    c.add_argument("--range", action="append", metavar="NAME=LO,HI", help="search range of one parameter")
+    c.add_argument("--tests", default="drop,slip,roll,repose", help="stages to run, comma-separated (default %(default)s)")
+    c.add_argument("--batch", default=None, help="evaluations proposed at once (default: --workers)")
+    c.add_argument("--vtk", metavar="DIR", help="write particle states of final check runs for ParaView")
+    c.add_argument("--json", action="store_true", help="print one JSON object")
+
+    sub.add_parser("compete", help="the calibrator competition (zbgym compete --help)", add_help=False)
+
+    e = sub.add_parser("export", help="write a material card for another engine")
+    e.add_argument("engine", help="lammps")
+    e.add_argument("material", help="a material card (material.json)")
+    e.add_argument("--out", metavar="FILE", help="write to FILE instead of standard output")
     return p
 
 
@@ -184,6 +223,8 @@ def cmd_bench(a) -> int:
     params = _numbers(_pairs(a.set, "--set"), "--set")
     conds = _numbers(_pairs(a.condition, "--condition"), "--condition")
     extra = {"effects": _numbers(_pairs(a.effect, "--effect"), "--effect")}
+    if a.material:
+        extra["material"] = a.material
     if a.fidelity is not None:
         if a.bench != "repose":
             raise UsageError("--fidelity applies to the repose bench only")
@@ -193,7 +234,14 @@ def cmd_bench(a) -> int:
     if a.png:
         _check_writable(a.png)
     try:
-        result = module.run(params, conds, seed=seed, **extra)
+        if a.vtk:
+            from .vtk import record
+
+            with record(a.vtk, name=a.bench) as rec:
+                result = module.run(params, conds, seed=seed, **extra)
+            print(f"wrote {len(rec.frames)} frames: {rec.folder / (a.bench + '.pvd')}", file=sys.stderr)
+        else:
+            result = module.run(params, conds, seed=seed, **extra)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if a.png:
@@ -256,14 +304,86 @@ def cmd_diagnose(a) -> int:
     return 0
 
 
+def cmd_calibrate(a) -> int:
+    import os
+
+    from .campaign import calibrate
+    from .measurements import MeasurementError
+
+    workers = (os.cpu_count() or 1) if a.workers is None else _whole(a.workers, "--workers", 1, 256)
+    budget = None if a.budget is None else _whole(a.budget, "--budget", 1)
+    batch = None if a.batch is None else _whole(a.batch, "--batch", 1, 256)
+    seed = _whole(a.seed, "--seed", 0)
+    repose_budget = None
+    if a.repose_budget is not None:
+        parts = a.repose_budget.split(",")
+        if len(parts) != 2:
+            raise UsageError(f"--repose-budget expects FAST,PAPER (two whole numbers), got {a.repose_budget!r}")
+        repose_budget = (_whole(parts[0], "--repose-budget FAST", 1), _whole(parts[1], "--repose-budget PAPER", 0))
+    ranges = {}
+    for name, value in _pairs(a.range, "--range").items():
+        try:
+            lo, hi = (float(v) for v in value.split(","))
+        except ValueError:
+            raise UsageError(f"--range {name}={value!r}: expected LO,HI, e.g. mu_r_pw=0.02,0.2") from None
+        ranges[name] = (lo, hi)
+    tests = tuple(t.strip() for t in a.tests.split(",") if t.strip())
+    command = "zbgym " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("zbgym") else None
+    try:
+        res = calibrate(a.data, a.calibrator, budget, repose_budget, workers, a.scheduler, a.out, a.resume,
+                        a.quick, seed, ranges, batch, tests, progress=None, command=command, vtk=a.vtk)
+    except MeasurementError as err:
+        raise UsageError(str(err)) from None
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    if a.json:
+        keys = ("parameters", "uncertainty", "study", "calibrated", "tests", "evaluations", "seconds", "workers",
+                "material", "report")
+        print(json.dumps({k: res[k] for k in keys}, default=str))
+    else:
+        for t in res["tests"]:
+            sim = t.get("simulated") if t.get("simulated") is not None else t.get("predicted")
+            print(f"{t['test']:7s} measured {t['measured']:.4g}  simulated {sim:.4g}")
+        print("parameters: " + ", ".join(f"{k}={v:.4g}" for k, v in res["parameters"].items()))
+        print(f"report: {res['report']}; material card: {res['material']} ({res['seconds']:.0f} s)")
+    return 0
+
+
+def cmd_export(a) -> int:
+    from .material import MaterialError, load_material
+    from .export import lammps_lines
+
+    if a.engine != "lammps":
+        raise UsageError(f"unknown engine {a.engine!r}; choose: lammps")
+    try:
+        text = lammps_lines(load_material(a.material))
+    except MaterialError as err:
+        raise UsageError(str(err)) from None
+    if a.out:
+        try:
+            with open(a.out, "w", encoding="utf-8") as fh:
+                fh.write(text)
+        except OSError as err:
+            raise UsageError(f"--out {a.out}: {err.strerror}") from None
+    else:
+        print(text, end="")
+    return 0
+
+
 def main(argv=None) -> int:
+    args = sys.argv[1:] if argv is None else list(argv)
+    if args[:1] == ["compete"]:  # its own options (zbgym/compete.py)
+        from .compete import main as compete
+
+        return compete(args[1:])
     parser = build_parser()
     try:
-        a = parser.parse_args(argv)
+        a = parser.parse_args(args)
         if a.command is None:
             parser.print_help()
             return 2
-        return {"bench": cmd_bench, "synth": cmd_synth, "diagnose": cmd_diagnose}[a.command](a)
+        return {"bench": cmd_bench, "synth": cmd_synth, "diagnose": cmd_diagnose, "calibrate": cmd_calibrate,
+                "export": cmd_export}[a.command](a)
     except UsageError as exc:
         print(f"zbgym: error: {exc}", file=sys.stderr)
         return 2

@@ -69,6 +69,16 @@ def resolve_conditions(bench: str, declared: dict[str, Condition], given: dict |
     return out
 
 
+def apply_material(material, parameters, granule, config):
+    """A material card (zbgym.material: a path, dict or card) under the caller's arguments:
+    its six parameters beneath `parameters`, its granule and contact law unless given."""
+    if material is None:
+        return parameters, granule, config
+    from ..material import apply
+
+    return apply(material, parameters, granule, config)
+
+
 def resolve_physics(granule, config: EngineConfig | None, effects: dict | None):
     """(granule, engine settings) of a run: the study's sphere and EDEM's law unless given,
     with `effects` (zbgym.effects) switched on. Adhesion needs the JKR normal sub-model."""

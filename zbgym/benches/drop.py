@@ -13,8 +13,8 @@ import numpy as np
 
 from ..dem import EngineConfig, Plane, Simulation
 from ..granule import Granule
-from ..study import GRANULE_ID, MATERIALS, SILICONE_ID, interactions
-from .base import BenchResult, Condition, engine_config, resolve_conditions, resolve_parameters, resolve_physics
+from ..study import GRANULE_ID, SILICONE, SILICONE_ID, interactions
+from .base import BenchResult, Condition, apply_material, engine_config, resolve_conditions, resolve_parameters, resolve_physics
 
 NAME = "drop"
 OBSERVABLE = "rebound_height_mm"
@@ -34,7 +34,8 @@ CONVERGED_TIME_STEP_FRACTION = 0.05
 
 def run(parameters: dict | None = None, conditions: dict | None = None, seed: int = 0,
         config: EngineConfig | None = None, granule: Granule | None = None,
-        effects: dict | None = None) -> BenchResult:
+        effects: dict | None = None, material=None) -> BenchResult:
+    parameters, granule, config = apply_material(material, parameters, granule, config)
     p = resolve_parameters(DEFAULT_PARAMETERS, parameters)
     c = resolve_conditions(NAME, CONDITIONS, conditions)
     granule, cfg = resolve_physics(granule, config, effects)
@@ -51,7 +52,7 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
     reach = granule.bounding_radius(d)
     sheet = Plane((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), SILICONE_ID)
     domain = ((-0.1 - h0, -0.1 - h0, -reach), (0.1 + h0, 0.1 + h0, h0 + 4 * reach + 0.01))
-    sim = Simulation([body], [sheet], MATERIALS, interactions(p, granule.work_of_adhesion), domain, cfg)
+    sim = Simulation([body], [sheet], [granule.material, SILICONE], interactions(p, granule.work_of_adhesion), domain, cfg)
     g = -sim.gravity[2]
     # Without drag a sphere's flight is ballistic: its apex follows from one state exactly.
     ballistic = granule.is_sphere and cfg.body_forces.drag_coefficient == 0.0

@@ -27,7 +27,7 @@ from ..dem import Cylinder, EngineConfig, Rectangle, Simulation, SimulationError
 from ..granule import Granule
 from ..study import GRANULE_ID, SILICONE, STUDY_CALIBRATED, interactions
 from . import silhouette
-from .base import BenchResult, Condition, engine_config, resolve_conditions, resolve_parameters, resolve_physics
+from .base import BenchResult, Condition, apply_material, engine_config, resolve_conditions, resolve_parameters, resolve_physics
 
 NAME = "repose"
 OBSERVABLE = "angle_of_repose_deg"
@@ -138,12 +138,13 @@ def _mean_kinetic(sim):
 
 def run(parameters: dict | None = None, conditions: dict | None = None, seed: int = 0,
         config: EngineConfig | None = None, fidelity: str = "paper", progress: bool = False,
-        granule: Granule | None = None, effects: dict | None = None) -> BenchResult:
+        granule: Granule | None = None, effects: dict | None = None, material=None) -> BenchResult:
     """One repose test. If the engine stops the run as unphysical (in practice: the fill's
     collapse at strong damping, e_pp near 0.1 with high friction, where 20 % of the Rayleigh
     step is beyond the damped stability limit of densely packed contacts), it is rerun from
     the start with half the time-step fraction, at most MAX_STEP_HALVINGS times; the result's
     details record the fraction used and the failures. A fixed `time_step` is never changed."""
+    parameters, granule, config = apply_material(material, parameters, granule, config)
     granule, cfg = resolve_physics(granule, config, effects)
     # The silicone (sheet and lining) is 250 times softer than the granule and keeps its
     # stiffness when the granule's is scaled down: the fill presses its largest granules (size

@@ -20,8 +20,8 @@ import numpy as np
 
 from ..dem import EngineConfig, Plane, Rectangle, Simulation
 from ..granule import Granule
-from ..study import GRANULE_ID, MATERIALS, SILICONE_ID, interactions
-from .base import BenchResult, Condition, engine_config, resolve_conditions, resolve_parameters, resolve_physics
+from ..study import GRANULE_ID, SILICONE, SILICONE_ID, interactions
+from .base import BenchResult, Condition, apply_material, engine_config, resolve_conditions, resolve_parameters, resolve_physics
 
 NAME = "roll"
 OBSERVABLE = "rolling_distance_mm"
@@ -50,7 +50,8 @@ def loss_free_distance_mm(slope_angle_deg: float, slope_length_mm: float, mu_r: 
 
 def run(parameters: dict | None = None, conditions: dict | None = None, seed: int = 0,
         config: EngineConfig | None = None, granule: Granule | None = None,
-        effects: dict | None = None) -> BenchResult:
+        effects: dict | None = None, material=None) -> BenchResult:
+    parameters, granule, config = apply_material(material, parameters, granule, config)
     p = resolve_parameters(DEFAULT_PARAMETERS, parameters)
     c = resolve_conditions(NAME, CONDITIONS, conditions)
     granule, cfg = resolve_physics(granule, config, effects)
@@ -77,7 +78,7 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
     top = float(-down[2] * face) + 4 * r
     # A clump's path curves: the sheet reaches as far sideways as ahead.
     domain = ((-face - 0.02, -SHEET_LENGTH / 2, -r), (SHEET_LENGTH, SHEET_LENGTH / 2, top))
-    sim = Simulation([body], [slope, sheet], MATERIALS, interactions(p, granule.work_of_adhesion), domain,
+    sim = Simulation([body], [slope, sheet], [granule.material, SILICONE], interactions(p, granule.work_of_adhesion), domain,
                      engine_config(cfg))
 
     still_since = None

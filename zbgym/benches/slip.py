@@ -20,8 +20,8 @@ import numpy as np
 
 from ..dem import EngineConfig, Rectangle, Rotation, Simulation, make_clump
 from ..granule import Granule, rigid_union
-from ..study import GRANULE_DIAMETER, GRANULE_ID, MATERIALS, SILICONE_ID, interactions
-from .base import BenchResult, Condition, engine_config, resolve_conditions, resolve_parameters, resolve_physics
+from ..study import GRANULE_DIAMETER, GRANULE_ID, SILICONE, SILICONE_ID, interactions
+from .base import BenchResult, Condition, apply_material, engine_config, resolve_conditions, resolve_parameters, resolve_physics
 
 NAME = "slip"
 OBSERVABLE = "slip_angle_deg"
@@ -70,7 +70,8 @@ def make_board(granule: Granule, rng, x_centre: float):
 
 def run(parameters: dict | None = None, conditions: dict | None = None, seed: int = 0,
         config: EngineConfig | None = None, granule: Granule | None = None,
-        effects: dict | None = None) -> BenchResult:
+        effects: dict | None = None, material=None) -> BenchResult:
+    parameters, granule, config = apply_material(material, parameters, granule, config)
     p = resolve_parameters(DEFAULT_PARAMETERS, parameters)
     c = resolve_conditions(NAME, CONDITIONS, conditions)
     granule, cfg = resolve_physics(granule, config, effects)
@@ -81,7 +82,7 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
     plate = Rectangle((length / 2, 0.0, 0.0), (1, 0, 0), (0, 1, 0), length / 2, 0.05, SILICONE_ID,
                       motion=Rotation((0, 0, 0), axis, omega, t_start=SETTLE_TIME))
     domain = ((-0.05, -0.1, -0.05), (length + 0.05, 0.1, length + 0.05))
-    sim = Simulation([board], [plate], MATERIALS, interactions(p, granule.work_of_adhesion), domain,
+    sim = Simulation([board], [plate], [granule.material, SILICONE], interactions(p, granule.work_of_adhesion), domain,
                      engine_config(cfg))
     side = float(np.ptp(sim.s_pos[:, 0]) + 2 * sim.s_radius.max())
     g = -sim.gravity[2]

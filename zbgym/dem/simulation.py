@@ -5,6 +5,7 @@ what went wrong and the likely cause. No loop over particles lives here.
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -44,6 +45,21 @@ class EngineConfig:
             raise ValueError("law must be a ContactLaw and body_forces a BodyForces")
         if not (0.0 < self.max_overlap_fraction < 1.0):
             raise ValueError("max_overlap_fraction must lie in (0, 1)")
+
+
+# Callables observer(simulation) run after every run() call of every simulation while they are
+# registered (zbgym.vtk records states this way, without the benches knowing).
+_OBSERVERS: list = []
+
+
+@contextmanager
+def observe(observer):
+    """Call observer(sim) after each run() of any Simulation inside the with-block."""
+    _OBSERVERS.append(observer)
+    try:
+        yield observer
+    finally:
+        _OBSERVERS.remove(observer)
 
 
 class Simulation:
@@ -206,6 +222,9 @@ class Simulation:
             raise ValueError("n_steps must be >= 0")
         if n_steps:
             self._call(int(n_steps))
+            if _OBSERVERS:
+                for observer in _OBSERVERS:
+                    observer(self)
 
     def run_for(self, seconds: float):
         self.run(int(round(seconds / self.dt)))

@@ -9,10 +9,15 @@ actions to parameters and results to observations and rewards.
   the observable's unit, bounded by the bench's OBSERVABLE_RANGE; the first entry is 0 until
   the first step.
 - Reward: -|simulated - target| / |target|, a plain float.
-- An episode is one campaign: terminated when the relative error falls below `tolerance`,
-  truncated by the registered `max_episode_steps` (the evaluation budget).
-- info: the physical parameters used, every simulated observable and diagnostic, the
-  relative error and the bench seed (the packing or orientation seed) of the evaluation.
+- An episode is one campaign: terminated when the error falls below the tolerance,
+  truncated by the registered `max_episode_steps` (the evaluation budget). The tolerance is
+  `tolerance` (relative) or `absolute_tolerance` (in the observable's unit; Repose: 0.25 deg),
+  so a calibrator reads the target's accuracy in the observable's unit whatever the target.
+- info: the physical parameters used, the observable (under its name, and its name under
+  "observable"), every diagnostic, the relative error, the target and the tolerance in the observable's unit, and the bench seed
+  (the packing or orientation seed) of the evaluation.
+- material: a material card (zbgym.material, e.g. the material.json of `zbgym calibrate`)
+  supplies the granule, the contact law and the parameters the environment does not vary.
 - reset(seed=...) seeds every random element: each step draws its bench seed from the
   environment's generator, so the same seed and actions give the same rewards.
 """
@@ -37,7 +42,8 @@ class BenchEnv(gym.Env):
 
     def __init__(self, target: float | None = None, ranges: dict | None = None, tolerance: float = 0.01,
                  fixed_parameters: dict | None = None, conditions: dict | None = None,
-                 render_mode: str | None = None, **bench_kwargs):
+                 render_mode: str | None = None, absolute_tolerance: float | None = None,
+                 material=None, **bench_kwargs):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
@@ -55,9 +61,19 @@ class BenchEnv(gym.Env):
         self.target = float(self.target_default if target is None else target)
         if not (math.isfinite(self.target) and self.target != 0.0):
             raise ValueError(f"target must be a finite non-zero number, got {target!r}")
+        if absolute_tolerance is not None:
+            if not absolute_tolerance >= 0.0:
+                raise ValueError(f"absolute_tolerance must be >= 0, got {absolute_tolerance!r}")
+            tolerance = float(absolute_tolerance) / abs(self.target)
         if not tolerance >= 0.0:
             raise ValueError(f"tolerance must be >= 0, got {tolerance!r}")
         self.tolerance = float(tolerance)
+        # The target's accuracy in the observable's unit (what a calibrator compares with).
+        self.absolute_tolerance = self.tolerance * abs(self.target)
+        if material is not None:
+            from ..material import load_material
+
+            bench_kwargs["material"] = load_material(material)  # its parameters lie under the varied ones
         self.fixed_parameters = dict(fixed_parameters or {})
         clash = set(self.fixed_parameters) & set(self.varied)
         if clash:
@@ -97,7 +113,9 @@ class BenchEnv(gym.Env):
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         self._last = None
-        return self._get_obs(), {}
+        # What a calibrator needs before its first step: the target and its accuracy.
+        return self._get_obs(), {"target": self.target, "tolerance": self.absolute_tolerance,
+                                 "observable": self.bench.OBSERVABLE}
 
     def step(self, action):
         params = self.to_parameters(action)
@@ -107,7 +125,7 @@ class BenchEnv(gym.Env):
         error = abs(result.value - self.target) / abs(self.target)
         info = {"parameters": dict(result.parameters), self.bench.OBSERVABLE: float(result.value),
                 "details": dict(result.details), "relative_error": float(error), "seed": bench_seed,
-                "target": self.target}
+                "target": self.target, "tolerance": self.absolute_tolerance, "observable": self.bench.OBSERVABLE}
         return self._get_obs(), float(-error), bool(error < self.tolerance), False, info
 
     def render(self):

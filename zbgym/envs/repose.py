@@ -12,5 +12,8 @@ class ReposeEnv(BenchEnv):
     bench = repose
     target_default = measurement("repose", "angle_of_repose")
 
-    def __init__(self, fidelity="fast", tolerance=0.25 / 17.559, **kwargs):
-        super().__init__(fidelity=fidelity, tolerance=tolerance, **kwargs)
+    def __init__(self, fidelity="fast", tolerance=None, absolute_tolerance=None, **kwargs):
+        if tolerance is None and absolute_tolerance is None:
+            absolute_tolerance = 0.25  # deg, whatever the target
+        super().__init__(fidelity=fidelity, tolerance=0.01 if tolerance is None else tolerance,
+                         absolute_tolerance=absolute_tolerance, **kwargs)

@@ -139,12 +139,13 @@ def equivalent_wall(e_star: float, g_star: float) -> tuple[float, float]:
 
 
 def drop_rebound_mm(height_mm: float, damping: str = "coeff_restitution", coefficient: float = 0.437,
-                    dt: float = 5e-6) -> float:
+                    dt: float = 5e-6, law: str | None = None) -> float:
     """Rebound of the study's sphere dropped on the study's silicone in LAMMPS (fix wall/gran,
     `hertz/material`, no friction): the greatest height of its lowest point after the first
     impact, in mm. `damping` is LAMMPS's damping model: `coeff_restitution` (EDEM's law;
     `coefficient` = e) or `viscoelastic` (`coefficient` = eta_n0, 1/(m s): the damping grows
-    with the contact radius, so the restitution falls with impact speed)."""
+    with the contact radius, so the restitution falls with impact speed). `law`: the whole
+    wall law instead (e.g. what `zbgym export lammps` writes, without its leading `granular`)."""
     from ..dem.materials import effective_shear_modulus, effective_youngs_modulus
     from ..study import GRANULE, GRANULE_DIAMETER, SILICONE
 
@@ -152,8 +153,9 @@ def drop_rebound_mm(height_mm: float, damping: str = "coeff_restitution", coeffi
     g_star = effective_shear_modulus(GRANULE, SILICONE)
     e_wall, nu_wall = equivalent_wall(e_star, g_star)
     xt = tangential_damping_ratio(e_star, g_star)
-    law = (f"hertz/material {e_wall:.10g} {coefficient:.10g} {nu_wall:.10g} tangential mindlin NULL {xt:.10g} 0.0 "
-           f"damping {damping}")
+    if law is None:
+        law = (f"hertz/material {e_wall:.10g} {coefficient:.10g} {nu_wall:.10g} tangential mindlin NULL {xt:.10g} "
+               f"0.0 damping {damping}")
     r = GRANULE_DIAMETER / 2
     h = height_mm * 1e-3
     g = 9.81

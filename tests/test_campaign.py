@@ -1,0 +1,311 @@
+"""`zbgym calibrate`: stages, store, resume after kill -9, Dask, the multi-fidelity repose
+stage, bad input, the report and the material card."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests import surrogate_env
+from zbgym.campaign import CampaignStore, calibrate
+from zbgym.campaign.evaluate import Evaluator, make_task
+from zbgym.campaign.multifidelity import fit_link, run_repose_stage
+from zbgym.campaign.stages import DEFAULT_RANGES, Stage, stages_from
+from zbgym.cli import main
+from zbgym.measurements import read_measurements, study_measurements
+from zbgym.pool import WorkerLost, WorkerPool
+
+QUICK = ["--quick", "--workers", "1"]
+
+
+def _cli(args, capsys):
+    rc = main(args)
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+# -- the stages and their targets -------------------------------------------------------------
+def test_stages_follow_the_study_order_with_pooled_targets():
+    stages = stages_from(study_measurements(), DEFAULT_RANGES)
+    assert [s.test for s in stages] == ["drop", "slip", "roll", "repose"]
+    drop = stages[0]
+    assert drop.varied == ("e_pw",) and drop.target == 4.69
+    assert drop.target_se == pytest.approx(0.862 / np.sqrt(5))
+    assert stages[1].target_se is None  # the file gives no spread for the slip
+    # repose: the file's geometry; the lift is the converged paper bench's, not the experiment's
+    # (and a cylinder tall enough for a loose fill: its height is a numerical setting)
+    assert stages[3].conditions == {"cylinder_diameter_mm": 60.0, "fill_height_mm": 100.0, "sheet_side_mm": 180.0,
+                                    "cylinder_height_mm": 150.0}
+
+
+def test_a_test_with_several_condition_sets_is_refused():
+    text = "test,drop_height_mm,observable,value\ndrop,40,rebound_height_mm,4.7\ndrop,80,rebound_height_mm,9.1\n"
+    table = read_measurements(text.splitlines(), "two.csv")
+    with pytest.raises(ValueError, match="2 condition sets"):
+        stages_from(table, DEFAULT_RANGES)
+
+
+# -- the store --------------------------------------------------------------------------------
+def test_store_keeps_exact_floats_and_refuses_another_campaign(tmp_path):
+    s = CampaignStore(tmp_path / "c.sqlite")
+    assert s.claim({"a": 1}, resume=False) is False
+    v = 0.1 + 0.2
+    s.put({"key": "k", "stage": "drop", "env": "e", "fidelity": None, "seed": 3, "parameters": {"e_pw": 1 / 3},
+           "value": v, "status": "ok", "error": "", "attempt": 0, "info": {"x": np.float64(2.5)}, "seconds": 0.1,
+           "version": "0"})
+    s.close()
+    s = CampaignStore(tmp_path / "c.sqlite")
+    row = s.get("k")
+    assert row["value"] == v and row["parameters"]["e_pw"] == 1 / 3 and row["info"] == {"x": 2.5}
+    assert s.db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+    with pytest.raises(ValueError, match="different campaign.*a"):
+        s.claim({"a": 2}, resume=True)
+    with pytest.raises(ValueError, match="--resume"):
+        s.claim({"a": 1}, resume=False)
+    assert s.claim({"a": 1}, resume=True) is True
+
+
+# -- the whole command ------------------------------------------------------------------------
+def test_quick_calibration_writes_report_results_and_a_loadable_card(tmp_path, capsys):
+    out = tmp_path / "c"
+    rc, stdout, err = _cli(["calibrate", *QUICK, "--tests", "drop,slip", "--out", str(out), "--json"], capsys)
+    assert rc == 0, err
+    res = json.loads(stdout)
+    tests = {t["test"]: t for t in res["tests"]}
+    # deterministic benches: the calibrated values reproduce the measurements closely
+    assert tests["drop"]["simulated"] == pytest.approx(4.69, rel=0.01)
+    assert tests["slip"]["simulated"] == pytest.approx(37.04, rel=0.01)
+    assert res["evaluations"]["run"] == 2 * 8 + 2 and res["evaluations"]["failed"] == 0
+    for f in ("report.md", "results.json", "material.json", "figures/drop.png", "figures/slip.png"):
+        assert (out / f).stat().st_size > 0, f
+    report = (out / "report.md").read_text()
+    assert "| e_pw |" in report and "figures/drop.png" in report
+    # the card drives the benches with one argument, and gives the check run's number
+    from zbgym.benches import drop
+
+    card = out / "material.json"
+    with_card = drop.run(material=card).value
+    assert with_card == drop.run(res["parameters"]).value  # the card's six parameters, exactly
+    # the stage ran the study's drop procedure (no friction): the friction the card adds
+    # changes a vertical drop only in the last digits
+    assert with_card == pytest.approx(tests["drop"]["simulated"], rel=1e-6)
+    import gymnasium as gym
+
+    env = gym.make("zbgym/Slip-v0", material=card)
+    env.reset(seed=0)
+    info = env.step(env.unwrapped.to_action({"mu_s_pw": res["parameters"]["mu_s_pw"]}))[4]
+    assert info["parameters"]["e_pw"] == res["parameters"]["e_pw"]  # the card's e_pw under the varied one
+    assert info["slip_angle_deg"] == tests["slip"]["simulated"]
+
+
+def _count(db: Path) -> int:
+    try:
+        with sqlite3.connect(db, timeout=1) as con:
+            return int(con.execute("SELECT COUNT(*) FROM evaluations").fetchone()[0])
+    except sqlite3.Error:
+        return 0
+
+
+def test_kill_9_then_resume_recomputes_nothing_and_ends_identically(tmp_path):
+    args = [sys.executable, "-m", "zbgym.cli", "calibrate", *QUICK, "--tests", "drop,slip", "--json"]
+    env = {**os.environ, "NUMBA_NUM_THREADS": "1"}
+    killed = tmp_path / "killed"
+    proc = subprocess.Popen(args + ["--out", str(killed)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.time() + 240
+    while _count(killed / "campaign.sqlite") < 11 and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    assert proc.poll() is None, "the campaign ended before it could be killed"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    stored = _count(killed / "campaign.sqlite")
+    assert 11 <= stored < 18
+    resumed = subprocess.run(args + ["--out", str(killed), "--resume"], env=env, capture_output=True, text=True)
+    assert resumed.returncode == 0, resumed.stderr
+    r1 = json.loads(resumed.stdout)
+    assert r1["evaluations"]["reused"] == stored and r1["evaluations"]["run"] == 18 - stored
+    fresh = subprocess.run(args + ["--out", str(tmp_path / "fresh")], env=env, capture_output=True, text=True)
+    r2 = json.loads(fresh.stdout)
+    assert r1["parameters"] == r2["parameters"] and r1["tests"] == r2["tests"]
+
+
+def test_dask_cluster_gives_the_local_result(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    kw = dict(tests=("drop",), quick=True, batch=2, progress=False)
+    local = calibrate(out=tmp_path / "local", workers=1, **kw)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        remote = calibrate(out=tmp_path / "dask", scheduler=cluster.scheduler_address, **kw)
+    assert "Dask cluster" in remote["workers"]
+    assert remote["parameters"] == local["parameters"] and remote["tests"] == local["tests"]
+
+
+BAD = [
+    (["--calibrator", "bogus"], "unknown calibrator 'bogus'"),
+    (["--budget", "3"], "below gpbo's minimum of 4"),
+    (["--calibrator", "rsm", "--budget", "5"], "below rsm's minimum"),
+    (["--budget", "x"], "--budget must be a whole number"),
+    (["--repose-budget", "5,1"], "needs at least 9 low-fidelity runs"),
+    (["--repose-budget", "40"], "expects FAST,PAPER"),
+    (["--range", "mu_r_pw=0.2,0.1"], "low must be below high"),
+    (["--range", "mu_r_zz=0.1,0.2"], "unknown parameter"),
+    (["--tests", "drop,spin"], "unknown tests"),
+    (["--resume"], "holds no campaign"),
+    (["--scheduler", "tcp://127.0.0.1:9"], "cannot reach the Dask scheduler at tcp://127.0.0.1:9"),
+]
+
+
+@pytest.mark.parametrize("extra, message", BAD, ids=[m for _, m in BAD])
+def test_bad_input_is_one_line_exit_2_before_any_run(extra, message, tmp_path, capsys):
+    out = tmp_path / "never"
+    rc, stdout, err = _cli(["calibrate", "--out", str(out), *extra], capsys)
+    assert rc == 2 and message in err and err.count("\n") == 1 and "Traceback" not in err
+    assert not (out / "campaign.sqlite").exists()
+
+
+@pytest.mark.parametrize("text, message", [
+    ("test,observable,value\ndrop,rebound_height_mm,abc\n", "line 2, column value"),
+    ("test,drop_height_mm,observable,value\ndrop,40,rebound_height_mm,4.7\ndrop,80,rebound_height_mm,9.1\n",
+     "2 condition sets"),
+    ("test,observable,value\n", "no rows"),
+])
+def test_bad_data_file_is_exit_2(text, message, tmp_path, capsys):
+    f = tmp_path / "m.csv"
+    f.write_text(text)
+    rc, _, err = _cli(["calibrate", "--data", str(f), "--out", str(tmp_path / "o")], capsys)
+    assert rc == 2 and message in err, err
+    rc, _, err = _cli(["calibrate", "--data", str(tmp_path / "missing.csv"), "--out", str(tmp_path / "o")], capsys)
+    assert rc == 2 and "missing.csv" in err
+
+
+def test_output_folder_with_another_campaign_is_refused(tmp_path, capsys):
+    out = tmp_path / "c"
+    assert _cli(["calibrate", *QUICK, "--tests", "drop", "--out", str(out)], capsys)[0] == 0
+    rc, _, err = _cli(["calibrate", *QUICK, "--tests", "drop", "--seed", "1", "--out", str(out), "--resume"], capsys)
+    assert rc == 2 and "different campaign" in err and "seed" in err
+
+
+# -- failures and lost workers ----------------------------------------------------------------
+def _die(task):
+    os._exit(3)
+
+
+def test_a_dead_worker_raises_worker_lost():
+    with WorkerPool(2) as pool, pytest.raises(WorkerLost):
+        list(pool.map(_die, [1, 2]))
+
+
+def test_a_failed_evaluation_is_stored_retried_once_then_skipped(tmp_path):
+    # A drop from 5 mm at a time step far beyond stability blows up, whatever the seed.
+    store = CampaignStore(tmp_path / "s.sqlite")
+    ev = Evaluator(store, WorkerPool(1))
+    from zbgym.dem import EngineConfig
+
+    kwargs = {"config": EngineConfig(time_step=5e-3)}
+    rows = ev.run([make_task("drop", "zbgym/Drop-v0", kwargs, {"e_pw": 0.5}, seed=1)])
+    assert rows[0]["status"] == "failed" and "time step" in rows[0]["error"]
+    assert ev.counts == {"run": 2, "reused": 0, "failed": 2, "retried": 1, "lost": 0, "skipped": 1}
+    assert len(store.rows()) == 2  # the failure and its retry, both kept
+
+
+# -- the multi-fidelity repose stage ------------------------------------------------------------
+def _surrogate_stage():
+    varied = ("e_pp", "mu_s_pp", "mu_r_pp")
+    return Stage("repose", varied, {k: DEFAULT_RANGES[k] for k in varied}, 17.559, None, None, 5, {},
+                 env=surrogate_env.ENV_ID)
+
+
+def test_link_finds_a_constant_offset_and_a_real_slope():
+    rng = np.random.default_rng(0)
+    f = np.linspace(5, 20, 8)
+    const = fit_link(f, f + 9 + 0.3 * rng.standard_normal(8), np.zeros(8))
+    assert not const.fitted_slope and const.a == pytest.approx(9, abs=0.4)
+    sloped = fit_link(f, 2 + 1.5 * f + 0.3 * rng.standard_normal(8), np.zeros(8))
+    assert sloped.fitted_slope and sloped.b == pytest.approx(1.5, abs=0.1) and sloped.slope_p < 1e-3
+
+
+@pytest.mark.parametrize("calibrator", ["gpbo", "rsm", "random"])
+def test_multifidelity_stage_calibrates_on_the_paper_scale(calibrator, tmp_path):
+    ev = Evaluator(CampaignStore(tmp_path / "s.sqlite"), WorkerPool(1))
+    res = run_repose_stage(_surrogate_stage(), calibrator, 28, 6, 2, ev, {}, seed=0, seed_base=0)
+    assert res["corrected"] and res["link"]["a"] == pytest.approx(surrogate_env.OFFSET, abs=1.0)
+    truth = surrogate_env.true_angle(res["parameters"], "paper")
+    assert truth == pytest.approx(17.559, abs=1.5)  # the fast optimum would be 9 deg off
+    assert res["check"]["runs"] == 6 - 2 and res["check"]["mean"] == pytest.approx(17.559, abs=1.5)
+    assert 0 < res["solution_set"]["fraction_of_box"] < 1
+
+
+def test_without_paper_runs_the_stage_is_marked_uncorrected(tmp_path):
+    ev = Evaluator(CampaignStore(tmp_path / "s.sqlite"), WorkerPool(1))
+    res = run_repose_stage(_surrogate_stage(), "gpbo", 20, 0, 2, ev, {}, seed=0, seed_base=0)
+    assert not res["corrected"] and res["link"] is None and res["check"] is None
+    # calibrated against the fast bench: on the paper scale it is the offset too high
+    assert surrogate_env.true_angle(res["parameters"], "paper") == pytest.approx(17.559 + 9, abs=1.5)
+
+
+# -- export to LAMMPS (the LAMMPS run is in test_vs_lammps.py) ------------------------------------
+def test_export_refuses_what_lammps_cannot_express(tmp_path, capsys):
+    from zbgym.material import MaterialCard
+    from zbgym.study import STUDY_CALIBRATED
+
+    card = MaterialCard(dict(STUDY_CALIBRATED)).to_dict()
+    card["contact_law"]["rolling"] = "C"
+    f = tmp_path / "m.json"
+    f.write_text(json.dumps(card))
+    rc, _, err = _cli(["export", "lammps", str(f)], capsys)
+    assert rc == 2 and "rolling type C" in err
+    card["contact_law"]["rolling"] = "A"
+    f.write_text(json.dumps(card))
+    rc, out, _ = _cli(["export", "lammps", str(f)], capsys)
+    assert rc == 0 and "pair_style granular" in out and "variable zb_wall string" in out
+    # type A's limit mu_r R F_n: mu_roll = 2 mu_r between two granules, mu_r on the wall
+    pair = next(line for line in out.splitlines() if line.startswith("pair_coeff"))
+    wall = next(line for line in out.splitlines() if line.startswith("variable zb_wall"))
+    assert pair.rstrip().endswith(f"rolling sds {pair.split()[-3]} 0.0 {2 * STUDY_CALIBRATED['mu_r_pp']:.10g}")
+    assert wall.rstrip('"').endswith(f" 0.0 {STUDY_CALIBRATED['mu_r_pw']:.10g}")
+
+
+@pytest.mark.parametrize("content, message", [
+    ("{", "not JSON"),
+    ('{"format": "other"}', "not a zbgym material card"),
+    ('{"format": "zbgym-material/1", "parameters": {"e_pw": 0.4}}', "lacks the parameters"),
+    ('{"format": "zbgym-material/1", "parameters": {"e_pw": 2, "e_pp": 0.4, "mu_s_pw": 0.5, "mu_s_pp": 0.5, '
+     '"mu_r_pw": 0.01, "mu_r_pp": 0.01}}', "e_pw = 2 is outside"),
+])
+def test_bad_material_card_is_exit_2(content, message, tmp_path, capsys):
+    f = tmp_path / "m.json"
+    f.write_text(content)
+    rc, _, err = _cli(["bench", "drop", "--material", str(f)], capsys)
+    assert rc == 2 and message in err, err
+
+
+def test_vtk_time_series_of_a_drop(tmp_path):
+    import xml.etree.ElementTree as ET
+
+    from zbgym.benches import drop
+    from zbgym.vtk import record
+
+    with record(tmp_path, every=1e-4, name="drop") as rec:
+        result = drop.run(conditions={"drop_height_mm": 40})
+    pvd = ET.parse(tmp_path / "drop.pvd").getroot()
+    steps = [(float(d.get("timestep")), d.get("file")) for d in pvd.iter("DataSet")]
+    times = [t for t, _ in steps]
+    assert len(steps) == len(rec.frames) > 5 and times == sorted(times) and len(set(times)) == len(times)
+    z = []
+    for _, f in steps:
+        root = ET.parse(tmp_path / f).getroot()
+        piece = root.find("PolyData/Piece")
+        assert piece.get("NumberOfPoints") == "1"
+        arrays = {a.get("Name"): a.text.split() for a in root.iter("DataArray")}
+        assert float(arrays["radius"][0]) == pytest.approx(result.details["diameter_mm"] / 2e3)
+        z.append(float(arrays["Points"][2]))
+    r = result.details["diameter_mm"] / 2e3
+    assert z[0] == pytest.approx(0.040 + r, rel=1e-3)  # released 40 mm above the sheet
+    assert min(z) < r  # pressed into the sheet at the impact

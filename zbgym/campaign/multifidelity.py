@@ -1,0 +1,292 @@
+"""The repose stage: a multi-fidelity calibration of e_pp, mu_s_pp, mu_r_pp.
+
+`paper` (the study's geometry at a converged lift) costs about 3 minutes a run on one core,
+too much for a 3-parameter search; `fast` (600 granules, 5 mm/s, x 0.01 stiffness) costs 7 s
+but reads about 9 deg low, so calibrating on it alone gives wrong parameters. The stage uses
+`fast` for the shape of the response surface and `paper` for where it lies:
+
+1. `fast` on a scrambled Sobol design over the box (half the low-fidelity budget), fitted by
+   a Gaussian process f(x) with its standard error (calibrators.reference.ReferenceSurface);
+2. a first `paper` batch at design points spread over f's range;
+3. the link paper = a + b f(x), fitted to the `paper` runs: b = 1 (a constant offset) unless
+   at least 4 runs show a slope that an F-test finds at p < 0.05;
+4. the calibrator's campaign on `fast` against the target mapped through the link,
+   T_fast = (T - a) / b, for the other half of the low-fidelity budget;
+5. the remaining `paper` runs in batches on the predicted solution set (first the
+   calibrator's recommendation, then the set's points farthest from those already run),
+   refitting the link after each batch;
+6. the recommendation of a calibrator told every `fast` run, against the final T_fast; its
+   predicted `paper` angle a + b f(x) with a standard error from the link's fit and f's, the
+   scatter of one `paper` run, and the set of parameter combinations predicted to fit as
+   well (one angle fixes one combination of three parameters).
+
+The `paper` runs of step 5 are the check: each is an independent run at a calibrated
+combination, so their mean against the measured angle says whether the link holds there.
+With no `paper` budget (--quick) step 2-5 are skipped and the result is marked uncorrected.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+
+from calibrators.reference import ReferenceSurface, sobol_design
+
+from .driver import build_calibrator
+from .evaluate import make_task
+
+LOW, HIGH = "fast", "paper"
+HIGH_SEED_OFFSET = 50_000  # paper runs' seeds: seed_base + HIGH_SEED_OFFSET + j
+CANDIDATES = 4096
+SLOPE_P = 0.05
+
+
+@dataclass
+class Link:
+    """paper = a + b f, from m runs; cov the (a, b) covariance (b fixed at 1: a only)."""
+
+    a: float
+    b: float
+    cov: np.ndarray
+    s: float  # residual s.d. of one paper run about the link (scatter + surrogate error)
+    m: int
+    slope_p: float | None  # F-test of a free slope against b = 1 (None: too few runs)
+    fitted_slope: bool
+
+    def __call__(self, f):
+        return self.a + self.b * np.asarray(f)
+
+    def inverse(self, y: float) -> float:
+        return (y - self.a) / self.b
+
+    def var(self, f):
+        f = np.asarray(f, dtype=np.float64)
+        if self.fitted_slope:
+            return self.cov[0, 0] + 2 * f * self.cov[0, 1] + f * f * self.cov[1, 1]
+        return np.full_like(f, self.cov[0, 0])
+
+    def to_dict(self):
+        return {"a": self.a, "b": self.b, "a_se": math.sqrt(self.cov[0, 0]),
+                "b_se": math.sqrt(self.cov[1, 1]) if self.fitted_slope else None, "residual_sd": self.s,
+                "runs": self.m, "slope_p": self.slope_p, "slope_fitted": self.fitted_slope}
+
+
+def fit_link(f: np.ndarray, y: np.ndarray, f_se: np.ndarray) -> Link:
+    m = len(y)
+    r = y - f
+    a = float(r.mean())
+    s_const = float(r.std(ddof=1)) if m > 1 else float("nan")
+    # One run's scatter is not known from a single run: assume the surrogate's error only.
+    s = s_const if m > 1 else float(np.sqrt(np.mean(f_se**2)) + 1.0)
+    const = Link(a, 1.0, np.array([[s * s / m, 0.0], [0.0, 0.0]]), s, m, None, False)
+    if m < 4 or np.ptp(f) < 1e-9:
+        return const
+    X = np.column_stack([np.ones(m), f])
+    beta, *_ = np.linalg.lstsq(X, y, rcond=None)
+    res = y - X @ beta
+    rss1 = float(res @ res)
+    rss0 = float(r @ r) - m * a * a  # the constant-offset fit's residual sum of squares
+    dof = m - 2
+    if rss1 <= 0 or dof < 1:
+        return const
+    F = (rss0 - rss1) / (rss1 / dof)
+    p = float(stats.f.sf(F, 1, dof))
+    const.slope_p = p
+    if p >= SLOPE_P:
+        return const
+    s1 = math.sqrt(rss1 / dof)
+    return Link(float(beta[0]), float(beta[1]), s1 * s1 * np.linalg.inv(X.T @ X), s1, m, p, True)
+
+
+class PaperSurface:
+    """The paper-level prediction link(f(x)) with its standard error, for figures and sets."""
+
+    def __init__(self, low: ReferenceSurface, link: Link | None):
+        self.low, self.link = low, link
+        self.bounds, self.X = low.bounds, low.X
+
+    def predict(self, X):
+        mu, se = self.low.predict(X)
+        if self.link is None:
+            return mu, se
+        return self.link(mu), np.sqrt(self.link.var(mu) + (self.link.b * se) ** 2)
+
+
+def solution_set(surface, target: float, target_se: float, bounds, seed: int):
+    """Candidates (a Sobol cloud) whose predicted angle is within its standard error (and the
+    measurement's) of the target."""
+    C = sobol_design(bounds, CANDIDATES, seed=seed + 7)
+    mu, se = surface.predict(C)
+    inside = np.abs(mu - target) <= np.sqrt(se**2 + target_se**2)
+    return C, mu, se, inside
+
+
+def _farthest(candidates: np.ndarray, chosen: list, bounds, n: int) -> list:
+    """n points of `candidates` each farthest (in box units) from all chosen so far."""
+    span = bounds[:, 1] - bounds[:, 0]
+    U = (candidates - bounds[:, 0]) / span
+    picked = []
+    ref = [(np.asarray(c) - bounds[:, 0]) / span for c in chosen]
+    for _ in range(min(n, len(U))):
+        d = np.full(len(U), np.inf) if not ref else np.min([np.linalg.norm(U - r, axis=1) for r in ref], axis=0)
+        i = int(np.argmax(d))
+        picked.append(candidates[i])
+        ref.append(U[i])
+    return picked
+
+
+def run_repose_stage(stage, calibrator_name: str, n_low: int, n_high: int, batch: int, evaluator,
+                     fixed: dict, seed: int, seed_base: int, pictures_dir=None, bar=None) -> dict:
+    names = list(stage.varied)
+    bounds = np.array([stage.ranges[n] for n in names], dtype=np.float64)
+    space = {n: stage.ranges[n] for n in names}
+    T = stage.target
+    low_kwargs = {"fidelity": LOW, "target": T, "ranges": space, "fixed_parameters": fixed}
+    high_kwargs = {"fidelity": HIGH, "target": T, "ranges": space, "fixed_parameters": fixed,
+                   "conditions": dict(stage.conditions)}
+    env_id = stage.env_id
+    low_X, low_y, high = [], [], []  # high: dicts of x, value, f, key, phase
+    counts = {"low": 0, "high": 0}
+
+    def run_low(X):
+        tasks = [make_task("repose", env_id, low_kwargs, dict(zip(names, map(float, x))),
+                           seed_base + counts["low"] + i) for i, x in enumerate(X)]
+        rows = evaluator.run(tasks)
+        for x, r in zip(X, rows):
+            counts["low"] += 1
+            if r["status"] == "ok":
+                low_X.append(np.asarray(x, dtype=np.float64))
+                low_y.append(r["value"])
+        if bar is not None:
+            bar.update(len(X))
+        return rows
+
+    def run_high(X, phase):
+        tasks = []
+        for i, x in enumerate(X):
+            seed_i = seed_base + HIGH_SEED_OFFSET + counts["high"] + i
+            pic = None if pictures_dir is None else str(pictures_dir / f"repose_paper_{seed_i}.png")
+            tasks.append(make_task("repose", env_id, high_kwargs, dict(zip(names, map(float, x))), seed_i,
+                                   picture=pic))
+        rows = evaluator.run(tasks)
+        for x, t, r in zip(X, tasks, rows):
+            counts["high"] += 1
+            if r["status"] == "ok":
+                high.append({"x": np.asarray(x, dtype=np.float64), "value": r["value"], "phase": phase,
+                             "key": r["key"], "seed": r["seed"], "picture": t["picture"],
+                             "details": r["info"].get("details", {})})
+        if bar is not None:
+            bar.update(len(X))
+            if high:
+                bar.set_postfix_str(f"paper runs {len(high)}, last {high[-1]['value']:.2f} deg")
+
+    def surface():
+        return ReferenceSurface(bounds, np.array(low_X), np.array(low_y), seed=seed)
+
+    def link_of(low):
+        if not high:
+            return None
+        X = np.array([h["x"] for h in high])
+        f, f_se = low.predict(X)
+        return fit_link(f, np.array([h["value"] for h in high]), f_se)
+
+    def in_batches(points, fn, *args):
+        for i in range(0, len(points), batch):
+            fn(points[i:i + batch], *args)
+
+    # 1. the low-fidelity design
+    n_design = max(2 * len(names) + 2, n_low // 2)
+    in_batches(list(sobol_design(bounds, n_design, seed=seed)), run_low)
+    if len(low_y) < 2 * len(names) + 2:
+        raise RuntimeError(f"repose stage: only {len(low_y)} of {n_design} low-fidelity runs succeeded; "
+                           "too few for a response surface")
+    low = surface()
+    link = None
+    # 2. a first paper batch spread over the surrogate's range
+    if n_high > 0:
+        h1 = min(n_high, max(2, batch))
+        Xd = np.array(low_X)
+        f, _ = low.predict(Xd)
+        order = np.argsort(f, kind="stable")
+        picks = [Xd[order[min(len(order) - 1, int((i + 0.5) / h1 * len(order)))]] for i in range(h1)]
+        in_batches(picks, run_high, "spread")
+        link = link_of(low)
+    # 4. the calibrator against the mapped target
+    t_low = T if link is None else link.inverse(T)
+    cal = build_calibrator(calibrator_name, space, t_low, seed)
+    cal.tell(np.array(low_X), np.array(low_y))
+    remaining = n_low - n_design
+    while remaining > 0:
+        xs = cal.ask(min(batch, remaining))
+        rows = run_low(xs)
+        ok = [(x, r["value"]) for x, r in zip(xs, rows) if r["status"] == "ok"]
+        if ok:
+            cal.tell([x for x, _ in ok], [v for _, v in ok])
+        remaining -= len(xs)
+    low = surface()
+    # 5. paper runs on the predicted solution set
+    while n_high > 0 and counts["high"] < n_high:
+        link = link_of(low)
+        t_low = T if link is None else link.inverse(T)
+        rec = _recommend(calibrator_name, space, t_low, seed, low_X, low_y)
+        paper = PaperSurface(low, link)
+        C, mu, se, inside = solution_set(paper, T, stage.target_se or 0.0, bounds, seed)
+        k = min(batch, n_high - counts["high"])
+        chosen = [h["x"] for h in high if h["phase"] == "set"]
+        pts = []
+        if not any(np.allclose(rec, c) for c in chosen):
+            pts.append(rec)
+        if len(pts) < k:
+            pool = C[inside] if inside.sum() >= k else C[np.argsort(np.abs(mu - T))[:64]]
+            pts += _farthest(pool, chosen + pts, bounds, k - len(pts))
+        run_high(pts, "set")
+    # 6. the result
+    link = link_of(low)
+    t_low = T if link is None else link.inverse(T)
+    x_star = _recommend(calibrator_name, space, t_low, seed, low_X, low_y)
+    paper = PaperSurface(low, link)
+    mu_star, se_star = paper.predict(x_star[None])
+    C, mu, se, inside = solution_set(paper, T, stage.target_se or 0.0, bounds, seed)
+    sol = C[inside]
+    checks = [h["value"] for h in high if h["phase"] == "set"]
+    # Can the box reach the target at all? The predicted angle's range over it, and where
+    # the calibrated point sits (a point at a face of the box means the target lies beyond).
+    lo_i, hi_i = int(np.argmin(mu)), int(np.argmax(mu))
+    at_edge = [n for n, v, (a, b) in zip(names, x_star, bounds) if min(v - a, b - v) <= 0.01 * (b - a)]
+    reach = {"min": float(mu[lo_i]), "min_se": float(se[lo_i]), "max": float(mu[hi_i]), "max_se": float(se[hi_i]),
+             "min_at": dict(zip(names, map(float, C[lo_i]))), "max_at": dict(zip(names, map(float, C[hi_i]))),
+             "reachable": bool(mu[lo_i] - se[lo_i] <= T <= mu[hi_i] + se[hi_i]), "at_edge": at_edge}
+    out = {
+        "target": T, "target_se": stage.target_se,
+        "parameters": dict(zip(names, map(float, x_star))),
+        "predicted_angle": float(mu_star[0]), "predicted_angle_se": float(se_star[0]),
+        "paper_run_sd": None if link is None else link.s,
+        "corrected": link is not None,
+        "link": None if link is None else link.to_dict(),
+        "target_low": float(t_low),
+        "low": {"runs": counts["low"], "ok": len(low_y), "noise_sd": low.noise_sd, **low.cross_validate()},
+        "high_runs": [{"parameters": dict(zip(names, map(float, h["x"]))), "angle": h["value"], "phase": h["phase"],
+                       "seed": h["seed"], "picture": h["picture"],
+                       "surrogate": float(low.predict(h["x"][None])[0][0])} for h in high],
+        "check": None if not checks else {"runs": len(checks), "mean": float(np.mean(checks)),
+                                          "se": float(np.std(checks, ddof=1) / math.sqrt(len(checks)))
+                                          if len(checks) > 1 else None},
+        "solution_set": {"fraction_of_box": float(inside.mean()), "points": len(sol),
+                         "span": {n: ([float(sol[:, i].min()), float(sol[:, i].max())] if len(sol) else None)
+                                  for i, n in enumerate(names)}},
+        "uncertainty": {n: (float(sol[:, i].std()) if len(sol) > 1 else None) for i, n in enumerate(names)},
+        "reach": reach,
+        "_surface": paper, "_low": low,
+    }
+    return out
+
+
+def _recommend(calibrator_name, space, target, seed, X, y) -> np.ndarray:
+    """The recommendation of a fresh calibrator told every low-fidelity run (a pure function of
+    the runs, so a resumed campaign gets the same)."""
+    cal = build_calibrator(calibrator_name, space, target, seed)
+    cal.tell(np.array(X), np.array(y))
+    rec = cal.recommend()
+    return np.array([rec.parameters[n] for n in cal.names], dtype=np.float64)

@@ -1,0 +1,217 @@
+"""The outputs of a calibration: results.json, material.json, report.md and its figures."""
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..material import MaterialCard
+from ..study import PARAMETER_NAMES, STUDY_CALIBRATED, STUDY_SWEEP_RANGES
+from . import figures
+
+UNITS = {"drop": "mm", "slip": "deg", "roll": "mm", "repose": "deg"}
+
+
+def _fmt(v, digits=4):
+    return "-" if v is None else f"{v:.{digits}g}"
+
+
+def write_outputs(out: Path, stages, results, parameters: dict, spec: dict, label: str, counts: dict,
+                  seconds: float, campaign_seconds: float, pool_desc: str, command, vtk) -> dict:
+    figs = out / "figures"
+    tests, uncertainty, stage_json = [], {}, []
+    for st, r in zip(stages, results):
+        if st.test == "repose":
+            names = list(st.varied)
+            x = np.array([r["parameters"][n] for n in names])
+            sset = figures.solution_set_figure(r["_surface"], names, st.target, figs / "repose_solution_set.png",
+                                               points=[[h["parameters"][n] for n in names] for h in r["high_runs"]],
+                                               recommended=x,
+                                               title=f"angle = {st.target:.2f} deg"
+                                                     + ("" if r["corrected"] else " (fast, uncorrected)"))
+            link_png = None
+            if r["high_runs"]:
+                link_png = figures.link_figure(r["high_runs"], r["link"], st.target, r["target_low"],
+                                               figs / "repose_link.png")
+            pile = _pile_picture(r, x, st, figs)
+            uncertainty.update(r["uncertainty"])
+            sim = r["check"]["mean"] if r["check"] else None
+            tests.append({"test": "repose", "observable": "angle_of_repose_deg", "measured": st.target,
+                          "measured_sd": st.target_sd, "n_measured": st.n, "simulated": sim,
+                          "simulated_se": r["check"]["se"] if r["check"] else None,
+                          "predicted": r["predicted_angle"], "predicted_se": r["predicted_angle_se"],
+                          "fidelity": "paper" if r["corrected"] else "fast (uncorrected)"})
+            stage_json.append({k: v for k, v in r.items() if not k.startswith("_")}
+                              | {"figures": {"solution_set": sset["figure"], "link": link_png, "pile": pile}})
+        else:
+            name = st.varied[0]
+            png = figures.stage_figure(r["history"], name, r["observable"], st.target, st.target_se,
+                                       r["parameters"][name], figs / f"{st.test}.png")
+            uncertainty.update(r["uncertainty"])
+            tests.append({"test": st.test, "observable": r["observable"], "measured": st.target,
+                          "measured_sd": st.target_sd, "n_measured": st.n, "simulated": r["simulated"]})
+            stage_json.append({k: v for k, v in r.items()} | {"figures": {"stage": png}})
+    calibrated = {n: parameters[n] for n in PARAMETER_NAMES if n in parameters}
+    full = {**STUDY_CALIBRATED, **calibrated}
+    provenance = {"zbgym_version": __version__, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                  "data": label, "data_sha256": spec["data_sha256"], "calibrator": spec["calibrator"],
+                  "seed": spec["seed"], "command": command,
+                  "calibrated": sorted(calibrated), "from_study": sorted(set(PARAMETER_NAMES) - set(calibrated)),
+                  "repose": next(({"corrected": r["corrected"], "fidelity": "paper" if r["corrected"] else "fast"}
+                                  for r in results if r["test"] == "repose"), None)}
+    card = MaterialCard(full, uncertainty={n: uncertainty.get(n) for n in PARAMETER_NAMES}, provenance=provenance)
+    card.save(out / "material.json")
+    res = {"parameters": full, "uncertainty": card.uncertainty,
+           "study": dict(STUDY_CALIBRATED), "calibrated": sorted(calibrated), "tests": tests,
+           "stages": stage_json, "evaluations": counts, "seconds": seconds, "campaign_seconds": campaign_seconds,
+           "workers": pool_desc,
+           "spec": spec, "data": label, "command": command, "material": str(out / "material.json"),
+           "report": str(out / "report.md")}
+    if vtk is not None:
+        res["vtk"] = _write_vtk(vtk, full)
+    (out / "results.json").write_text(json.dumps(res, indent=2, default=_plain) + "\n", encoding="utf-8")
+    (out / "report.md").write_text(_markdown(res, stages), encoding="utf-8")
+    return res
+
+
+def _plain(x):
+    if hasattr(x, "tolist"):
+        return x.tolist()
+    if isinstance(x, Path):
+        return str(x)
+    raise TypeError(f"not JSON: {type(x)}")
+
+
+def _pile_picture(r, x, st, figs: Path):
+    """The final pile of the paper run closest (in box units) to the calibrated point."""
+    runs = [h for h in r["high_runs"] if h.get("picture") and Path(h["picture"]).exists()]
+    if not runs:
+        return None
+    names = list(st.varied)
+    span = np.array([st.ranges[n][1] - st.ranges[n][0] for n in names])
+    d = [np.linalg.norm((np.array([h["parameters"][n] for n in names]) - x) / span) for h in runs]
+    best = runs[int(np.argmin(d))]
+    dest = figs / "repose_pile.png"
+    shutil.copyfile(best["picture"], dest)
+    return str(dest)
+
+
+def _write_vtk(folder, parameters):
+    from ..vtk import write_bench_series
+
+    return write_bench_series(folder, parameters)
+
+
+def _markdown(res: dict, stages) -> str:
+    L = ["# Calibration report", ""]
+    L.append(f"Data: `{res['data']}`. Calibrator: {res['spec']['calibrator']}, seed {res['spec']['seed']}, "
+             f"{res['spec']['budget']} evaluations per single-parameter stage, repose "
+             f"{res['spec']['repose_budget'][0]} fast + {res['spec']['repose_budget'][1]} paper runs, "
+             f"batches of {res['spec']['batch']} on {res['workers']}. zbgym {__version__}.")
+    if res["command"]:
+        L.append(f"Reproduce: `{res['command']}`")
+    L += ["", "## Parameters", "", "| parameter | calibrated | +- (1 s.d.) | study | search box | stage |",
+          "|---|---|---|---|---|---|"]
+    stage_of = {n: st.test for st in stages for n in st.varied}
+    box = {n: tuple(r) for ranges in res["spec"]["ranges"].values() for n, r in ranges.items()}
+    for n in PARAMETER_NAMES:
+        lo, hi = box.get(n, STUDY_SWEEP_RANGES[n])
+        cal = n in res["calibrated"]
+        L.append(f"| {n} | {_fmt(res['parameters'][n]) if cal else '(study) ' + _fmt(res['parameters'][n])} | "
+                 f"{_fmt(res['uncertainty'].get(n), 2)} | {_fmt(res['study'][n])} | {lo:g}-{hi:g} | "
+                 f"{stage_of.get(n, '-')} |")
+    L += ["", "Uncertainties: single-parameter stages propagate the standard error of the measured mean "
+          "through the response curve's slope (none where the file gives no spread); the repose parameters' "
+          "are the spread of the solution set below (one angle fixes one combination of three parameters, "
+          "not each).", "", "## Simulated against measured", "",
+          "| test | measured (mean +- s.d., n) | simulated at the calibrated values | difference |", "|---|---|---|---|"]
+    for t in res["tests"]:
+        unit = UNITS[t["test"]]
+        meas = f"{t['measured']:.4g}" + (f" +- {t['measured_sd']:.3g}" if t["measured_sd"] else "") + f" (n = {t['n_measured']})"
+        if t["test"] == "repose":
+            sim = (f"{t['simulated']:.3g} +- {_fmt(t['simulated_se'], 2)} (mean of the paper runs on the "
+                   f"solution set); predicted at the calibrated point {t['predicted']:.3g} +- {t['predicted_se']:.2g}"
+                   if t["simulated"] is not None else
+                   f"{t['predicted']:.3g} +- {t['predicted_se']:.2g} predicted ({t['fidelity']})")
+            diff = (t["simulated"] if t["simulated"] is not None else t["predicted"]) - t["measured"]
+        else:
+            sim = _fmt(t["simulated"])
+            diff = None if t["simulated"] is None else t["simulated"] - t["measured"]
+        L.append(f"| {t['test']} | {meas} {unit} | {sim} {unit} | {_fmt(diff, 3)} {unit} |")
+    c = res["evaluations"]
+    L += ["", f"Evaluations: {c['run']} run, {c['reused']} read back from the store, {c['failed']} failed "
+          f"({c['retried']} retried with another seed), {c['lost']} lost with a worker, {c['skipped']} skipped "
+          f"(not told to the calibrator). Wall time of this run {res['seconds']:.0f} s; of the whole campaign, "
+          f"from its start to its last stored evaluation, {res['campaign_seconds']:.0f} s.", ""]
+    for s in res["stages"]:
+        L.append(f"## Stage: {s['test']}")
+        L.append("")
+        if s["test"] == "repose":
+            L += _repose_md(s)
+            continue
+        name = next(iter(s["parameters"]))
+        L.append(f"{name} = {s['parameters'][name]:.5g} after {s['evaluations']} evaluations ({s['calibrator']}): "
+                 f"simulated {s['simulated']:.4g} against {s['target']:.4g} measured "
+                 f"(tolerance {s['tolerance']:.3g}). Slope d(observable)/d({name}) = {_fmt(s['slope'], 3)}. "
+                 + ("**At the edge of its range: widen it with --range.** " if s["at_edge"] else "")
+                 + (s["note"] or ""))
+        L += ["", f"![{s['test']}](figures/{s['test']}.png)", ""]
+    return "\n".join(L) + "\n"
+
+
+def _repose_md(s) -> list[str]:
+    L = []
+    p = s["parameters"]
+    low = s["low"]
+    where = "one point of the solution set" if s["solution_set"]["points"] else "the point nearest the target"
+    L.append(f"Calibrated ({where}): e_pp {p['e_pp']:.4g}, mu_s_pp {p['mu_s_pp']:.4g}, "
+             f"mu_r_pp {p['mu_r_pp']:.4g}; predicted {'paper' if s['corrected'] else 'fast'} angle there "
+             f"{s['predicted_angle']:.3g} +- {s['predicted_angle_se']:.2g} deg"
+             + (f", one paper run scattering by {s['paper_run_sd']:.2g} deg about it." if s["paper_run_sd"] else "."))
+    L.append("")
+    L.append(f"Low fidelity (`fast`): {low['runs']} runs ({low['ok']} ok); one run scatters by {low['noise_sd']:.2f} deg, "
+             f"cross-validated RMSE {low['cv_rmse']:.2f} deg (surface error {low['surface_error']:.2f} deg).")
+    if s["corrected"]:
+        k = s["link"]
+        slope = (f"a free slope b = {k['b']:.2f} +- {k['b_se']:.2f} (F-test p = {k['slope_p']:.2g})" if k["slope_fitted"]
+                 else "b = 1 (constant offset" + (f"; a free slope is not supported, F-test p = {k['slope_p']:.2g})"
+                                                 if k["slope_p"] is not None else "; too few runs to test a slope)"))
+        L.append(f"Link to `paper` from {k['runs']} paper runs: paper = a + b fast, a = {k['a']:.2f} +- {k['a_se']:.2f} deg, "
+                 f"{slope}; one paper run scatters about it by {k['residual_sd']:.2f} deg. The target mapped to the "
+                 f"fast scale: {s['target_low']:.2f} deg.")
+        if s["check"]:
+            ch = s["check"]
+            L.append(f"Check: {ch['runs']} paper runs at calibrated combinations average {ch['mean']:.2f}"
+                     + (f" +- {ch['se']:.2f}" if ch["se"] else "") + " deg.")
+    else:
+        L.append("**Uncorrected: no paper runs (--quick).** `fast` reads about 9 deg below `paper`; these "
+                 "particle-particle values fit the fast bench, not the experiment. Run without --quick to calibrate.")
+    rc = s["reach"]
+    L.append("")
+    L.append(f"Over the search box the predicted {'paper' if s['corrected'] else 'fast'} angle spans "
+             f"{rc['min']:.1f} +- {rc['min_se']:.1f} to {rc['max']:.1f} +- {rc['max_se']:.1f} deg.")
+    if not rc["reachable"]:
+        low = ", ".join(f"{k} {v:.3g}" for k, v in rc["min_at"].items())
+        L.append(f"**The measured {s['target']:.2f} deg lies outside what the box reaches** (lowest predicted at "
+                 f"{low}): with the particle-wall values of the earlier stages the sphere model cannot give the "
+                 "measured angle here. Widen the box with --range, or add the missing physics "
+                 "(`zbgym diagnose`: e.g. the granule's shape).")
+    if rc["at_edge"]:
+        L.append(f"The calibrated point lies at the edge of the box in {', '.join(rc['at_edge'])}.")
+    sset = s["solution_set"]
+    spans = ", ".join(f"{n} {v[0]:.3g}-{v[1]:.3g}" for n, v in sset["span"].items() if v)
+    L += ["", f"Parameter combinations that fit as well (predicted angle within its standard error of the measured): "
+          f"{sset['fraction_of_box'] * 100:.1f} % of the box" + (f"; {spans}." if spans else "."),
+          "One angle fixes one combination of the three parameters: mu_s_pp and mu_r_pp trade off along a "
+          "curve that moves with e_pp. Any point of the set reproduces the angle equally; another bench test "
+          "(e.g. a shear or discharge test) is needed to tell them apart.", "",
+          "![solution set](figures/repose_solution_set.png)", ""]
+    if s["figures"].get("link"):
+        L += ["![link](figures/repose_link.png)", ""]
+    if s["figures"].get("pile"):
+        L += ["Final pile of the paper run nearest the calibrated point:", "", "![pile](figures/repose_pile.png)", ""]
+    return L

@@ -1,0 +1,89 @@
+"""A material card in another engine's terms: `zbgym export lammps material.json`.
+
+LAMMPS (GRANULAR package) runs the same law on an MPI cluster, the path for a machine model
+that outgrows one computer. The lines written:
+
+- `pair_style granular` and `pair_coeff` for granule on granule: `hertz/material E e nu`
+  (LAMMPS forms E* and G* of the pair from each type's E and nu as zbgym does),
+  `tangential mindlin NULL xt mu`, with xt = sqrt(4 G*/E*) so that LAMMPS's tangential
+  damping (xt times the normal one) equals EDEM's, `damping coeff_restitution`;
+- a string variable `zb_wall` holding the granule-on-silicone law for `fix wall/gran`, in
+  the form of an equivalent wall: LAMMPS's wall takes the particle's own E and nu, so E and
+  nu are chosen to give the granule-silicone pair's E* and G*
+  (zbgym.verify.lammps.equivalent_wall);
+- rolling `sds k_roll gamma_roll mu_roll` with mu_roll = mu_r R_i / R_eff (R_eff = R/2 for
+  two granules, R on a wall), so that its torque limit, mu_roll R_eff F_n, equals type A's,
+  mu_r R_i F_n.
+
+What LAMMPS cannot express exactly is written as comments: sds is a spring-dashpot-slider,
+elastic below its limit (zbgym's type A is a constant torque opposing the rolling); the
+spring is made stiff (k_roll = E* R) so that it slides after a rolling displacement of
+micrometres. A contact law other than hertz / coeff_restitution / mindlin, an adhesive
+granule, a clump or a size spread has no line here and is refused.
+"""
+from __future__ import annotations
+
+from . import __version__
+from .dem.materials import effective_shear_modulus, effective_youngs_modulus, rayleigh_time_step
+from .material import MaterialCard, MaterialError
+from .verify.lammps import equivalent_wall, tangential_damping_ratio
+
+
+def _rolling(law: str, mu_r: float, r_i: float, r_eff: float, e_star: float) -> str:
+    if law == "none" or mu_r == 0.0:
+        return ""
+    mu_roll = mu_r * r_i / r_eff
+    return f" rolling sds {e_star * r_eff:.10g} 0.0 {mu_roll:.10g}"
+
+
+def lammps_lines(card: MaterialCard) -> str:
+    law = card.law
+    if (law.normal, law.damping, law.tangential) != ("hertz", "coeff_restitution", "mindlin") or law.clamp_normal:
+        raise MaterialError(f"export lammps: contact law {law.normal}/{law.damping}/{law.tangential}"
+                            f"{' with clamping' if law.clamp_normal else ''} has no LAMMPS line here; "
+                            "only hertz / coeff_restitution / mindlin")
+    if law.rolling not in ("A", "none"):
+        raise MaterialError(f"export lammps: rolling type {law.rolling} has no LAMMPS equivalent; use type A or none")
+    g = card.granule
+    if not g.is_sphere or g.size_sd > 0 or g.work_of_adhesion > 0:
+        raise MaterialError("export lammps: the card's granule is a clump, has a size spread or adhesion; "
+                            "only a single-size sphere without adhesion is written")
+    p = card.parameters
+    m, w = g.material, card.wall
+    r = g.diameter / 2
+    e_pp, g_pp = effective_youngs_modulus(m, m), effective_shear_modulus(m, m)
+    e_pw, g_pw = effective_youngs_modulus(m, w), effective_shear_modulus(m, w)
+    xt_pp, xt_pw = tangential_damping_ratio(e_pp, g_pp), tangential_damping_ratio(e_pw, g_pw)
+    e_wall, nu_wall = equivalent_wall(e_pw, g_pw)
+    pair = (f"hertz/material {m.youngs_modulus:.10g} {p['e_pp']:.10g} {m.poisson_ratio:.10g} "
+            f"tangential mindlin NULL {xt_pp:.10g} {p['mu_s_pp']:.10g} damping coeff_restitution"
+            + _rolling(law.rolling, p["mu_r_pp"], r, r / 2, e_pp))
+    wall = (f"granular hertz/material {e_wall:.10g} {p['e_pw']:.10g} {nu_wall:.10g} "
+            f"tangential mindlin NULL {xt_pw:.10g} {p['mu_s_pw']:.10g} damping coeff_restitution"
+            + _rolling(law.rolling, p["mu_r_pw"], r, r, e_pw))
+    rayleigh = rayleigh_time_step(r, m)
+    prov = card.provenance
+    return f"""# zbgym {__version__}: material card "{card.name}" as LAMMPS input (GRANULAR package)
+# calibrated from {prov.get('data', 'unknown data')} by {prov.get('calibrator', 'unknown')} (seed {prov.get('seed', '-')})
+# Units si, atom_style sphere; atom type 1 = granule. Use with:
+#   units si / atom_style sphere / comm_modify vel yes / newton off / fix ... nve/sphere
+#   set type 1 diameter {g.diameter:.10g}   and   set type 1 density {m.density:.10g}
+#   fix floor all wall/gran ${{zb_wall}} zplane 0.0 NULL     (a silicone sheet at z = 0)
+# Time step: zbgym uses 20 % of the Rayleigh step, {0.2 * rayleigh:.4g} s for this granule.
+# Not exact in LAMMPS: rolling sds is a spring-dashpot-slider, elastic below its torque limit
+# (k_roll = E* R_eff here, so it slides after micrometres of rolling); zbgym's type A is a
+# constant torque mu_r R_i F_n opposing the rolling. mu_roll = mu_r R_i / R_eff makes the
+# limits equal. The wall is an equivalent wall: E and nu chosen so that LAMMPS's particle-wall
+# E* and G* equal those of the granule on silicone (E {w.youngs_modulus:.4g} Pa, nu {w.poisson_ratio:.4g}).
+pair_style granular
+pair_coeff 1 1 {pair}
+variable zb_wall string "{wall}"
+"""
+
+
+def wall_law(card: MaterialCard) -> str:
+    """The `fix wall/gran` law of the card (what ${zb_wall} expands to)."""
+    for line in lammps_lines(card).splitlines():
+        if line.startswith("variable zb_wall string"):
+            return line.split('"')[1]
+    raise AssertionError("no wall line")
