@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import sqlite3
 import subprocess
@@ -309,3 +310,15 @@ def test_vtk_time_series_of_a_drop(tmp_path):
     r = result.details["diameter_mm"] / 2e3
     assert z[0] == pytest.approx(0.040 + r, rel=1e-3)  # released 40 mm above the sheet
     assert min(z) < r  # pressed into the sheet at the impact
+
+
+def test_vtk_of_every_bench_for_the_final_check_runs(tmp_path):
+    from zbgym.study import STUDY_CALIBRATED
+    from zbgym.vtk import write_bench_series
+
+    out = write_bench_series(tmp_path, dict(STUDY_CALIBRATED), fidelity="tiny")
+    assert set(out) == {"drop", "slip", "roll", "repose"}
+    for pvd in out.values():
+        text = Path(pvd).read_text()
+        files = re.findall(r'file="([^"]+)"', text)
+        assert len(files) >= 2 and all((Path(pvd).parent / f).exists() for f in files)

@@ -124,3 +124,34 @@ def link_figure(high_runs: list[dict], link: dict | None, target: float, t_low: 
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return str(path)
+
+
+def repose_convergence_figure(low: dict, high_runs: list[dict], target: float, t_low: float, path) -> str:
+    """Left: each fast run's angle in order (the Sobol design, then the calibrator's points)
+    and the target mapped to the fast scale. Right: each paper run's angle in order and the
+    measured target."""
+    plt = _plt()
+    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.6))
+    y = np.array(low["angles"])
+    n = np.arange(1, len(y) + 1)
+    d = low["design"]
+    a.plot(n[:d], y[:d], "o", color="0.6", ms=4, label="Sobol design")
+    a.plot(n[d:], y[d:], "o", color="C0", ms=4, label="calibrator's points")
+    a.axhline(t_low, color="C3", ls=":", label=f"target on the fast scale ({t_low:.2f} deg)")
+    a.set_xlabel("fast run")
+    a.set_ylabel("fast angle (deg)")
+    a.legend(fontsize=7)
+    if high_runs:
+        v = np.array([h["angle"] for h in high_runs])
+        m = np.arange(1, len(v) + 1)
+        spread = np.array([h["phase"] == "spread" for h in high_runs])
+        b.plot(m[spread], v[spread], "o", color="0.6", label="spread over the range")
+        b.plot(m[~spread], v[~spread], "s", color="C1", label="on the predicted solution set")
+    b.axhline(target, color="C3", ls="--", label=f"measured {target:.2f} deg")
+    b.set_xlabel("paper run")
+    b.set_ylabel("paper angle (deg)")
+    b.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return str(path)

@@ -38,6 +38,8 @@ def write_outputs(out: Path, stages, results, parameters: dict, spec: dict, labe
                 link_png = figures.link_figure(r["high_runs"], r["link"], st.target, r["target_low"],
                                                figs / "repose_link.png")
             pile = _pile_picture(r, x, st, figs)
+            conv = figures.repose_convergence_figure(r["low"], r["high_runs"], st.target, r["target_low"],
+                                                     figs / "repose_convergence.png")
             uncertainty.update(r["uncertainty"])
             sim = r["check"]["mean"] if r["check"] else None
             tests.append({"test": "repose", "observable": "angle_of_repose_deg", "measured": st.target,
@@ -46,7 +48,8 @@ def write_outputs(out: Path, stages, results, parameters: dict, spec: dict, labe
                           "predicted": r["predicted_angle"], "predicted_se": r["predicted_angle_se"],
                           "fidelity": "paper" if r["corrected"] else "fast (uncorrected)"})
             stage_json.append({k: v for k, v in r.items() if not k.startswith("_")}
-                              | {"figures": {"solution_set": sset["figure"], "link": link_png, "pile": pile}})
+                              | {"figures": {"solution_set": sset["figure"], "link": link_png, "pile": pile,
+                                              "convergence": conv}})
         else:
             name = st.varied[0]
             png = figures.stage_figure(r["history"], name, r["observable"], st.target, st.target_se,
@@ -210,6 +213,7 @@ def _repose_md(s) -> list[str]:
           "curve that moves with e_pp. Any point of the set reproduces the angle equally; another bench test "
           "(e.g. a shear or discharge test) is needed to tell them apart.", "",
           "![solution set](figures/repose_solution_set.png)", ""]
+    L += ["![convergence](figures/repose_convergence.png)", ""]
     if s["figures"].get("link"):
         L += ["![link](figures/repose_link.png)", ""]
     if s["figures"].get("pile"):
