@@ -4,14 +4,21 @@ The bed: N granules (default 4000, a 20 x 20 x 10 simple cubic lattice at 6 mm w
 seeded jitter) in a closed box, d 5.127 mm, rho 997, E 15.68 MPa, nu 0.168, e 0.4, mu_s 0.6,
 mu_r 0.014 (type A), gravity, dt = 20 % of Rayleigh; settled for 0.7 s, then S timed steps.
 LAMMPS starts from zbgym's settled bed (positions and velocities), runs 500 warm-up steps
-and then the same S steps, timed by its own "Loop time", on 1 and 2 MPI ranks.
+and then the same S steps, timed by its own "Loop time", on 1 and 2 MPI ranks, set up as its
+own users would: the same law, skin and time step, the box fitted to the bed (its top a few
+diameters above the highest granule, not the engine domain's empty headroom) and
+`processors * * 1`, so that two ranks split the bed side by side and each gets half the
+granules (a split in z would give the upper rank an almost empty half). The best LAMMPS
+figure is the one compared; the LAMMPS version and the deck's key lines are printed.
 
-    python scripts/bench_engine.py [--particles N] [--steps S] [--threads T] [--vs-lammps] [--json]
+    python scripts/bench_engine.py [--particles N] [--steps S] [--threads T] [--vs-lammps]
+        [--ranks 1,2] [--json]
 """
 from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 import tempfile
 import time
@@ -23,7 +30,8 @@ from zbgym.dem.materials import effective_shear_modulus, effective_youngs_modulu
 from zbgym.dem.scenes import BED_DIAMETER, BED_INTERACTION, BED_MATERIAL, bed_simulation
 
 
-def lammps_rate(sim, steps: int, ranks: int) -> float:
+def lammps_deck(sim, steps: int) -> tuple[str, str]:
+    """(deck, data file name) of the bed in LAMMPS: box fitted to the bed, ranks side by side."""
     from zbgym.verify import lammps as lmp
 
     side = float(sim.w_geom0[2, 0])  # the +x wall
@@ -34,7 +42,6 @@ def lammps_rate(sim, steps: int, ranks: int) -> float:
     law_pp = lmp.granular_law(m.youngs_modulus, e, m.poisson_ratio, xt, mu, 2 * mu_r, 1000.0, 0.0)
     law_w = lmp.granular_law(m.youngs_modulus, e, m.poisson_ratio, xt, mu, mu_r, 1000.0, 0.0)
     data = "bed.data"
-    lo, hi = sim.lo, sim.hi
     deck = lmp.granular_deck(law_pp, sim.dt, sim.skin, f"""fix wz all wall/gran granular {law_w} zplane 0.0 NULL
 fix wx all wall/gran granular {law_w} xplane 0.0 {side}
 fix wy all wall/gran granular {law_w} yplane 0.0 {side}
@@ -42,12 +49,39 @@ fix g all gravity 9.81 vector 0 0 -1
 thermo 1000
 run 500
 run {steps}""", data_file=data)
+    # ranks side by side: the processor grid is set before the box is read
+    deck = deck.replace("read_data", "processors * * 1\nread_data", 1)
+    return deck, data
+
+
+def fitted_box(sim):
+    """The bed's walls in x and y, and z from just below the floor to 3 diameters above the
+    highest granule (what a LAMMPS user would give for a settled bed)."""
+    side = float(sim.w_geom0[2, 0])
+    pad = 0.5 * BED_DIAMETER
+    top = float(sim.b_pos[:, 2].max()) + 3 * BED_DIAMETER
+    return (-pad, -pad, -pad), (side + pad, side + pad, top)
+
+
+def lammps_rate(sim, steps: int, ranks: int) -> dict:
+    from zbgym.verify import lammps as lmp
+
+    deck, data = lammps_deck(sim, steps)
+    lo, hi = fitted_box(sim)
     with tempfile.TemporaryDirectory() as tmp:
         p = Path(tmp, data)
-        lmp.write_data(p, sim.b_pos, sim.b_vel, BED_DIAMETER, m.density, lo, hi)
+        lmp.write_data(p, sim.b_pos, sim.b_vel, BED_DIAMETER, BED_MATERIAL.density, lo, hi)
         log, _ = lmp.run_deck(deck, {data: p.read_text()}, ranks=ranks)
     seconds, n = lmp.loop_time(log)
-    return len(sim.b_pos) * n / seconds
+    version = next((line.strip() for line in log.splitlines() if line.startswith("LAMMPS (")), "LAMMPS (unknown)")
+    atoms = re.findall(r"(\d+) atoms", log)
+    grid = re.findall(r"(\d+ by \d+ by \d+) MPI processor grid", log)
+    return {"rate": len(sim.b_pos) * n / seconds, "version": version, "atoms": int(atoms[-1]) if atoms else None,
+            "grid": grid[-1] if grid else None, "box": [list(lo), list(hi)], "deck": deck}
+
+
+KEY_LINES = ("processors", "pair_style", "pair_coeff", "timestep", "neighbor", "neigh_modify", "fix wz", "newton",
+             "comm_modify")
 
 
 def main(argv=None) -> int:
@@ -56,6 +90,7 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=20000)
     ap.add_argument("--threads", type=int, default=None, help="numba threads (default: all cores)")
     ap.add_argument("--vs-lammps", action="store_true")
+    ap.add_argument("--ranks", default="1,2", help="MPI ranks of the LAMMPS runs (default %(default)s)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     if a.particles < 1 or a.steps < 1:
@@ -81,12 +116,26 @@ def main(argv=None) -> int:
     log(f"zbgym: {result['particle_steps_per_s']:.3e} particle-steps/s on {result['threads']} threads, "
         f"mean contacts per particle {result['mean_contacts']:.2f}")
     if a.vs_lammps:
-        for ranks in (1, 2):
-            rate = lammps_rate(sim, a.steps, ranks)
+        best = None
+        for ranks in (int(r) for r in a.ranks.split(",")):
+            run = lammps_rate(sim, a.steps, ranks)
+            rate = run["rate"]
             result[f"lammps_{ranks}_rank_particle_steps_per_s"] = rate
             result[f"speedup_vs_lammps_{ranks}_rank"] = result["particle_steps_per_s"] / rate
-            log(f"LAMMPS {ranks} rank(s): {rate:.3e} particle-steps/s; zbgym/LAMMPS = "
-                f"{result['particle_steps_per_s'] / rate:.2f}")
+            log(f"LAMMPS {ranks} rank(s), processor grid {run['grid']}: {rate:.3e} particle-steps/s; "
+                f"zbgym/LAMMPS = {result['particle_steps_per_s'] / rate:.2f}")
+            if best is None or rate > best[1]:
+                best = (ranks, rate)
+            result["lammps_version"] = run["version"]
+            result["lammps_box"] = run["box"]
+            result["lammps_deck_key_lines"] = [line for line in run["deck"].splitlines()
+                                               if line.startswith(KEY_LINES)]
+        result["lammps_best_ranks"], result["lammps_best_particle_steps_per_s"] = best
+        result["speedup_vs_best_lammps"] = result["particle_steps_per_s"] / best[1]
+        log(f"{result['lammps_version']}; box {result['lammps_box']}; deck:")
+        for line in result["lammps_deck_key_lines"]:
+            log(f"    {line}")
+        log(f"zbgym / best LAMMPS ({best[0]} rank(s)) = {result['speedup_vs_best_lammps']:.2f}")
     if a.json:
         print(json.dumps(result))
     return 0

@@ -1,0 +1,116 @@
+"""Where the engine's time goes on the standard settled bed (scripts/bench_engine.py's).
+
+Measured, not modelled: the bed's S steps are timed as a whole, with the time in the
+compiled step kernel, in neighbour-list rebuilds (Python + numba, between kernel calls)
+and the rest (Python between calls) accumulated by wrapping the simulation's own methods.
+The kernel is then split by running it on the same spheres without contacts (a lattice
+3 diameters apart, no gravity: integration, wall tests and the pair loop's empty rows) and
+without walls as well (integration alone). Pair forces and gather = bed kernel - no-contact
+kernel; wall tests = no-contact - no-walls.
+
+    python scripts/profile_engine.py [--particles 4000] [--steps 20000] [--threads T] [--json]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numba
+import numpy as np
+
+from zbgym.dem import BodyForces, EngineConfig, Simulation, make_sphere
+from zbgym.dem.scenes import BED_DIAMETER, BED_INTERACTION, BED_MATERIAL, bed_simulation
+from zbgym.dem.walls import Plane
+
+
+def _timed(sim):
+    spent = {"kernel": 0.0, "rebuild": 0.0}
+    kernel, rebuild = sim._kernel_call, sim._rebuild
+
+    def k(*args):
+        t = time.perf_counter()
+        try:
+            return kernel(*args)
+        finally:
+            spent["kernel"] += time.perf_counter() - t
+
+    def r():
+        t = time.perf_counter()
+        try:
+            return rebuild()
+        finally:
+            spent["rebuild"] += time.perf_counter() - t
+
+    sim._kernel_call, sim._rebuild = k, r
+    return spent
+
+
+def _spread(n, walls: bool):
+    """n spheres 3 diameters apart, at rest, no gravity: no contact ever forms."""
+    side = int(np.ceil(n ** (1 / 3)))
+    idx = np.arange(n)
+    pos = np.stack([idx % side, (idx // side) % side, idx // side**2], axis=1) * 3 * BED_DIAMETER + 0.01
+    span = side * 3 * BED_DIAMETER + 0.02
+    w = ([Plane((0, 0, 0), (0, 0, 1), 0), Plane((0, 0, 0), (1, 0, 0), 0), Plane((span, 0, 0), (-1, 0, 0), 0),
+          Plane((0, 0, 0), (0, 1, 0), 0), Plane((0, span, 0), (0, -1, 0), 0)] if walls else [])
+    cfg = EngineConfig(body_forces=BodyForces(gravity=(0.0, 0.0, 0.0)))
+    sim = Simulation([make_sphere(p, BED_DIAMETER / 2, 0, BED_MATERIAL.density) for p in pos], w, [BED_MATERIAL],
+                     {(0, 0): BED_INTERACTION}, ((-0.01,) * 3, (span + 0.01,) * 3), cfg)
+    return sim
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--particles", type=int, default=4000)
+    ap.add_argument("--steps", type=int, default=20000)
+    ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args(argv)
+    if a.particles < 8 or a.steps < 100:
+        print("error: --particles must be >= 8 and --steps >= 100", file=sys.stderr)
+        return 2
+    if a.threads:
+        numba.set_num_threads(a.threads)
+    sim = bed_simulation(a.particles)
+    sim.run_for(0.7)  # settle (as the speed benchmark does)
+    spent = _timed(sim)
+    r0 = sim.n_rebuilds
+    t0 = time.perf_counter()
+    sim.run(a.steps)
+    total = time.perf_counter() - t0
+    rebuilds = sim.n_rebuilds - r0
+    contacts = sim.mean_contacts()
+    free = {}
+    for walls in (True, False):
+        s = _spread(a.particles, walls)
+        s.run(10)  # compile this path's variant, if any
+        t = time.perf_counter()
+        s.run(a.steps)
+        free[walls] = time.perf_counter() - t
+    ns = a.particles * a.steps * 1e-9
+    rows = {
+        "kick, drift, body update (no contacts, no walls)": free[False],
+        "wall tests (no contacts)": free[True] - free[False],
+        "pair forces, history and gather": spent["kernel"] - free[True],
+        "neighbour-list rebuilds": spent["rebuild"],
+        "Python between kernel calls": total - spent["kernel"] - spent["rebuild"],
+    }
+    result = {"particles": a.particles, "steps": a.steps, "threads": numba.get_num_threads(),
+              "seconds": total, "particle_steps_per_s": a.particles * a.steps / total,
+              "mean_contacts": contacts, "rebuilds": rebuilds,
+              "breakdown_s": rows, "breakdown_ns_per_particle_step": {k: v / ns for k, v in rows.items()}}
+    if a.json:
+        print(json.dumps(result))
+    else:
+        print(f"{a.particles} granules, {a.steps} steps, {result['threads']} threads: {total:.2f} s, "
+              f"{result['particle_steps_per_s']:.3e} particle-steps/s, {contacts:.2f} contacts per granule, "
+              f"{rebuilds} rebuilds")
+        for k, v in rows.items():
+            print(f"  {k:50s} {v:7.2f} s  {100 * v / total:5.1f} %  {v / ns:6.1f} ns per particle-step")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
