@@ -13,6 +13,11 @@ figure is the one compared; the LAMMPS version and the deck's key lines are prin
 
     python scripts/bench_engine.py [--particles N] [--steps S] [--threads T] [--vs-lammps]
         [--ranks 1,2] [--json]
+    python scripts/bench_engine.py --scaling 1000,4000,16000,64000 [--settle 0.5] [--steps 2000]
+
+--scaling times each bed size (settled --settle s, then --steps steps) and fits the cost per
+step against N (log-log slope: 1 is linear); memory per granule is the simulation's arrays
+(state, pair list, contact history) over N.
 """
 from __future__ import annotations
 
@@ -80,6 +85,36 @@ def lammps_rate(sim, steps: int, ranks: int) -> dict:
             "grid": grid[-1] if grid else None, "box": [list(lo), list(hi)], "deck": deck}
 
 
+def engine_bytes(sim) -> int:
+    """Bytes of every array the simulation holds (state, pair list, history, walls)."""
+    import numpy as np
+
+    return int(sum(v.nbytes for v in vars(sim).values() if isinstance(v, np.ndarray)))
+
+
+def scaling(sizes, settle, steps, log) -> dict:
+    import numpy as np
+
+    rows = []
+    for n in sizes:
+        # The bed grows sideways (10 layers at every size), as a wider bin would, so that every
+        # size settles alike and the contacts per granule stay the same.
+        sim = bed_simulation(n, per_side=max(1, int(round((n / 10) ** 0.5))))
+        sim.run_for(settle)
+        t0 = time.perf_counter()
+        sim.run(steps)
+        dt = time.perf_counter() - t0
+        rows.append({"particles": n, "particle_steps_per_s": n * steps / dt, "seconds_per_step": dt / steps,
+                     "bytes_per_granule": engine_bytes(sim) / n, "mean_contacts": sim.mean_contacts()})
+        log(f"{n:6d} granules: {rows[-1]['particle_steps_per_s']:.3e} particle-steps/s, "
+            f"{rows[-1]['bytes_per_granule']:.0f} bytes per granule, {rows[-1]['mean_contacts']:.2f} contacts")
+    x = np.log([r["particles"] for r in rows])
+    y = np.log([r["seconds_per_step"] for r in rows])
+    exponent = float(np.polyfit(x, y, 1)[0]) if len(rows) > 1 else None
+    log(f"cost per step ~ N^{exponent:.3f}" if exponent is not None else "one size: no exponent")
+    return {"scaling": rows, "exponent": exponent, "settle_s": settle, "steps": steps}
+
+
 KEY_LINES = ("processors", "pair_style", "pair_coeff", "timestep", "neighbor", "neigh_modify", "fix wz", "newton",
              "comm_modify")
 
@@ -91,6 +126,8 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=None, help="numba threads (default: all cores)")
     ap.add_argument("--vs-lammps", action="store_true")
     ap.add_argument("--ranks", default="1,2", help="MPI ranks of the LAMMPS runs (default %(default)s)")
+    ap.add_argument("--scaling", metavar="N,N,...", help="time these bed sizes instead (cost against N)")
+    ap.add_argument("--settle", type=float, default=0.5, help="--scaling: settling time (s) before timing")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     if a.particles < 1 or a.steps < 1:
@@ -99,6 +136,16 @@ def main(argv=None) -> int:
     if a.threads:
         numba.set_num_threads(a.threads)
     log = (lambda *x: print(*x, file=sys.stderr)) if a.json else print
+    if a.scaling:
+        try:
+            sizes = [int(v) for v in a.scaling.split(",")]
+        except ValueError:
+            print(f"error: --scaling expects comma-separated whole numbers, got {a.scaling!r}", file=sys.stderr)
+            return 2
+        result = {"threads": numba.get_num_threads(), **scaling(sizes, a.settle, a.steps, log)}
+        if a.json:
+            print(json.dumps(result))
+        return 0
     t0 = time.perf_counter()
     sim = bed_simulation(a.particles)
     log(f"set-up and compilation (cached after the first run): {time.perf_counter() - t0:.1f} s")

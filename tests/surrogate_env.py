@@ -13,21 +13,25 @@ from zbgym.benches.base import BenchResult
 from zbgym.envs.bench_env import BenchEnv
 
 ENV_ID = "zbgym-test/SurrogateRepose-v0"
+# The same with an offset that is not constant: paper - fast = OFFSET + TILT (e_pp - 0.45) / 0.35
+# (+-TILT deg across the box), which no link a + b fast can follow.
+TILTED_ENV_ID = "zbgym-test/SurrogateReposeTilted-v0"
+TILT = 4.0
 OFFSET = 9.0
 SCATTER = {"fast": 0.8, "paper": 0.4}
 
 
-def true_angle(p: dict, fidelity: str) -> float:
+def true_angle(p: dict, fidelity: str, tilt: float = 0.0) -> float:
     """The noise-free angle (deg)."""
     s = (p["mu_s_pp"] - 0.41) / 0.49
     r = (p["mu_r_pp"] - 0.011) / 0.089
     base = 2.0 + 7.0 * s + 6.0 * r + 1.5 * s * r - 1.0 * (p["e_pp"] - 0.45)
-    return base + (OFFSET if fidelity == "paper" else 0.0)
+    return base + ((OFFSET + tilt * (p["e_pp"] - 0.45) / 0.35) if fidelity == "paper" else 0.0)
 
 
-def run(parameters=None, conditions=None, seed=0, fidelity="fast", material=None):
+def run(parameters=None, conditions=None, seed=0, fidelity="fast", material=None, tilt=0.0):
     p = dict(parameters)
-    value = true_angle(p, fidelity) + SCATTER[fidelity] * np.random.default_rng([seed, 3]).standard_normal()
+    value = true_angle(p, fidelity, tilt) + SCATTER[fidelity] * np.random.default_rng([seed, 3]).standard_normal()
     return BenchResult("repose", "angle_of_repose_deg", float(value), p, dict(conditions or {}), seed, {})
 
 
@@ -45,3 +49,4 @@ class SurrogateReposeEnv(BenchEnv):
 
 if ENV_ID not in gym.registry:
     gym.register(ENV_ID, entry_point=SurrogateReposeEnv, max_episode_steps=30)
+    gym.register(TILTED_ENV_ID, entry_point=SurrogateReposeEnv, max_episode_steps=30, kwargs={"tilt": TILT})

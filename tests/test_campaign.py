@@ -217,10 +217,9 @@ def test_a_failed_evaluation_is_stored_retried_once_then_skipped(tmp_path):
 
 
 # -- the multi-fidelity repose stage ------------------------------------------------------------
-def _surrogate_stage():
+def _surrogate_stage(env=surrogate_env.ENV_ID):
     varied = ("e_pp", "mu_s_pp", "mu_r_pp")
-    return Stage("repose", varied, {k: DEFAULT_RANGES[k] for k in varied}, 17.559, None, None, 5, {},
-                 env=surrogate_env.ENV_ID)
+    return Stage("repose", varied, {k: DEFAULT_RANGES[k] for k in varied}, 17.559, None, None, 5, {}, env=env)
 
 
 def test_link_finds_a_constant_offset_and_a_real_slope():
@@ -241,6 +240,18 @@ def test_multifidelity_stage_calibrates_on_the_paper_scale(calibrator, tmp_path)
     assert truth == pytest.approx(17.559, abs=1.5)  # the fast optimum would be 9 deg off
     assert res["check"]["runs"] == 6 - 2 and res["check"]["mean"] == pytest.approx(17.559, abs=1.5)
     assert 0 < res["solution_set"]["fraction_of_box"] < 1
+
+
+def test_discrepancy_term_follows_an_offset_the_link_cannot(tmp_path):
+    """paper - fast varies by +-4 deg with e_pp: the paper runs' residuals carry it, and the
+    calibrated point must meet the target on the true paper scale, confirmed by its check."""
+    ev = Evaluator(CampaignStore(tmp_path / "s.sqlite"), WorkerPool(1))
+    res = run_repose_stage(_surrogate_stage(surrogate_env.TILTED_ENV_ID), "gpbo", 28, 10, 2, ev, {}, seed=0,
+                           seed_base=0)
+    assert res["discrepancy"] is not None
+    truth = surrogate_env.true_angle(res["parameters"], "paper", surrogate_env.TILT)
+    assert truth == pytest.approx(17.559, abs=1.0)
+    assert res["check"]["confirmed"]
 
 
 def test_without_paper_runs_the_stage_is_marked_uncorrected(tmp_path):

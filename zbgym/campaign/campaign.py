@@ -32,7 +32,7 @@ from .store import CampaignStore
 
 DEFAULT_CALIBRATOR = "gpbo"  # the competition's winner (docs/calibrators.md)
 BUDGET = {"full": 12, "quick": 8}  # evaluations per single-parameter stage
-REPOSE_BUDGET = {"full": (40, 6), "quick": (16, 0)}  # (fast runs, paper runs)
+REPOSE_BUDGET = {"full": (40, 10), "quick": (16, 0)}  # (fast runs, paper runs)
 STORE = "campaign.sqlite"
 
 

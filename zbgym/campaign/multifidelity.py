@@ -13,12 +13,17 @@ but reads about 9 deg low, so calibrating on it alone gives wrong parameters. Th
 4. the calibrator's campaign on `fast` against the target mapped through the link,
    T_fast = (T - a) / b, for the other half of the low-fidelity budget;
 5. the remaining `paper` runs in batches on the predicted solution set (first the
-   calibrator's recommendation, then the set's points farthest from those already run),
-   refitting the link after each batch;
-6. the recommendation of a calibrator told every `fast` run, against the final T_fast; its
-   predicted `paper` angle a + b f(x) with a standard error from the link's fit and f's, the
-   scatter of one `paper` run, and the set of parameter combinations predicted to fit as
-   well (one angle fixes one combination of three parameters).
+   recommendation, then the set's points farthest from those already run), refitting the
+   link after each batch; from DELTA_MIN_RUNS paper runs on, the prediction is
+   a + b f(x) + delta(x), delta a Gaussian process through the runs' residuals about the link
+   (Kennedy and O'Hagan's discrepancy: where the paper runs say the link is off locally,
+   the prediction follows them), and the recommendation is the point whose predicted angle
+   is expected closest to the target;
+6. the recommendation (that point, or without delta the recommendation of a calibrator told
+   every `fast` run against the final T_fast), its predicted `paper` angle with a standard
+   error from the link's fit, f's and delta's, the scatter of one `paper` run, and the set of
+   parameter combinations predicted to fit as well (one angle fixes one combination of three
+   parameters).
 
 The `paper` runs of step 5 are the check: each is an independent run at a calibrated
 combination, so their mean against the measured angle says whether the link holds there.
@@ -27,6 +32,7 @@ With no `paper` budget (--quick) step 2-5 are skipped and the result is marked u
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,6 +47,8 @@ LOW, HIGH = "fast", "paper"
 HIGH_SEED_OFFSET = 50_000  # paper runs' seeds: seed_base + HIGH_SEED_OFFSET + j
 CANDIDATES = 4096
 SLOPE_P = 0.05
+DELTA_MIN_RUNS = 4  # paper runs before the discrepancy term is fitted
+DELTA_MIN_LENGTH = 0.3  # its shortest correlation length, a fraction of the box
 
 
 @dataclass
@@ -101,17 +109,61 @@ def fit_link(f: np.ndarray, y: np.ndarray, f_se: np.ndarray) -> Link:
 
 
 class PaperSurface:
-    """The paper-level prediction link(f(x)) with its standard error, for figures and sets."""
+    """The paper-level prediction link(f(x)) + delta(x) with its standard error, for figures,
+    sets and the recommendation. delta is the discrepancy the link leaves (Kennedy and
+    O'Hagan's): a Gaussian process (Matern 5/2, one length of at least DELTA_MIN_LENGTH of the
+    box, plus white noise for one paper run's scatter) through the paper runs' residuals
+    about the link, fitted once there are DELTA_MIN_RUNS of them. Where the paper runs say
+    the link is off, the prediction follows them; where they are only scatter, delta fits
+    as noise and stays near zero."""
 
-    def __init__(self, low: ReferenceSurface, link: Link | None):
+    def __init__(self, low: ReferenceSurface, link: Link | None, high_X=None, high_y=None, seed: int = 0):
         self.low, self.link = low, link
         self.bounds, self.X = low.bounds, low.X
+        self.delta = None
+        if link is not None and high_X is not None and len(high_y) >= DELTA_MIN_RUNS:
+            f, _ = low.predict(high_X)
+            self.delta = _fit_delta(self._unit(high_X), np.asarray(high_y) - link(f), seed)
+
+    def _unit(self, X):
+        return (np.atleast_2d(X) - self.bounds[:, 0]) / (self.bounds[:, 1] - self.bounds[:, 0])
 
     def predict(self, X):
         mu, se = self.low.predict(X)
         if self.link is None:
             return mu, se
-        return self.link(mu), np.sqrt(self.link.var(mu) + (self.link.b * se) ** 2)
+        m, v = self.link(mu), self.link.var(mu) + (self.link.b * se) ** 2
+        if self.delta is not None:
+            gp = self.delta
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                d, d_sd = gp.predict(self._unit(X), return_std=True)
+            noise = gp.kernel_.k2.noise_level
+            m = m + d
+            # plus the discrepancy's own uncertainty (its prediction less one run's scatter)
+            v = v + np.maximum(d_sd**2 - noise, 0.0)
+        return m, np.sqrt(v)
+
+
+def _fit_delta(U, r, seed):
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
+
+    kernel = (ConstantKernel(1.0, (1e-2, 1e2)) * Matern(0.5, (DELTA_MIN_LENGTH, 1e1), nu=2.5)
+              + WhiteKernel(1.0, (1e-2, 1e2)))
+    gp = GaussianProcessRegressor(kernel, normalize_y=False, n_restarts_optimizer=3, random_state=seed)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        gp.fit(U, r)
+    return gp
+
+
+def best_point(surface, target: float, bounds, seed: int) -> np.ndarray:
+    """The candidate whose predicted angle is expected closest to the target,
+    (mu - target)^2 + se^2 (the choice GP-BO makes on its own surface)."""
+    C = sobol_design(bounds, CANDIDATES, seed=seed + 11)
+    mu, se = surface.predict(C)
+    return C[int(np.argmin((mu - target) ** 2 + se**2))]
 
 
 def solution_set(surface, target: float, target_se: float, bounds, seed: int):
@@ -192,6 +244,10 @@ def run_repose_stage(stage, calibrator_name: str, n_low: int, n_high: int, batch
         f, f_se = low.predict(X)
         return fit_link(f, np.array([h["value"] for h in high]), f_se)
 
+    def paper_surface(low, link):
+        X = np.array([h["x"] for h in high]) if high else None
+        return PaperSurface(low, link, X, np.array([h["value"] for h in high]), seed)
+
     def in_batches(points, fn, *args):
         for i in range(0, len(points), batch):
             fn(points[i:i + batch], *args)
@@ -230,8 +286,9 @@ def run_repose_stage(stage, calibrator_name: str, n_low: int, n_high: int, batch
     while n_high > 0 and counts["high"] < n_high:
         link = link_of(low)
         t_low = T if link is None else link.inverse(T)
-        rec = _recommend(calibrator_name, space, t_low, seed, low_X, low_y)
-        paper = PaperSurface(low, link)
+        paper = paper_surface(low, link)
+        rec = (best_point(paper, T, bounds, seed) if paper.delta is not None
+               else _recommend(calibrator_name, space, t_low, seed, low_X, low_y))
         C, mu, se, inside = solution_set(paper, T, stage.target_se or 0.0, bounds, seed)
         k = min(batch, n_high - counts["high"])
         chosen = [h["x"] for h in high if h["phase"] == "set"]
@@ -245,8 +302,9 @@ def run_repose_stage(stage, calibrator_name: str, n_low: int, n_high: int, batch
     # 6. the result
     link = link_of(low)
     t_low = T if link is None else link.inverse(T)
-    x_star = _recommend(calibrator_name, space, t_low, seed, low_X, low_y)
-    paper = PaperSurface(low, link)
+    paper = paper_surface(low, link)
+    x_star = (best_point(paper, T, bounds, seed) if paper.delta is not None
+              else _recommend(calibrator_name, space, t_low, seed, low_X, low_y))
     mu_star, se_star = paper.predict(x_star[None])
     C, mu, se, inside = solution_set(paper, T, stage.target_se or 0.0, bounds, seed)
     sol = C[inside]
@@ -262,18 +320,22 @@ def run_repose_stage(stage, calibrator_name: str, n_low: int, n_high: int, batch
         "target": T, "target_se": stage.target_se,
         "parameters": dict(zip(names, map(float, x_star))),
         "predicted_angle": float(mu_star[0]), "predicted_angle_se": float(se_star[0]),
-        "paper_run_sd": None if link is None else link.s,
+        "paper_run_sd": (None if link is None else
+                         float(np.sqrt(paper.delta.kernel_.k2.noise_level)) if paper.delta is not None else link.s),
         "corrected": link is not None,
         "link": None if link is None else link.to_dict(),
+        "discrepancy": None if paper.delta is None else {
+            "runs": len(high), "kernel": str(paper.delta.kernel_),
+            "scatter_sd": float(np.sqrt(paper.delta.kernel_.k2.noise_level)),
+            "sd": float(np.sqrt(paper.delta.kernel_.k1.k1.constant_value)),
+            "length": float(paper.delta.kernel_.k1.k2.length_scale)},
         "target_low": float(t_low),
         "low": {"runs": counts["low"], "ok": len(low_y), "design": n_design, "angles": [float(v) for v in low_y],
                 "noise_sd": low.noise_sd, **low.cross_validate()},
         "high_runs": [{"parameters": dict(zip(names, map(float, h["x"]))), "angle": h["value"], "phase": h["phase"],
                        "seed": h["seed"], "picture": h["picture"],
                        "surrogate": float(low.predict(h["x"][None])[0][0])} for h in high],
-        "check": None if not checks else {"runs": len(checks), "mean": float(np.mean(checks)),
-                                          "se": float(np.std(checks, ddof=1) / math.sqrt(len(checks)))
-                                          if len(checks) > 1 else None},
+        "check": _check(checks, T, stage.target_se),
         "solution_set": {"fraction_of_box": float(inside.mean()), "points": len(sol),
                          "span": {n: ([float(sol[:, i].min()), float(sol[:, i].max())] if len(sol) else None)
                                   for i, n in enumerate(names)}},
@@ -282,6 +344,20 @@ def run_repose_stage(stage, calibrator_name: str, n_low: int, n_high: int, batch
         "_surface": paper, "_low": low,
     }
     return out
+
+
+def _check(angles, target, target_se):
+    """The paper runs at calibrated combinations against the measured angle: their mean, its
+    standard error and z = (mean - target) / sqrt(se^2 + target_se^2); confirmed when |z| <= 2.
+    With one run, its scatter is not known and no verdict is given."""
+    if not angles:
+        return None
+    mean = float(np.mean(angles))
+    if len(angles) < 2:
+        return {"runs": 1, "mean": mean, "se": None, "z": None, "confirmed": None}
+    se = float(np.std(angles, ddof=1) / math.sqrt(len(angles)))
+    z = (mean - target) / math.sqrt(se * se + (target_se or 0.0) ** 2)
+    return {"runs": len(angles), "mean": mean, "se": se, "z": float(z), "confirmed": bool(abs(z) <= 2.0)}
 
 
 def _recommend(calibrator_name, space, target, seed, X, y) -> np.ndarray:

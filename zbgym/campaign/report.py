@@ -184,12 +184,25 @@ def _repose_md(s) -> list[str]:
                  else "b = 1 (constant offset" + (f"; a free slope is not supported, F-test p = {k['slope_p']:.2g})"
                                                  if k["slope_p"] is not None else "; too few runs to test a slope)"))
         L.append(f"Link to `paper` from {k['runs']} paper runs: paper = a + b fast, a = {k['a']:.2f} +- {k['a_se']:.2f} deg, "
-                 f"{slope}; one paper run scatters about it by {k['residual_sd']:.2f} deg. The target mapped to the "
+                 f"{slope}; the paper runs scatter about it by {k['residual_sd']:.2f} deg. The target mapped to the "
                  f"fast scale: {s['target_low']:.2f} deg.")
+        if s.get("discrepancy"):
+            dd = s["discrepancy"]
+            L.append(f"Discrepancy term through the {dd['runs']} paper runs' residuals: s.d. {dd['sd']:.2f} deg, "
+                     f"correlation length {dd['length']:.2f} of the box, one run's scatter {dd['scatter_sd']:.2f} deg.")
         if s["check"]:
             ch = s["check"]
             L.append(f"Check: {ch['runs']} paper runs at calibrated combinations average {ch['mean']:.2f}"
-                     + (f" +- {ch['se']:.2f}" if ch["se"] else "") + " deg.")
+                     + (f" +- {ch['se']:.2f}" if ch["se"] else "") + f" deg against {s['target']:.2f} measured"
+                     + (f" (z = {ch['z']:.1f})" if ch["z"] is not None else "") + ".")
+            if ch["confirmed"] is False:
+                why = ("as expected: the box does not reach the measured angle (below)." if not s["reach"]["reachable"]
+                       else "the low-fidelity surface and the link do not carry to `paper` closely enough here; "
+                            "more paper runs (--repose-budget FAST,PAPER) are needed before these values are used.")
+                L.append("**Not confirmed: the paper runs on the predicted set do not read the measured angle**, " + why)
+            elif ch["confirmed"]:
+                L.append("Confirmed: the paper runs on the predicted set agree with the measurement within two "
+                         "standard errors.")
     else:
         L.append("**Uncorrected: no paper runs (--quick).** `fast` reads about 9 deg below `paper`; these "
                  "particle-particle values fit the fast bench, not the experiment. Run without --quick to calibrate.")
