@@ -56,7 +56,8 @@ def _data(path):
 
 def check(data=None, calibrator=DEFAULT_CALIBRATOR, budget=None, repose_budget=None, workers=1, batch=None,
           quick=False, seed=0, ranges=None, tests=ORDER):
-    """Every input validated; returns (stages, spec, table label). Raises ValueError."""
+    """Every input validated; returns (stages, spec, table label). Raises ValueError. The grid
+    calibrator fits one parameter: with it, the repose stage uses rsm (the study's pairing)."""
     if calibrator not in CALIBRATORS:
         raise ValueError(f"unknown calibrator {calibrator!r}; choose from {', '.join(CALIBRATORS)}")
     mode = "quick" if quick else "full"
@@ -122,7 +123,9 @@ def calibrate(data=None, calibrator=DEFAULT_CALIBRATOR, budget=None, repose_budg
         raise ValueError(f"--out {out}: exists and is not a folder")
     held = out / STORE
     if held.exists():
-        spec_held = CampaignStore(held).spec()
+        probe = CampaignStore(held)
+        spec_held = probe.spec()
+        probe.close()
         if spec_held is not None and not resume and spec_held == spec:
             raise ValueError(f"{out} already holds this campaign; add --resume to continue it or use another --out")
     if resume and not held.exists():
@@ -142,7 +145,7 @@ def calibrate(data=None, calibrator=DEFAULT_CALIBRATOR, budget=None, repose_budg
     fixed = {}
     results_stages = []
     try:
-        for s_index, st in enumerate(stages):
+        for st in stages:
             base = SEED_STRIDE * spec["seed"] + 1000 * ORDER.index(st.test)
             cal_name = calibrator if not (calibrator == "grid" and len(st.varied) > 1) else "rsm"
             bar = _bar(show, st, spec)
