@@ -242,9 +242,11 @@ def test_multifidelity_stage_calibrates_on_the_paper_scale(calibrator, tmp_path)
     assert 0 < res["solution_set"]["fraction_of_box"] < 1
 
 
-def test_discrepancy_term_follows_an_offset_the_link_cannot(tmp_path):
-    """paper - fast varies by +-4 deg with e_pp: the paper runs' residuals carry it, and the
-    calibrated point must meet the target on the true paper scale, confirmed by its check."""
+def test_discrepancy_term_is_fitted_and_a_varying_offset_stays_on_target(tmp_path):
+    """paper - fast varies by +-4 deg with e_pp: the discrepancy term is fitted through the
+    paper runs' residuals, and the calibrated point meets the target on the true paper scale,
+    confirmed by its check. (The constant link alone also lands within 1 deg on this surrogate:
+    this checks that the term works, not that it is needed.)"""
     ev = Evaluator(CampaignStore(tmp_path / "s.sqlite"), WorkerPool(1))
     res = run_repose_stage(_surrogate_stage(surrogate_env.TILTED_ENV_ID), "gpbo", 28, 10, 2, ev, {}, seed=0,
                            seed_base=0)

@@ -59,15 +59,8 @@ def _gpbo_error(space, target, seed):
     return REGISTRY["gpbo"](space, target, seed, mode="error")
 
 
-def _registered(name):
-    def make(space, target, seed):
-        from .campaign.driver import build_calibrator
-
-        return build_calibrator(name, space, target, seed)  # the settings zbgym calibrate uses
-    return make
-
-
-CALIBRATORS = {**{name: _registered(name) for name in REGISTRY}, "gpbo-error": _gpbo_error}
+# The registry's calibrators at their default settings (as zbgym calibrate uses them).
+CALIBRATORS = {**REGISTRY, "gpbo-error": _gpbo_error}
 DEFAULT_RANGES = ["Roll:mu_r_pw=0.02,0.2", "Repose:mu_r_pp=0.011,0.1"]
 REFERENCE_SEED = 20_000  # packing seeds of the reference simulations: 20000, 20001, ...
 

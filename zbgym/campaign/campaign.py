@@ -24,7 +24,7 @@ from calibrators import CALIBRATORS
 from .. import __version__
 from ..measurements import MeasurementError, load_measurements, study_measurements
 from ..pool import WorkerPool
-from .driver import SEED_STRIDE, build_calibrator, env_target, local_slope, run_stage
+from .driver import SEED_STRIDE, build_calibrator, calibrator_for, env_target, local_slope, run_stage
 from .evaluate import Evaluator, make_task
 from .multifidelity import run_repose_stage
 from .stages import ORDER, parse_ranges, stages_from
@@ -76,7 +76,7 @@ def check(data=None, calibrator=DEFAULT_CALIBRATOR, budget=None, repose_budget=N
     table, label, digest = _data(data)
     stages = stages_from(table, parse_ranges(ranges), tests)
     for st in stages:
-        cal = calibrator if not (calibrator == "grid" and len(st.varied) > 1) else "rsm"
+        cal = calibrator_for(calibrator, len(st.varied))
         need = CALIBRATORS[cal].min_budget(len(st.varied))
         if st.test != "repose" and budget < need:
             raise ValueError(f"--budget {budget} is below {cal}'s minimum of {need} evaluations for the "
@@ -122,12 +122,6 @@ def calibrate(data=None, calibrator=DEFAULT_CALIBRATOR, budget=None, repose_budg
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out}: exists and is not a folder")
     held = out / STORE
-    if held.exists():
-        probe = CampaignStore(held)
-        spec_held = probe.spec()
-        probe.close()
-        if spec_held is not None and not resume and spec_held == spec:
-            raise ValueError(f"{out} already holds this campaign; add --resume to continue it or use another --out")
     if resume and not held.exists():
         raise ValueError(f"--resume: {out} holds no campaign ({STORE} not found)")
     pool = WorkerPool(workers, scheduler)  # an unreachable scheduler fails here, before any run
@@ -147,7 +141,7 @@ def calibrate(data=None, calibrator=DEFAULT_CALIBRATOR, budget=None, repose_budg
     try:
         for st in stages:
             base = SEED_STRIDE * spec["seed"] + 1000 * ORDER.index(st.test)
-            cal_name = calibrator if not (calibrator == "grid" and len(st.varied) > 1) else "rsm"
+            cal_name = calibrator_for(calibrator, len(st.varied))
             bar = _bar(show, st, spec)
             try:
                 if st.test == "repose":

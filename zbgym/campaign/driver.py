@@ -25,10 +25,14 @@ SEED_STRIDE = 100_000
 
 
 def build_calibrator(name: str, space: dict, target: float, seed: int):
-    cls = CALIBRATORS[name]
-    if name == "rsm":
-        return cls(space, target, seed, center_points=3)
-    return cls(space, target, seed)
+    """The registered calibrator with its default settings (those the competition ranks)."""
+    return CALIBRATORS[name](space, target, seed)
+
+
+def calibrator_for(name: str, k: int) -> str:
+    """The calibrator a stage of k parameters uses: grid + curve fit fits one parameter, so
+    with it a multi-parameter stage uses rsm (the study's own pairing)."""
+    return "rsm" if name == "grid" and k > 1 else name
 
 
 def env_target(env_id: str, env_kwargs: dict) -> tuple[float, float, str]:
