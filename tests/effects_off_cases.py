@@ -2,7 +2,9 @@
 
 `compute()` runs them through the public API only; tests/data/effects_off_reference.json
 holds what the engine gave before the physics became switchable (commit 4182820), as
-float.hex strings. Regenerate only on purpose:
+float.hex strings. The beds of spheres run with `sphere_orientation=True`, the former
+arithmetic; the default fast path for lone spheres rounds omega differently (a test shows it
+agrees to rounding). Regenerate only on purpose:
 
     python -m tests.effects_off_cases > tests/data/effects_off_reference.json
 """
@@ -24,6 +26,8 @@ def _digest(*arrays) -> str:
 def compute() -> dict:
     from zbgym.benches import drop, repose, roll, slip
     from zbgym.dem import ContactLaw, EngineConfig
+
+    former = EngineConfig(sphere_orientation=True)
     from zbgym.dem.scenes import bed_simulation
 
     out = {}
@@ -33,10 +37,10 @@ def compute() -> dict:
     out["slip"] = slip.run().value.hex()
     out["roll_A"] = roll.run().value.hex()
     out["roll_C"] = roll.run(config=EngineConfig(law=ContactLaw(rolling="C"))).value.hex()
-    r = repose.run(seed=1, fidelity="tiny")
+    r = repose.run(seed=1, fidelity="tiny", config=former)
     out["repose_tiny"] = r.value.hex()
     out["repose_tiny_positions"] = _digest(r.positions)
-    sim = bed_simulation(300, seed=2)
+    sim = bed_simulation(300, seed=2, config=former)
     sim.run(400)
     out["bed_300"] = _digest(sim.b_pos, sim.b_vel, sim.b_angmom)
     return out

@@ -174,3 +174,31 @@ def test_missing_interaction_is_an_error():
     with pytest.raises(ValueError, match="no Interaction"):
         Simulation([make_sphere((0, 0, R), R, 0, RHO)], [Plane((0, 0, 0), (0, 0, 1), 1)],
                    [GRANULE, SILICONE], {(0, 0): Interaction(0.5, 0.5)}, ((-1,) * 3, (1,) * 3))
+
+
+def test_lone_sphere_fast_path_is_the_clump_arithmetic_up_to_rounding():
+    # A settling, shearing bed: spheres spin against each other and the walls. The fast path
+    # (omega = L / I, no quaternion) and the clump path (omega = R I^-1 R^T L) differ only in
+    # rounding, so after 400 steps the states agree far below any physical scale, while a
+    # missed torque or a wrong inertia would move them by orders of magnitude more.
+    fast = bed_simulation(300, seed=2)
+    full = bed_simulation(300, seed=2, config=EngineConfig(sphere_orientation=True))
+    assert np.all(fast.b_inv_i_sphere > 0) and np.all(full.b_inv_i_sphere == 0)
+    q0 = fast.b_quat.copy()
+    fast.run(400)
+    full.run(400)
+    spin = np.abs(full.b_omega).max()
+    assert spin > 1.0  # rad/s: the comparison is not between beds at rest
+    np.testing.assert_allclose(fast.b_pos, full.b_pos, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fast.b_omega, full.b_omega, rtol=0, atol=1e-9 * spin)
+    assert not np.array_equal(fast.b_omega, full.b_omega)  # the paths are really different
+    np.testing.assert_array_equal(fast.b_quat, q0)  # a lone sphere's orientation is not integrated
+    assert not np.array_equal(full.b_quat, q0)
+
+
+def test_fast_path_only_for_a_centred_sphere():
+    sphere = make_sphere((0, 0, 0.01), R, 0, RHO)
+    clump = make_clump([(0, 0, 0), (1.5 * R, 0, 0)], [R, R], 0, RHO, position=(0.02, 0, 0.01))
+    sim = Simulation([sphere, clump], [], [GRANULE], {(0, 0): Interaction(0.5, 0.5)}, ((-1,) * 3, (1,) * 3))
+    assert sim.b_inv_i_sphere[0] == pytest.approx(1 / (0.4 * sim.b_mass[0] * R**2), rel=1e-12)
+    assert sim.b_inv_i_sphere[1] == 0.0

@@ -62,14 +62,17 @@ def jkr_break_overlap(e_star, r_eff, gamma):
 @njit(cache=True, inline="always")
 def clear_history(hist, k, model):
     """Zero a contact's history, each sub-model its own columns (fixed counts, so the
-    compiler unrolls them: this runs for every pair out of contact, every step)."""
+    compiler unrolls them). Runs for every sphere-wall pair out of contact, every step: a
+    column already zero is only read, not written again."""
     h = model[M_H_TANGENTIAL]
     for c in range(3):
-        hist[k, h + c] = 0.0
+        if hist[k, h + c] != 0.0:
+            hist[k, h + c] = 0.0
     if model[M_ROLLING] == ROLLING_C:
         h = model[M_H_ROLLING]
         for c in range(3):
-            hist[k, h + c] = 0.0
+            if hist[k, h + c] != 0.0:
+                hist[k, h + c] = 0.0
     if model[M_NORMAL] == NORMAL_JKR:
         hist[k, model[M_H_NORMAL]] = 0.0
 

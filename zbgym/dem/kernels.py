@@ -32,6 +32,9 @@ PRIME = 1  # mode: compute forces at the current state, no motion
 RESUME = 2  # mode: continue a step whose drift was done before a rebuild
 
 PAIR_OUT_WIDTH = 10  # F on i (3), torque on i (3), torque on j (3), overlap / min radius
+# pair_out[k, 9] of a pair whose out-of-contact row (zero forces) and cleared history were
+# already written: the next steps out of contact skip rewriting them.
+NO_CONTACT = -math.inf
 
 
 @njit(cache=True, inline="always")
@@ -80,7 +83,7 @@ def rotate_quaternion(q, wx, wy, wz, dt):
 
 def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                b_pos, b_vel, b_quat, b_angmom, b_omega, b_mass, b_inv_inertia, b_i_scalar,
-               b_sph_start, b_force, b_torque, b_status, b_bad_value,
+               b_inv_i_sphere, b_sph_start, b_force, b_torque, b_status, b_bad_value,
                s_body, s_offset, s_radius, s_material, s_pos, s_vel, s_force, s_torque,
                s_pos_build, s_disp2, s_overlap,
                row_start, pair_j, pair_hist, inc_start, inc_code, pair_out,
@@ -90,7 +93,9 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
     """Advance up to n_steps; mode PRIME only computes the forces at the current state.
 
     `model` and `coef` are the contact law's tables (model.assemble); `gravity` and `b_drag`
-    (1/2 rho C_d A per body) the body forces. Returns (status, steps done, offending body,
+    (1/2 rho C_d A per body) the body forces. `b_inv_i_sphere` is 1/I for a body that is one
+    sphere at its centre (isotropic inertia: omega = L / I in any frame, and its orientation
+    acts on nothing, so it is not integrated) and 0 for a clump. Returns (status, steps done, offending body,
     its value, time). Status REBUILD means a
     sphere has moved half the skin: the caller rebuilds the pair list and calls again with
     mode RESUME, which finishes the interrupted step without drifting twice.
@@ -116,6 +121,20 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                 b_vel[b, a] += half * b_force[b, a] * inv_m
                 b_angmom[b, a] += half * b_torque[b, a]
                 b_pos[b, a] += step_dt * b_vel[b, a]
+            inv_i = b_inv_i_sphere[b]
+            if inv_i > 0.0:
+                # A lone sphere: no quaternion, no rotation of its inertia (a third of the
+                # step's cost in a bed of spheres, measured).
+                s = b_sph_start[b]
+                d2 = 0.0
+                for a in range(3):
+                    b_omega[b, a] = inv_i * b_angmom[b, a]
+                    s_pos[s, a] = b_pos[b, a]
+                    s_vel[s, a] = b_vel[b, a]
+                    d = s_pos[s, a] - s_pos_build[s, a]
+                    d2 += d * d
+                s_disp2[s] = d2
+                continue
             R = quat_to_matrix(b_quat[b])
             wx, wy, wz = world_omega(R, b_inv_inertia[b], b_angmom[b])
             rotate_quaternion(b_quat[b], wx, wy, wz, step_dt)
@@ -168,9 +187,11 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                 mb = s_material[j]
                 if d2 >= rsum * rsum and not (jkr and jkr_holds(pair_hist, k, law, pair_coefficients(coef, ma, mb), ri * rj / rsum,
                                                                 rsum - math.sqrt(d2))):
-                    clear_history(pair_hist, k, law)
-                    for c in range(PAIR_OUT_WIDTH):
-                        pair_out[k, c] = 0.0
+                    if pair_out[k, 9] != NO_CONTACT:
+                        clear_history(pair_hist, k, law)
+                        for c in range(PAIR_OUT_WIDTH - 1):
+                            pair_out[k, c] = 0.0
+                        pair_out[k, 9] = NO_CONTACT
                     continue
                 dist = math.sqrt(d2)
                 nx, ny, nz = dx / dist, dy / dist, dz / dist
@@ -317,7 +338,11 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
             for a in range(3):
                 b_vel[b, a] += half * b_force[b, a] * inv_m
                 b_angmom[b, a] += half * b_torque[b, a]
-            wx, wy, wz = world_omega(quat_to_matrix(b_quat[b]), b_inv_inertia[b], b_angmom[b])
+            inv_i = b_inv_i_sphere[b]
+            if inv_i > 0.0:
+                wx, wy, wz = inv_i * b_angmom[b, 0], inv_i * b_angmom[b, 1], inv_i * b_angmom[b, 2]
+            else:
+                wx, wy, wz = world_omega(quat_to_matrix(b_quat[b]), b_inv_inertia[b], b_angmom[b])
             b_omega[b, 0], b_omega[b, 1], b_omega[b, 2] = wx, wy, wz
             total = (fx + fy + fz + tx + ty + tz + wx + wy + wz
                      + b_pos[b, 0] + b_pos[b, 1] + b_pos[b, 2] + b_vel[b, 0] + b_vel[b, 1] + b_vel[b, 2])
