@@ -5,8 +5,11 @@ normal: Hertz or JKR; damping: EDEM's restitution-based dashpot or the speed-dep
 dashpot; tangential: Mindlin no-slip with Coulomb cap; rolling: type A (constant directional
 torque) or type C (elastic-plastic spring-dashpot, Ai et al. 2011). `contact_force` composes
 the sub-models the model table names for one contact; sphere-sphere and sphere-wall contacts
-both call it, so the law exists once. Each sub-model with history reads and writes its own
-columns of the contact's history row, starting at the offset the model table gives.
+both call it, so the law exists once. A contact's history travels as a tuple of scalars
+(HISTORY: tangential displacement, rolling torque, JKR flag), which the kernel reads from and
+writes back to its own columns of the history row (offsets in the model table): an array
+handed to an inlined function costs an atomic reference count per contact, measured at a
+sixth of a step's time.
 """
 from __future__ import annotations
 
@@ -16,7 +19,7 @@ from numba import njit
 
 from .model import (COLUMNS, C_BETA, C_DAMP_D_REF, C_DAMP_EXP, C_E_STAR, C_G_STAR, C_MU_R, C_MU_S,
                     C_ROLL_DAMP, C_V_REF, C_WORK_ADH, DAMPING_POWER, M_CLAMP, M_DAMPING,
-                    M_H_NORMAL, M_H_ROLLING, M_H_TANGENTIAL, M_NORMAL, M_ROLLING, NORMAL_JKR,
+                    M_NORMAL, M_ROLLING, NORMAL_JKR,
                     ROLLING_A, ROLLING_C)
 
 _TWO_SQRT_5_6 = 2.0 * math.sqrt(5.0 / 6.0)
@@ -59,22 +62,8 @@ def jkr_break_overlap(e_star, r_eff, gamma):
     return -0.75 * c * (c * r_eff / 4.0) ** (1.0 / 3.0)
 
 
-@njit(cache=True, inline="always")
-def clear_history(hist, k, model):
-    """Zero a contact's history, each sub-model its own columns (fixed counts, so the
-    compiler unrolls them). Runs for every sphere-wall pair out of contact, every step: a
-    column already zero is only read, not written again."""
-    h = model[M_H_TANGENTIAL]
-    for c in range(3):
-        if hist[k, h + c] != 0.0:
-            hist[k, h + c] = 0.0
-    if model[M_ROLLING] == ROLLING_C:
-        h = model[M_H_ROLLING]
-        for c in range(3):
-            if hist[k, h + c] != 0.0:
-                hist[k, h + c] = 0.0
-    if model[M_NORMAL] == NORMAL_JKR:
-        hist[k, model[M_H_NORMAL]] = 0.0
+# The history tuple: tangential displacement (3), rolling type C torque (3), JKR "made" flag.
+HISTORY_LENGTH = 7
 
 
 assert len(COLUMNS) == 10, "pair_coefficients below unpacks exactly len(COLUMNS) columns"
@@ -88,11 +77,11 @@ def pair_coefficients(coef, ma, mb):
 
 
 @njit(cache=True)  # not inlined: keeps the common path small
-def jkr_holds(hist, k, model, cf, r_eff, delta):
+def jkr_holds(made, model, cf, r_eff, delta):
     """Whether a contact at zero or negative overlap still acts: only a JKR contact made
-    before and not yet pulled past its breaking overlap (the kernel asks this, not just
-    delta > 0, before it drops a contact)."""
-    if model[M_NORMAL] != NORMAL_JKR or hist[k, model[M_H_NORMAL]] <= 0.0:
+    before (`made`, its history flag) and not yet pulled past its breaking overlap (the
+    kernel asks this, not just delta > 0, before it drops a contact)."""
+    if model[M_NORMAL] != NORMAL_JKR or made <= 0.0:
         return False
     gamma = cf[C_WORK_ADH]
     return gamma > 0.0 and delta > jkr_break_overlap(cf[C_E_STAR], r_eff, gamma)
@@ -114,16 +103,14 @@ def dashpot_coefficient(beta, stiffness, m_eff):
 
 
 @njit(cache=True, inline="always")
-def mindlin_tangential(hist, k, h, nx, ny, nz, vtx, vty, vtz, s_t, c_t, f_cap, dt):
-    """Mindlin no-slip spring + dashpot with a Coulomb cap; updates the displacement history.
+def mindlin_tangential(hx, hy, hz, nx, ny, nz, vtx, vty, vtz, s_t, c_t, f_cap, dt):
+    """Mindlin no-slip spring + dashpot with a Coulomb cap, from the stored displacement h;
+    returns the force and the new displacement.
 
     The stored displacement is first turned into the current tangent plane (keeping its
     length), then grown by v_t dt. If the total tangential force exceeds the cap, it is
     scaled onto the cap and the spring is reset to what gives exactly that force.
     """
-    hx = hist[k, h]
-    hy = hist[k, h + 1]
-    hz = hist[k, h + 2]
     hn = hx * nx + hy * ny + hz * nz
     if hn != 0.0:
         mag0 = math.sqrt(hx * hx + hy * hy + hz * hz)
@@ -157,10 +144,7 @@ def mindlin_tangential(hist, k, h, nx, ny, nz, vtx, vty, vtz, s_t, c_t, f_cap, d
             hx = -(fx + c_t * vtx) / s_t
             hy = -(fy + c_t * vty) / s_t
             hz = -(fz + c_t * vtz) / s_t
-    hist[k, h] = hx
-    hist[k, h + 1] = hy
-    hist[k, h + 2] = hz
-    return fx, fy, fz
+    return fx, fy, fz, hx, hy, hz
 
 
 @njit(cache=True, inline="always")
@@ -180,8 +164,9 @@ def rolling_type_a(wx, wy, wz, mu_r, fn_abs, arm, inv_i_sum, dt):
 
 
 @njit(cache=True, inline="always")
-def rolling_type_c(hist, k, h, nx, ny, nz, wx, wy, wz, mu_r, fn_abs, r_eff, s_n, inv_ir, eta_r, dt):
-    """Elastic-plastic spring-dashpot rolling resistance as LIGGGHTS codes Ai et al. (2011).
+def rolling_type_c(mx, my, mz, nx, ny, nz, wx, wy, wz, mu_r, fn_abs, r_eff, s_n, inv_ir, eta_r, dt):
+    """Elastic-plastic spring-dashpot rolling resistance as LIGGGHTS codes Ai et al. (2011),
+    from the stored spring torque m; returns the torque and the new spring torque.
 
     k_r = 2.25 S_n mu_r^2 R*^2; the spring torque grows by -k_r w_roll dt and is capped at
     mu_r R* |F_n|; the viscous part 2 eta sqrt(I_r k_r) acts only below the cap. Only the
@@ -191,9 +176,6 @@ def rolling_type_c(hist, k, h, nx, ny, nz, wx, wy, wz, mu_r, fn_abs, r_eff, s_n,
     rx = wx - wn * nx
     ry = wy - wn * ny
     rz = wz - wn * nz
-    mx = hist[k, h]
-    my = hist[k, h + 1]
-    mz = hist[k, h + 2]
     # Keep the stored torque in the current contact plane, as with the tangential spring.
     mn = mx * nx + my * ny + mz * nz
     if mn != 0.0:
@@ -218,32 +200,26 @@ def rolling_type_c(hist, k, h, nx, ny, nz, wx, wy, wz, mu_r, fn_abs, r_eff, s_n,
         mx *= s
         my *= s
         mz *= s
-        hist[k, h] = mx
-        hist[k, h + 1] = my
-        hist[k, h + 2] = mz
-        return mx, my, mz
-    hist[k, h] = mx
-    hist[k, h + 1] = my
-    hist[k, h + 2] = mz
+        return mx, my, mz, mx, my, mz
     c_r = 2.0 * eta_r * math.sqrt(k_r / inv_ir) if inv_ir > 0.0 else 0.0
-    return mx - c_r * rx, my - c_r * ry, mz - c_r * rz
+    return mx - c_r * rx, my - c_r * ry, mz - c_r * rz, mx, my, mz
 
 
 @njit(cache=True, inline="always")
-def contact_force(hist, k, model, cf, nx, ny, nz, delta, vx, vy, vz, wx, wy, wz,
+def contact_force(h, model, cf, nx, ny, nz, delta, vx, vy, vz, wx, wy, wz,
                   r_eff, m_eff, arm, inv_i_sum, inv_ir, dt):
-    """Force and torques of one contact on body i, with the sub-models `model` names and the
-    coefficients `cf` of the two materials (`pair_coefficients`).
+    """Force and torques of one contact on body i, with the sub-models `model` names, the
+    coefficients `cf` of the two materials (`pair_coefficients`) and the contact's history
+    tuple h (HISTORY_LENGTH).
 
     n points from j (or the wall) to i; v is the velocity of i relative to j at the contact
     point, w the relative angular velocity; arm is the distance from i's centre to the
-    contact point. Returns (F on i: normal + tangential; the tangential part alone, whose
-    moment the caller takes about each centre; the rolling torque on i).
+    contact point. Returns, flat: F on i (normal + tangential); the tangential part alone,
+    whose moment the caller takes about each centre; the rolling torque on i; the new history.
     """
     e_star = cf[C_E_STAR]
     gamma = cf[C_WORK_ADH]
     if model[M_NORMAL] == NORMAL_JKR:
-        hist[k, model[M_H_NORMAL]] = 1.0
         f_el, s_n, a = jkr_normal(e_star, r_eff, delta, gamma)
     else:
         f_el, s_n, a = hertz_normal(e_star, r_eff, delta)
@@ -270,16 +246,19 @@ def contact_force(hist, k, model, cf, nx, ny, nz, delta, vx, vy, vz, wx, wy, wz,
     vtx = vx - vn * nx
     vty = vy - vn * ny
     vtz = vz - vn * nz
-    ftx, fty, ftz = mindlin_tangential(hist, k, model[M_H_TANGENTIAL], nx, ny, nz, vtx, vty, vtz,
-                                       s_t, c_t, cf[C_MU_S] * fn_abs, dt)
+    ftx, fty, ftz, hx, hy, hz = mindlin_tangential(h[0], h[1], h[2], nx, ny, nz, vtx, vty, vtz,
+                                                   s_t, c_t, cf[C_MU_S] * fn_abs, dt)
 
     rolling = model[M_ROLLING]
+    sx, sy, sz = h[3], h[4], h[5]
     if rolling == ROLLING_A:
         mx, my, mz = rolling_type_a(wx, wy, wz, cf[C_MU_R], fn_abs, arm, inv_i_sum, dt)
     elif rolling == ROLLING_C:
-        mx, my, mz = rolling_type_c(hist, k, model[M_H_ROLLING], nx, ny, nz, wx, wy, wz,
-                                    cf[C_MU_R], fn_abs, r_eff, s_n, inv_ir,
-                                    cf[C_ROLL_DAMP], dt)
+        mx, my, mz, sx, sy, sz = rolling_type_c(sx, sy, sz, nx, ny, nz, wx, wy, wz,
+                                                cf[C_MU_R], fn_abs, r_eff, s_n, inv_ir,
+                                                cf[C_ROLL_DAMP], dt)
     else:
         mx, my, mz = 0.0, 0.0, 0.0
-    return (fn * nx + ftx, fn * ny + fty, fn * nz + ftz, ftx, fty, ftz, mx, my, mz)
+    made = 1.0 if model[M_NORMAL] == NORMAL_JKR else 0.0
+    return (fn * nx + ftx, fn * ny + fty, fn * nz + ftz, ftx, fty, ftz, mx, my, mz,
+            hx, hy, hz, sx, sy, sz, made)

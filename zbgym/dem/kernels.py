@@ -16,8 +16,8 @@ import types
 
 from numba import njit, prange
 
-from .contact import clear_history, contact_force, jkr_holds, pair_coefficients
-from .model import M_NORMAL, MODEL_LENGTH, NORMAL_JKR
+from .contact import contact_force, jkr_holds, pair_coefficients
+from .model import M_H_NORMAL, M_H_ROLLING, M_H_TANGENTIAL, M_NORMAL, M_ROLLING, MODEL_LENGTH, NORMAL_JKR, ROLLING_C
 from .walls import PLANE, update_wall_poses, wall_closest_point, wall_point_velocity
 
 assert MODEL_LENGTH == 9, "the kernel unpacks exactly MODEL_LENGTH model entries into `law`"
@@ -105,6 +105,12 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
     nw = w_type.shape[0]
     prime = mode == PRIME
     jkr = model[M_NORMAL] == NORMAL_JKR  # contacts may outlive zero overlap
+    roll_c = model[M_ROLLING] == ROLLING_C
+    # History columns of each sub-model (contact.HISTORY's order), read and written here so
+    # that no array is handed to the inlined contact law (see contact.py).
+    ht = model[M_H_TANGENTIAL]
+    hr = model[M_H_ROLLING]
+    hn = model[M_H_NORMAL]
     # The model's codes as a tuple of scalars: passed by value to the contact law, so the
     # threads share no array (and no reference count) for them.
     law = (model[0], model[1], model[2], model[3], model[4], model[5], model[6], model[7], model[8])  # MODEL_LENGTH
@@ -185,10 +191,11 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                 d2 = dx * dx + dy * dy + dz * dz
                 ma = s_material[i]
                 mb = s_material[j]
-                if d2 >= rsum * rsum and not (jkr and jkr_holds(pair_hist, k, law, pair_coefficients(coef, ma, mb), ri * rj / rsum,
-                                                                rsum - math.sqrt(d2))):
+                if d2 >= rsum * rsum and not (jkr and jkr_holds(pair_hist[k, hn], law, pair_coefficients(coef, ma, mb),
+                                                                ri * rj / rsum, rsum - math.sqrt(d2))):
                     if pair_out[k, 9] != NO_CONTACT:
-                        clear_history(pair_hist, k, law)
+                        for c in range(pair_hist.shape[1]):
+                            pair_hist[k, c] = 0.0
                         for c in range(PAIR_OUT_WIDTH - 1):
                             pair_out[k, c] = 0.0
                         pair_out[k, 9] = NO_CONTACT
@@ -208,12 +215,23 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                 mj = b_mass[bj]
                 ii = b_i_scalar[bi]
                 ij = b_i_scalar[bj]
-                fx, fy, fz, tx, ty, tz, mx, my, mz = contact_force(
-                    pair_hist, k, law, pair_coefficients(coef, ma, mb), nx, ny, nz, delta, vx, vy, vz,
+                if roll_c or jkr:
+                    h_in = (pair_hist[k, ht], pair_hist[k, ht + 1], pair_hist[k, ht + 2],
+                            pair_hist[k, hr] if roll_c else 0.0, pair_hist[k, hr + 1] if roll_c else 0.0,
+                            pair_hist[k, hr + 2] if roll_c else 0.0, pair_hist[k, hn] if jkr else 0.0)
+                else:
+                    h_in = (pair_hist[k, ht], pair_hist[k, ht + 1], pair_hist[k, ht + 2], 0.0, 0.0, 0.0, 0.0)
+                fx, fy, fz, tx, ty, tz, mx, my, mz, h0, h1, h2, h3, h4, h5, h6 = contact_force(
+                    h_in, law, pair_coefficients(coef, ma, mb), nx, ny, nz, delta, vx, vy, vz,
                     wix - wjx, wiy - wjy, wiz - wjz,
                     ri * rj / rsum, mi * mj / (mi + mj), arm_i,
                     1.0 / ii + 1.0 / ij, 1.0 / (ii + mi * arm_i * arm_i) + 1.0 / (ij + mj * arm_j * arm_j),
                     step_dt)
+                pair_hist[k, ht], pair_hist[k, ht + 1], pair_hist[k, ht + 2] = h0, h1, h2
+                if roll_c:
+                    pair_hist[k, hr], pair_hist[k, hr + 1], pair_hist[k, hr + 2] = h3, h4, h5
+                if jkr:
+                    pair_hist[k, hn] = h6
                 cx = ny * tz - nz * ty
                 cy = nz * tx - nx * tz
                 cz = nx * ty - ny * tx
@@ -270,8 +288,9 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                 delta = r - dist
                 ma = s_material[s]
                 mb = w_material[w]
-                if delta <= 0.0 and not (jkr and jkr_holds(w_hist, h, law, pair_coefficients(coef, ma, mb), r, delta)):
-                    clear_history(w_hist, h, law)
+                if delta <= 0.0 and not (jkr and jkr_holds(w_hist[h, hn], law, pair_coefficients(coef, ma, mb), r, delta)):
+                    for c in range(w_hist.shape[1]):
+                        w_hist[h, c] = 0.0
                     continue
                 arm = r - delta
                 vwx, vwy, vwz, wwx, wwy, wwz = wall_point_velocity(
@@ -282,10 +301,21 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                 vz = s_vel[s, 2] - arm * (wix * ny - wiy * nx) - vwz
                 m = b_mass[b]
                 ii = b_i_scalar[b]
-                cfx, cfy, cfz, ctx, cty, ctz, mx, my, mz = contact_force(
-                    w_hist, h, law, pair_coefficients(coef, ma, mb), nx, ny, nz, delta, vx, vy, vz,
+                if roll_c or jkr:
+                    h_in = (w_hist[h, ht], w_hist[h, ht + 1], w_hist[h, ht + 2],
+                            w_hist[h, hr] if roll_c else 0.0, w_hist[h, hr + 1] if roll_c else 0.0,
+                            w_hist[h, hr + 2] if roll_c else 0.0, w_hist[h, hn] if jkr else 0.0)
+                else:
+                    h_in = (w_hist[h, ht], w_hist[h, ht + 1], w_hist[h, ht + 2], 0.0, 0.0, 0.0, 0.0)
+                cfx, cfy, cfz, ctx, cty, ctz, mx, my, mz, h0, h1, h2, h3, h4, h5, h6 = contact_force(
+                    h_in, law, pair_coefficients(coef, ma, mb), nx, ny, nz, delta, vx, vy, vz,
                     wix - wwx, wiy - wwy, wiz - wwz,
                     r, m, arm, 1.0 / ii, 1.0 / (ii + m * arm * arm), step_dt)
+                w_hist[h, ht], w_hist[h, ht + 1], w_hist[h, ht + 2] = h0, h1, h2
+                if roll_c:
+                    w_hist[h, hr], w_hist[h, hr + 1], w_hist[h, hr + 2] = h3, h4, h5
+                if jkr:
+                    w_hist[h, hn] = h6
                 fx += cfx
                 fy += cfy
                 fz += cfz
