@@ -81,6 +81,28 @@ def rotate_quaternion(q, wx, wy, wz, dt):
     q[0], q[1], q[2], q[3] = nw / norm, nx / norm, ny / norm, nz / norm
 
 
+# A compiled call, not inlined into the kernel's IR: an array handed to an IR-inlined function
+# is reference-counted (an atomic operation) on every contact; LLVM still inlines these.
+@njit(cache=True)
+def load_history(hist, k, columns):
+    """Row k of a history array as the contact law's tuple (contact.HISTORY_LENGTH)."""
+    ht, hr, hn, roll_c, jkr = columns
+    return (hist[k, ht], hist[k, ht + 1], hist[k, ht + 2],
+            hist[k, hr] if roll_c else 0.0, hist[k, hr + 1] if roll_c else 0.0,
+            hist[k, hr + 2] if roll_c else 0.0, hist[k, hn] if jkr else 0.0)
+
+
+@njit(cache=True)
+def store_history(hist, k, columns, h):
+    """Write the contact law's new history tuple back into row k."""
+    ht, hr, hn, roll_c, jkr = columns
+    hist[k, ht], hist[k, ht + 1], hist[k, ht + 2] = h[0], h[1], h[2]
+    if roll_c:
+        hist[k, hr], hist[k, hr + 1], hist[k, hr + 2] = h[3], h[4], h[5]
+    if jkr:
+        hist[k, hn] = h[6]
+
+
 def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                b_pos, b_vel, b_quat, b_angmom, b_omega, b_mass, b_inv_inertia, b_i_scalar,
                b_inv_i_sphere, b_sph_start, b_force, b_torque, b_status, b_bad_value,
@@ -105,11 +127,9 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
     nw = w_type.shape[0]
     prime = mode == PRIME
     jkr = model[M_NORMAL] == NORMAL_JKR  # contacts may outlive zero overlap
-    roll_c = model[M_ROLLING] == ROLLING_C
-    # History columns of each sub-model (contact.HISTORY's order), read and written here so
-    # that no array is handed to the inlined contact law (see contact.py).
-    ht = model[M_H_TANGENTIAL]
-    hr = model[M_H_ROLLING]
+    # Where each sub-model's history lives in a history row (load_history).
+    columns = (model[M_H_TANGENTIAL], model[M_H_ROLLING], model[M_H_NORMAL],
+               model[M_ROLLING] == ROLLING_C, jkr)
     hn = model[M_H_NORMAL]
     # The model's codes as a tuple of scalars: passed by value to the contact law, so the
     # threads share no array (and no reference count) for them.
@@ -215,23 +235,13 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                 mj = b_mass[bj]
                 ii = b_i_scalar[bi]
                 ij = b_i_scalar[bj]
-                if roll_c or jkr:
-                    h_in = (pair_hist[k, ht], pair_hist[k, ht + 1], pair_hist[k, ht + 2],
-                            pair_hist[k, hr] if roll_c else 0.0, pair_hist[k, hr + 1] if roll_c else 0.0,
-                            pair_hist[k, hr + 2] if roll_c else 0.0, pair_hist[k, hn] if jkr else 0.0)
-                else:
-                    h_in = (pair_hist[k, ht], pair_hist[k, ht + 1], pair_hist[k, ht + 2], 0.0, 0.0, 0.0, 0.0)
                 fx, fy, fz, tx, ty, tz, mx, my, mz, h0, h1, h2, h3, h4, h5, h6 = contact_force(
-                    h_in, law, pair_coefficients(coef, ma, mb), nx, ny, nz, delta, vx, vy, vz,
+                    load_history(pair_hist, k, columns), law, pair_coefficients(coef, ma, mb), nx, ny, nz, delta, vx, vy, vz,
                     wix - wjx, wiy - wjy, wiz - wjz,
                     ri * rj / rsum, mi * mj / (mi + mj), arm_i,
                     1.0 / ii + 1.0 / ij, 1.0 / (ii + mi * arm_i * arm_i) + 1.0 / (ij + mj * arm_j * arm_j),
                     step_dt)
-                pair_hist[k, ht], pair_hist[k, ht + 1], pair_hist[k, ht + 2] = h0, h1, h2
-                if roll_c:
-                    pair_hist[k, hr], pair_hist[k, hr + 1], pair_hist[k, hr + 2] = h3, h4, h5
-                if jkr:
-                    pair_hist[k, hn] = h6
+                store_history(pair_hist, k, columns, (h0, h1, h2, h3, h4, h5, h6))
                 cx = ny * tz - nz * ty
                 cy = nz * tx - nx * tz
                 cz = nx * ty - ny * tx
@@ -301,21 +311,11 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                 vz = s_vel[s, 2] - arm * (wix * ny - wiy * nx) - vwz
                 m = b_mass[b]
                 ii = b_i_scalar[b]
-                if roll_c or jkr:
-                    h_in = (w_hist[h, ht], w_hist[h, ht + 1], w_hist[h, ht + 2],
-                            w_hist[h, hr] if roll_c else 0.0, w_hist[h, hr + 1] if roll_c else 0.0,
-                            w_hist[h, hr + 2] if roll_c else 0.0, w_hist[h, hn] if jkr else 0.0)
-                else:
-                    h_in = (w_hist[h, ht], w_hist[h, ht + 1], w_hist[h, ht + 2], 0.0, 0.0, 0.0, 0.0)
                 cfx, cfy, cfz, ctx, cty, ctz, mx, my, mz, h0, h1, h2, h3, h4, h5, h6 = contact_force(
-                    h_in, law, pair_coefficients(coef, ma, mb), nx, ny, nz, delta, vx, vy, vz,
+                    load_history(w_hist, h, columns), law, pair_coefficients(coef, ma, mb), nx, ny, nz, delta, vx, vy, vz,
                     wix - wwx, wiy - wwy, wiz - wwz,
                     r, m, arm, 1.0 / ii, 1.0 / (ii + m * arm * arm), step_dt)
-                w_hist[h, ht], w_hist[h, ht + 1], w_hist[h, ht + 2] = h0, h1, h2
-                if roll_c:
-                    w_hist[h, hr], w_hist[h, hr + 1], w_hist[h, hr + 2] = h3, h4, h5
-                if jkr:
-                    w_hist[h, hn] = h6
+                store_history(w_hist, h, columns, (h0, h1, h2, h3, h4, h5, h6))
                 fx += cfx
                 fy += cfy
                 fz += cfz
