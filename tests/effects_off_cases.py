@@ -4,7 +4,9 @@
 holds what the engine gave before the physics became switchable (commit 4182820), as
 float.hex strings. The beds of spheres run with `sphere_orientation=True`, the former
 arithmetic; the default fast path for lone spheres rounds omega differently (a test shows it
-agrees to rounding). Regenerate only on purpose:
+agrees to rounding). The slip entry was recorded again when the slip bench's procedure changed
+(an interpolated onset, sampled in time, at its own converged step: 37.29964 -> 37.29596 deg);
+the engine under it is unchanged. Regenerate only on purpose:
 
     python -m tests.effects_off_cases > tests/data/effects_off_reference.json
 """

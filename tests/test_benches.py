@@ -4,6 +4,7 @@ import math
 import pytest
 
 from zbgym.benches import BENCHES, drop, roll, slip
+from zbgym.dem import EngineConfig
 
 
 @pytest.mark.parametrize("mu", [0.3, 0.5, 0.758])
@@ -69,3 +70,14 @@ def test_bench_is_deterministic(name):
     kw = {"fidelity": "tiny"} if name == "repose" else {}
     a, b = m.run(seed=1, **kw), m.run(seed=1, **kw)
     assert a.value == b.value and a.details == b.details
+
+
+def test_slip_angle_is_converged_in_the_time_step():
+    # The bench's own step (slip.STEP_FRACTION of Rayleigh) against the engine's default 20 %:
+    # the interpolated onset must agree far inside the criterion's 0.14 deg lag. Without the
+    # interpolation the 100-step sampling alone moved it by 0.004-0.01 deg.
+    own = slip.run({"mu_s_pw": 0.5})
+    rayleigh = own.details["time_step_s"] / slip.STEP_FRACTION
+    fine = slip.run({"mu_s_pw": 0.5}, config=EngineConfig(time_step=0.2 * rayleigh))
+    assert own.details["time_step_s"] > 2 * fine.details["time_step_s"]
+    assert own.value == pytest.approx(fine.value, abs=0.002)

@@ -11,6 +11,14 @@ How far that criterion lags the true onset: past the onset at tan(a0) = mu, the 
 accelerates at g (sin a - mu cos a) ~ g (cos a0 + mu sin a0) w t, so it needs
 t_lag = sqrt(2 v_c / (g w (cos a0 + mu sin a0))) to reach v_c = 1 mm/s: 0.07 s, or 0.14 deg of
 plate angle, at the defaults. `details["criterion_lag_deg"]` gives it for each run.
+
+The criterion is checked every SAMPLE_EVERY of simulated time and the crossing interpolated
+linearly between the last two checks, so the angle does not depend on the time step. The
+bench runs at STEP_FRACTION of the Rayleigh step: its only contacts are granule on silicone
+(250 times softer than the granule), each resolved by more than 50 steps there, and the angle
+at 20 % and at 50 % of the Rayleigh step agrees within 0.002 deg (tests/test_benches.py). A
+config that sets `time_step`, or a `time_step_fraction` other than the engine's default,
+is used as given.
 """
 from __future__ import annotations
 
@@ -38,7 +46,8 @@ BOARD_SIDE = 3  # granules per side of the board
 SLIDE_SPEED = 1e-3  # m/s, the onset criterion
 SETTLE_TIME = 0.2  # s on the level plate before lifting
 MAX_ANGLE_DEG = 89.0
-_CHUNK = 100
+SAMPLE_EVERY = 0.01  # s of simulated time between checks of the criterion
+STEP_FRACTION = 0.5  # of the Rayleigh step (module docstring)
 
 
 def board_centres(side: int = BOARD_SIDE, d: float = GRANULE_DIAMETER) -> np.ndarray:
@@ -82,30 +91,43 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
     plate = Rectangle((length / 2, 0.0, 0.0), (1, 0, 0), (0, 1, 0), length / 2, 0.05, SILICONE_ID,
                       motion=Rotation((0, 0, 0), axis, omega, t_start=SETTLE_TIME))
     domain = ((-0.05, -0.1, -0.05), (length + 0.05, 0.1, length + 0.05))
+    default_step = cfg.time_step is None and cfg.time_step_fraction == EngineConfig.time_step_fraction
     sim = Simulation([board], [plate], [granule.material, SILICONE], interactions(p, granule.work_of_adhesion), domain,
-                     engine_config(cfg))
+                     engine_config(cfg, time_step_fraction=STEP_FRACTION) if default_step else engine_config(cfg))
     side = float(np.ptp(sim.s_pos[:, 0]) + 2 * sim.s_radius.max())
     g = -sim.gravity[2]
+    w = omega * axis
 
-    max_angle = math.radians(MAX_ANGLE_DEG)
-    while True:
-        sim.run(_CHUNK)
+    def speed_along_plate() -> float:
+        # The board's velocity relative to the plate material under it (hinge at the origin),
+        # without its normal part (the board following the plate's sudden start, rocking on
+        # granules of mixed sizes): sliding is motion along the plate. Plain floats: this runs
+        # thousands of times per evaluation.
         angle = omega * max(0.0, sim.time - SETTLE_TIME)
-        if sim.time <= SETTLE_TIME:
-            continue
-        x = sim.b_pos[0]
-        w = omega * axis
-        v_plate = np.cross(w, x)  # hinge at the origin
-        v_rel = sim.b_vel[0] - v_plate
-        # Sliding is motion along the plate: the normal part (the board following the
-        # plate's sudden start, rocking on granules of mixed sizes) is left out.
-        n = np.array([-math.sin(angle), 0.0, math.cos(angle)])
-        speed = float(np.linalg.norm(v_rel - (v_rel @ n) * n))
-        if speed > SLIDE_SPEED:
+        (x, y, z), (vx, vy, vz) = sim.b_pos[0], sim.b_vel[0]
+        rx = vx - (w[1] * z - w[2] * y)
+        ry = vy - (w[2] * x - w[0] * z)
+        rz = vz - (w[0] * y - w[1] * x)
+        nx, nz = -math.sin(angle), math.cos(angle)
+        rn = rx * nx + rz * nz
+        return math.sqrt((rx - rn * nx) ** 2 + ry**2 + (rz - rn * nz) ** 2)
+
+    sample = max(1, int(round(SAMPLE_EVERY / sim.dt)))
+    max_time = SETTLE_TIME + math.radians(MAX_ANGLE_DEG) / omega
+    sim.run(int(math.ceil(SETTLE_TIME / sim.dt)))
+    t_prev, v_prev = sim.time, speed_along_plate()
+    while True:
+        sim.run(sample)
+        v = speed_along_plate()
+        if v > SLIDE_SPEED:
             break
-        if angle > max_angle:
+        if sim.time > max_time:
             raise RuntimeError(f"slip bench: the board had not moved when the plate reached "
                                f"{MAX_ANGLE_DEG:g} deg (mu_s_pw = {p['mu_s_pw']:g})")
+        t_prev, v_prev = sim.time, v
+    # The crossing of SLIDE_SPEED, interpolated between the last two checks.
+    t_slip = t_prev + (SLIDE_SPEED - v_prev) / (v - v_prev) * (sim.time - t_prev) if v_prev < SLIDE_SPEED else t_prev
+    angle = omega * max(0.0, t_slip - SETTLE_TIME)
     spin_rel = float(np.linalg.norm(sim.b_omega[0] - w))
     mu = p["mu_s_pw"]
     a0 = math.atan(mu)
