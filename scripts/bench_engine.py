@@ -18,6 +18,15 @@ figure is the one compared; the LAMMPS version and the deck's key lines are prin
 --scaling times each bed size (settled --settle s, then --steps steps) and fits the cost per
 step against N (log-log slope: 1 is linear); memory per granule is the simulation's arrays
 (state, pair list, contact history) over N.
+
+    python scripts/bench_engine.py --repose [--seeds 3] [--lammps-seeds 1] [--ranks 2]
+
+--repose times the angle-of-repose evaluation at the `paper` fidelity (the study's geometry,
+converged lift, the study's calibrated parameters) for each seed, compiled kernels cached,
+and the same test in LAMMPS (zbgym.verify.lammps.repose_deck: the same granules at the same
+places, laws, time step, skin, stiffness and procedure) on the first --lammps-seeds seeds;
+it prints seconds per evaluation (median), both engines' particle-steps per second and
+angles, and the ratio of the median times.
 """
 from __future__ import annotations
 
@@ -115,6 +124,47 @@ def scaling(sizes, settle, steps, log) -> dict:
     return {"scaling": rows, "exponent": exponent, "settle_s": settle, "steps": steps}
 
 
+def repose_race(seeds: int, lammps_seeds: int, ranks: list[int], log) -> dict:
+    import statistics
+
+    from zbgym.benches import repose
+    from zbgym.verify import lammps as lmp
+
+    repose.run(fidelity="tiny")  # compile or load the kernels outside the timings
+    rows = []
+    for seed in range(seeds):
+        t0 = time.perf_counter()
+        r = repose.run(fidelity="paper", seed=seed)
+        seconds = time.perf_counter() - t0
+        row = {"seed": seed, "zbgym_seconds": seconds, "zbgym_angle_deg": r.value, "zbgym_steps": r.details["steps"],
+               "zbgym_simulated_s": r.details["simulated_time_s"], "granules": r.details["granules"]}
+        log(f"seed {seed}: zbgym {seconds:.1f} s, {r.details['steps']} steps ({r.details['simulated_time_s']:.2f} s "
+            f"simulated), angle {r.value:.2f} deg")
+        if seed < lammps_seeds:
+            for n in ranks:
+                run = lmp.repose_run(repose.prepare(fidelity="paper", seed=seed), ranks=n)
+                row[f"lammps_{n}_seconds"] = run["seconds"]
+                row[f"lammps_{n}_steps"] = run["steps"]
+                row[f"lammps_{n}_angle_deg"] = run["angle_deg"]
+                row[f"lammps_{n}_particle_steps_per_s"] = run["particle_steps"] / run["seconds"]
+                row["lammps_version"] = run["version"]
+                log(f"        LAMMPS {n} rank(s) {run['seconds']:.1f} s, {run['steps']} steps, "
+                    f"{run['particle_steps'] / run['seconds']:.3e} particle-steps/s, angle {run['angle_deg']:.2f} deg")
+        rows.append(row)
+    out = {"rows": rows, "zbgym_median_seconds": statistics.median(r["zbgym_seconds"] for r in rows)}
+    log(f"zbgym paper evaluation: median {out['zbgym_median_seconds']:.1f} s over {seeds} seeds")
+    timed = [r for r in rows if any(k.startswith("lammps_") for k in r)]
+    if timed:
+        best = {n: statistics.median(r[f"lammps_{n}_seconds"] for r in timed) for n in ranks}
+        n_best = min(best, key=best.get)
+        zb = statistics.median(r["zbgym_seconds"] for r in timed)
+        out.update({"lammps_best_ranks": n_best, "lammps_median_seconds": best[n_best],
+                    "zbgym_median_seconds_same_seeds": zb, "speedup_vs_best_lammps": best[n_best] / zb})
+        log(f"LAMMPS ({n_best} rank(s)) median {best[n_best]:.1f} s on the same seeds against zbgym's {zb:.1f} s: "
+            f"zbgym is {best[n_best] / zb:.2f}x as fast")
+    return out
+
+
 KEY_LINES = ("processors", "pair_style", "pair_coeff", "timestep", "neighbor", "neigh_modify", "fix wz", "newton",
              "comm_modify")
 
@@ -128,6 +178,9 @@ def main(argv=None) -> int:
     ap.add_argument("--ranks", default="1,2", help="MPI ranks of the LAMMPS runs (default %(default)s)")
     ap.add_argument("--scaling", metavar="N,N,...", help="time these bed sizes instead (cost against N)")
     ap.add_argument("--settle", type=float, default=0.5, help="--scaling: settling time (s) before timing")
+    ap.add_argument("--repose", action="store_true", help="time the paper repose evaluation (and LAMMPS's)")
+    ap.add_argument("--seeds", type=int, default=3, help="--repose: seeds timed (default %(default)s)")
+    ap.add_argument("--lammps-seeds", type=int, default=1, help="--repose: seeds also run in LAMMPS")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     if a.particles < 1 or a.steps < 1:
@@ -136,6 +189,15 @@ def main(argv=None) -> int:
     if a.threads:
         numba.set_num_threads(a.threads)
     log = (lambda *x: print(*x, file=sys.stderr)) if a.json else print
+    if a.repose:
+        if a.seeds < 1 or a.lammps_seeds < 0:
+            print("error: --seeds must be >= 1 and --lammps-seeds >= 0", file=sys.stderr)
+            return 2
+        ranks = [int(r) for r in a.ranks.split(",")] if a.ranks != ap.get_default("ranks") else [2]
+        result = {"threads": numba.get_num_threads(), **repose_race(a.seeds, a.lammps_seeds, ranks, log)}
+        if a.json:
+            print(json.dumps(result))
+        return 0
     if a.scaling:
         try:
             sizes = [int(v) for v in a.scaling.split(",")]

@@ -189,3 +189,20 @@ def test_exported_material_card_reproduces_the_drop_in_lammps(tmp_path):
         # and the card's e_pw is what moves it: the study's e gives another rebound
         assert abs(ours - drop.run(conditions={"drop_height_mm": height},
                                    config=EngineConfig(time_step=5e-6)).value) > 0.5
+
+
+def test_repose_procedure_runs_the_same_in_lammps():
+    # The LAMMPS twin of the repose test (the speed race's deck): the same fill, time step and
+    # laws, and the same procedure, so the cylinder stops at the same height, where the rim
+    # clears the top of the fill (a deck that lifted from the wrong start, never stopped or
+    # lost the fill would miss by centimetres).
+    from zbgym.benches import repose
+
+    z = repose.run(fidelity="tiny", seed=1)
+    setup = repose.prepare(fidelity="tiny", seed=1)
+    deck, _ = lmp.repose_deck(setup)
+    assert f"timestep {setup.sim.dt:.12g}" in deck
+    run = lmp.repose_run(setup, ranks=1)
+    assert run["lifted_mm"] == pytest.approx(z.details["lifted_mm"], abs=2.0)
+    assert run["lifted_mm"] < setup.tube_height * 1e3 - 10
+    assert 0.2 * z.details["granules"] < run["granules"] <= len(setup.sim.b_pos)

@@ -19,7 +19,7 @@ angle is measured in `scripts/repose_convergence.py`.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -168,7 +168,33 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
         return result
 
 
-def _run_once(parameters, conditions, seed, config, fidelity, progress, granule) -> BenchResult:
+@dataclass
+class Setup:
+    """A repose test built and not yet run: the simulation (granules generated in the
+    cylinder, at rest) and what the procedure needs. zbgym.verify.lammps builds the same test
+    in LAMMPS from it."""
+
+    parameters: dict
+    conditions: dict
+    granule: Granule
+    sim: Simulation
+    lattice_radius: float  # m, the fill lattice's granule radius (the largest)
+    cylinder_radius: float  # m
+    tube_height: float  # m
+    lift_speed: float  # m/s
+    check_steps: int  # steps between checks of stillness and of the rim
+    still_ke: float  # J per granule: "still" below it
+
+
+def prepare(parameters: dict | None = None, conditions: dict | None = None, seed: int = 0,
+            config: EngineConfig | None = None, fidelity: str = "paper", granule: Granule | None = None) -> Setup:
+    """Validate the inputs and build the test (the first half of `run`, without its reruns)."""
+    granule, cfg = resolve_physics(granule, config, None)
+    cfg = engine_config(cfg, max_overlap_fraction=max(cfg.max_overlap_fraction, SILICONE_OVERLAP_LIMIT))
+    return _prepare(parameters, conditions, seed, cfg, fidelity, granule)
+
+
+def _prepare(parameters, conditions, seed, config, fidelity, granule) -> Setup:
     p = resolve_parameters(DEFAULT_PARAMETERS, parameters)
     c = resolve_conditions(NAME, conditions_for(fidelity), conditions)
     if "fill_height_mm" in (conditions or {}):
@@ -211,8 +237,14 @@ def _run_once(parameters, conditions, seed, config, fidelity, progress, granule)
     hi = (half_sheet + 0.05, half_sheet + 0.05, tube_height * 2 + 0.05)
     sim = Simulation(bodies, [tube, sheet], [material, SILICONE], interactions(p, granule.work_of_adhesion),
                      (lo, hi), config)
-    check_steps = max(1, int(round(CHECK_EVERY / sim.dt)))
-    still_ke = 0.5 * float(np.median(sim.b_mass)) * STILL_SPEED**2
+    return Setup(p, c, granule, sim, r, rc, tube_height, lift, max(1, int(round(CHECK_EVERY / sim.dt))),
+                 0.5 * float(np.median(sim.b_mass)) * STILL_SPEED**2)
+
+
+def _run_once(parameters, conditions, seed, config, fidelity, progress, granule) -> BenchResult:
+    setup = _prepare(parameters, conditions, seed, config, fidelity, granule)
+    p, c, sim, r, rc = setup.parameters, setup.conditions, setup.sim, setup.lattice_radius, setup.cylinder_radius
+    tube_height, lift, check_steps, still_ke = setup.tube_height, setup.lift_speed, setup.check_steps, setup.still_ke
     bar = _progress(progress, fidelity)
     removed = 0
 
@@ -239,7 +271,7 @@ def _run_once(parameters, conditions, seed, config, fidelity, progress, granule)
     fill_top = float((sim.s_pos[:, 2] + sim.s_radius).max())
     # Filled to the brim, the ragged top may stand up to a granule proud of the rim.
     if fill_top > c["cylinder_height_mm"] * 1e-3 + granule.diameter:
-        raise ValueError(f"{n} granules fill the cylinder to {fill_top * 1e3:.0f} mm, above its "
+        raise ValueError(f"{int(c['n_granules'])} granules fill the cylinder to {fill_top * 1e3:.0f} mm, above its "
                          f"height {c['cylinder_height_mm']:g} mm: use fewer granules or a lower fill")
     phase = "lifting"
     lift_start = sim.time

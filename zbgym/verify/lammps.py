@@ -212,3 +212,105 @@ def drop_measurements(damping: str = "coeff_restitution", coefficient: float = 0
                         "drop_height_mm": float(h)})
             rows.append(row)
     return pd.DataFrame(rows)
+
+
+def repose_deck(setup, ranks_side_by_side: bool = True) -> tuple[str, dict[str, str]]:
+    """The repose test of `setup` (zbgym.benches.repose.prepare) as a LAMMPS deck and its data
+    file: the same granules at the same places, the same laws (particle-particle and
+    particle-silicone), time step, skin and stiffness; the same procedure: settle the fill
+    until still (mean kinetic energy per granule below 1 mm/s's, checked every 10 ms, at least
+    0.1 s), lift the cylinder until its rim clears every granule inside it, stop it, settle
+    again. The sheet and the cylinder are `wall/gran/region` walls (a block, a tube with open
+    ends) with the particle-silicone law; rolling is `sds` (its saturation matches type A in
+    steady rolling); "still" counts translational plus rotational energy, as zbgym does.
+    Returns (deck, {file name: text}); the deck writes `final.dump` (id x y z)."""
+    from ..benches.repose import MAX_SETTLE_TIME, MIN_PHASE_TIME
+    from ..study import GRANULE_ID, SILICONE_ID
+
+    sim = setup.sim
+    if not (np.all(sim.b_inv_i_sphere > 0) and np.ptp(sim.s_radius) == 0.0):
+        raise ValueError("the LAMMPS repose deck needs equal spheres (no shape or size spread)")
+    if sim.config.law.rolling != "A" or sim.config.law.normal != "hertz" or sim.config.law.damping != "coeff_restitution":
+        raise ValueError("the LAMMPS repose deck maps zbgym's default law only (Hertz, restitution damping, type A)")
+    t, g, w = sim.table, GRANULE_ID, SILICONE_ID
+    granule = sim.materials[g]
+    r = float(sim.s_radius[0])
+    # sds saturates at mu_roll R_eff F_n: R_eff = R/2 between equal spheres, R on a wall.
+    law_pp = granular_law(granule.youngs_modulus, t.restitution[g, g], granule.poisson_ratio,
+                          tangential_damping_ratio(t.e_star[g, g], t.g_star[g, g]), t.mu_s[g, g],
+                          2 * t.mu_r[g, g], 1000.0, 0.0)
+    e_wall, nu_wall = equivalent_wall(t.e_star[g, w], t.g_star[g, w])
+    law_w = granular_law(e_wall, t.restitution[g, w], nu_wall, tangential_damping_ratio(t.e_star[g, w], t.g_star[g, w]),
+                         t.mu_s[g, w], t.mu_r[g, w], 1000.0, 0.0)
+    half = float(sim.w_geom0[1, 9])  # the sheet's half side
+    # Granules that fall off the sheet leave the box below it and are dropped ("lost"), as
+    # zbgym drops those 2 radii below the sheet.
+    lo = (-half - 0.05, -half - 0.05, -2 * r)
+    hi = (half + 0.05, half + 0.05, float(sim.s_pos[:, 2].max()) + 4 * r)
+    data = "fill.data"
+    path = Path(tempfile.mkdtemp(prefix="zbgym-repose-")) / data
+    write_data(path, sim.b_pos, sim.b_vel, 2 * r, granule.density, lo, hi)
+    text = path.read_text()
+    shutil.rmtree(path.parent, ignore_errors=True)
+    n_check = setup.check_steps
+    n_min = int(math.ceil(MIN_PHASE_TIME / sim.dt))
+    n_max = int(math.ceil(MAX_SETTLE_TIME / sim.dt))
+    rc, lift = setup.cylinder_radius, setup.lift_speed
+    settle = f"""run {n_min}
+fix still all halt {n_check} v_ke_each < {setup.still_ke:.10g} error continue
+run {n_max - n_min}
+unfix still"""
+    body = f"""fix g all gravity 9.81 vector 0 0 -1
+region sheet block {-half:.10g} {half:.10g} {-half:.10g} {half:.10g} -0.01 0.0 side out units box
+fix sheet all wall/gran/region granular {law_w} region sheet
+variable t_lift equal 1e30
+variable dz equal {lift:.10g}*(time>v_t_lift)*(time-v_t_lift)
+region tube cylinder z 0 0 {rc:.10g} 0 {setup.tube_height:.10g} side in open 1 open 2 move NULL NULL v_dz units box
+fix lining all wall/gran/region granular {law_w} region tube
+compute kin all ke
+compute rot all erotate/sphere
+variable ke_each equal (c_kin+c_rot)/atoms
+variable inside atom (x*x+y*y)<({rc:.10g}+radius)^2
+variable top_in atom v_inside*(z+radius)
+compute top all reduce max v_top_in
+variable cleared equal v_dz>c_top
+thermo {n_check}
+thermo_style custom step time atoms v_ke_each v_dz c_top
+thermo_modify lost ignore
+# fill: settle until still
+{settle}
+# lift until the rim clears every granule inside, then stop the cylinder
+variable t_lift equal $(time)
+fix rim all halt {n_check} v_cleared > 0.5 error continue
+run 100000000
+unfix rim
+variable dz equal $(v_dz)
+# pile: settle until still
+{settle}
+write_dump all custom final.dump id x y z modify format float %.12g
+"""
+    deck = granular_deck(law_pp, sim.dt, sim.skin, body, data_file=data)
+    if ranks_side_by_side:
+        deck = deck.replace("read_data", "processors * * 1\nread_data", 1)
+    return deck, {data: text}
+
+
+def repose_run(setup, ranks: int = 2) -> dict:
+    """Run `repose_deck(setup)` in LAMMPS: wall seconds (the sum of its runs' loop times),
+    steps, particle-steps, the height the cylinder was lifted, the granules left, and the
+    angle of repose of its final pile measured as zbgym measures its own (benches.silhouette)."""
+    from ..benches import silhouette
+
+    deck, files = repose_deck(setup)
+    log, out = run_deck(deck, files, ranks=ranks, timeout=3600)
+    loops = re.findall(r"Loop time of ([0-9.eE+-]+) on \d+ procs for (\d+) steps with (\d+) atoms", log)
+    rows = read_dump(out["final.dump"])
+    r = float(setup.sim.s_radius[0])
+    views = silhouette.measure(rows[:, 1:4], r)
+    version = next((line.strip() for line in log.splitlines() if line.startswith("LAMMPS (")), "LAMMPS (unknown)")
+    lifted = re.findall(r"^variable dz equal ([0-9.eE+-]+)\s*$", log, flags=re.M)
+    return {"lifted_mm": float(lifted[-1]) * 1e3 if lifted else math.nan,
+            "seconds": float(sum(float(t) for t, _, _ in loops)), "steps": int(sum(int(n) for _, n, _ in loops)),
+            "particle_steps": int(sum(int(n) * int(a) for _, n, a in loops)),
+            "granules": len(rows), "angle_deg": float(np.mean([v.angle_deg for v in views])),
+            "ranks": ranks, "version": version, "deck": deck}
