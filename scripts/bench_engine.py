@@ -19,7 +19,11 @@ figure is the one compared; the LAMMPS version and the deck's key lines are prin
 step against N (log-log slope: 1 is linear); memory per granule is the simulation's arrays
 (state, pair list, contact history) over N.
 
+    python scripts/bench_engine.py --benches [--seeds 5]
     python scripts/bench_engine.py --repose [--seeds 3] [--lammps-seeds 1] [--ranks 2]
+
+--benches times one evaluation of each single-granule bench (drop, slip, roll) at its
+defaults, compiled kernels cached (one warm-up run first): the median over --seeds seeds.
 
 --repose times the angle-of-repose evaluation at the `paper` fidelity (the study's geometry,
 converged lift, the study's calibrated parameters) for each seed, compiled kernels cached,
@@ -124,6 +128,25 @@ def scaling(sizes, settle, steps, log) -> dict:
     return {"scaling": rows, "exponent": exponent, "settle_s": settle, "steps": steps}
 
 
+def bench_times(seeds: int, log) -> dict:
+    import statistics
+
+    from zbgym.benches import BENCHES
+
+    out = {}
+    for name in ("drop", "slip", "roll"):
+        bench = BENCHES[name]
+        bench.run()  # compile or load the kernels outside the timings
+        times = []
+        for seed in range(seeds):
+            t0 = time.perf_counter()
+            bench.run(seed=seed)
+            times.append(time.perf_counter() - t0)
+        out[name] = {"seconds_median": statistics.median(times), "seconds": times}
+        log(f"{name}: {out[name]['seconds_median']:.3f} s per evaluation (median of {seeds})")
+    return out
+
+
 def repose_race(seeds: int, lammps_seeds: int, ranks: list[int], log) -> dict:
     import statistics
 
@@ -178,8 +201,9 @@ def main(argv=None) -> int:
     ap.add_argument("--ranks", default="1,2", help="MPI ranks of the LAMMPS runs (default %(default)s)")
     ap.add_argument("--scaling", metavar="N,N,...", help="time these bed sizes instead (cost against N)")
     ap.add_argument("--settle", type=float, default=0.5, help="--scaling: settling time (s) before timing")
+    ap.add_argument("--benches", action="store_true", help="time the single-granule benches")
     ap.add_argument("--repose", action="store_true", help="time the paper repose evaluation (and LAMMPS's)")
-    ap.add_argument("--seeds", type=int, default=3, help="--repose: seeds timed (default %(default)s)")
+    ap.add_argument("--seeds", type=int, default=None, help="--benches, --repose: seeds timed (default 5, 3)")
     ap.add_argument("--lammps-seeds", type=int, default=1, help="--repose: seeds also run in LAMMPS")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
@@ -189,7 +213,13 @@ def main(argv=None) -> int:
     if a.threads:
         numba.set_num_threads(a.threads)
     log = (lambda *x: print(*x, file=sys.stderr)) if a.json else print
+    if a.benches:
+        result = {"threads": numba.get_num_threads(), "benches": bench_times(max(1, a.seeds or 5), log)}
+        if a.json:
+            print(json.dumps(result))
+        return 0
     if a.repose:
+        a.seeds = 3 if a.seeds is None else a.seeds
         if a.seeds < 1 or a.lammps_seeds < 0:
             print("error: --seeds must be >= 1 and --lammps-seeds >= 0", file=sys.stderr)
             return 2

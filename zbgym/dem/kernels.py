@@ -38,33 +38,36 @@ NO_CONTACT = -math.inf
 
 
 @njit(cache=True, inline="always")
-def quat_to_matrix(q):
-    """Rotation matrix of the unit quaternion q = (w, x, y, z), as a 9-tuple in row order
-    (scalars, so the hot loops allocate nothing)."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
+def quat_to_matrix(q, b):
+    """Rotation matrix of body b's unit quaternion q[b] = (w, x, y, z), as a 9-tuple in row
+    order (scalars, so the hot loops allocate nothing). The helpers here take the whole array
+    and an index, not a row view: a view is reference-counted, an atomic operation that the
+    threads contend for (measured: the body update barely gained from a second thread)."""
+    w, x, y, z = q[b, 0], q[b, 1], q[b, 2], q[b, 3]
     return (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
             2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
             2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
 
 
 @njit(cache=True, inline="always")
-def world_omega(R, inv_i, L):
-    """omega = R I^-1 R^T L (angular momentum L in the world frame, I in the body frame)."""
+def world_omega(R, inv_i, L, b):
+    """omega = R I^-1 R^T L of body b (angular momentum L[b] in the world frame, inertia
+    inv_i[b] in the body frame)."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
-    a0 = r00 * L[0] + r10 * L[1] + r20 * L[2]
-    a1 = r01 * L[0] + r11 * L[1] + r21 * L[2]
-    a2 = r02 * L[0] + r12 * L[1] + r22 * L[2]
-    b0 = inv_i[0, 0] * a0 + inv_i[0, 1] * a1 + inv_i[0, 2] * a2
-    b1 = inv_i[1, 0] * a0 + inv_i[1, 1] * a1 + inv_i[1, 2] * a2
-    b2 = inv_i[2, 0] * a0 + inv_i[2, 1] * a1 + inv_i[2, 2] * a2
+    a0 = r00 * L[b, 0] + r10 * L[b, 1] + r20 * L[b, 2]
+    a1 = r01 * L[b, 0] + r11 * L[b, 1] + r21 * L[b, 2]
+    a2 = r02 * L[b, 0] + r12 * L[b, 1] + r22 * L[b, 2]
+    b0 = inv_i[b, 0, 0] * a0 + inv_i[b, 0, 1] * a1 + inv_i[b, 0, 2] * a2
+    b1 = inv_i[b, 1, 0] * a0 + inv_i[b, 1, 1] * a1 + inv_i[b, 1, 2] * a2
+    b2 = inv_i[b, 2, 0] * a0 + inv_i[b, 2, 1] * a1 + inv_i[b, 2, 2] * a2
     return (r00 * b0 + r01 * b1 + r02 * b2,
             r10 * b0 + r11 * b1 + r12 * b2,
             r20 * b0 + r21 * b1 + r22 * b2)
 
 
 @njit(cache=True, inline="always")
-def rotate_quaternion(q, wx, wy, wz, dt):
-    """q <- exp(w dt / 2) q: the exact rotation by the angle |w| dt about w (world frame)."""
+def rotate_quaternion(q, b, wx, wy, wz, dt):
+    """q[b] <- exp(w dt / 2) q[b]: the exact rotation by the angle |w| dt about w (world frame)."""
     wm = math.sqrt(wx * wx + wy * wy + wz * wz)
     ang = wm * dt
     if ang == 0.0:
@@ -72,13 +75,13 @@ def rotate_quaternion(q, wx, wy, wz, dt):
     s = math.sin(0.5 * ang) / wm
     c = math.cos(0.5 * ang)
     rx, ry, rz = s * wx, s * wy, s * wz
-    w, x, y, z = q[0], q[1], q[2], q[3]
+    w, x, y, z = q[b, 0], q[b, 1], q[b, 2], q[b, 3]
     nw = c * w - rx * x - ry * y - rz * z
     nx = c * x + rx * w + ry * z - rz * y
     ny = c * y - rx * z + ry * w + rz * x
     nz = c * z + rx * y - ry * x + rz * w
     norm = math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
-    q[0], q[1], q[2], q[3] = nw / norm, nx / norm, ny / norm, nz / norm
+    q[b, 0], q[b, 1], q[b, 2], q[b, 3] = nw / norm, nx / norm, ny / norm, nz / norm
 
 
 # A compiled call, not inlined into the kernel's IR: an array handed to an IR-inlined function
@@ -161,15 +164,15 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                     d2 += d * d
                 s_disp2[s] = d2
                 continue
-            R = quat_to_matrix(b_quat[b])
-            wx, wy, wz = world_omega(R, b_inv_inertia[b], b_angmom[b])
-            rotate_quaternion(b_quat[b], wx, wy, wz, step_dt)
-            R = quat_to_matrix(b_quat[b])
+            R = quat_to_matrix(b_quat, b)
+            wx, wy, wz = world_omega(R, b_inv_inertia, b_angmom, b)
+            rotate_quaternion(b_quat, b, wx, wy, wz, step_dt)
+            R = quat_to_matrix(b_quat, b)
             r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
             # Contacts see the half-step velocities, as in LAMMPS. Predicting the full-step
             # velocity (v + dt/2 a) made the dashpots more accurate at 20 % of Rayleigh but
             # let granules in static packings spin up (an explicit damping instability).
-            wx, wy, wz = world_omega(R, b_inv_inertia[b], b_angmom[b])
+            wx, wy, wz = world_omega(R, b_inv_inertia, b_angmom, b)
             b_omega[b, 0], b_omega[b, 1], b_omega[b, 2] = wx, wy, wz
             for s in range(b_sph_start[b], b_sph_start[b + 1]):
                 ox = r00 * s_offset[s, 0] + r01 * s_offset[s, 1] + r02 * s_offset[s, 2]
@@ -372,7 +375,7 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
             if inv_i > 0.0:
                 wx, wy, wz = inv_i * b_angmom[b, 0], inv_i * b_angmom[b, 1], inv_i * b_angmom[b, 2]
             else:
-                wx, wy, wz = world_omega(quat_to_matrix(b_quat[b]), b_inv_inertia[b], b_angmom[b])
+                wx, wy, wz = world_omega(quat_to_matrix(b_quat, b), b_inv_inertia, b_angmom, b)
             b_omega[b, 0], b_omega[b, 1], b_omega[b, 2] = wx, wy, wz
             total = (fx + fy + fz + tx + ty + tz + wx + wy + wz
                      + b_pos[b, 0] + b_pos[b, 1] + b_pos[b, 2] + b_vel[b, 0] + b_vel[b, 1] + b_vel[b, 2])

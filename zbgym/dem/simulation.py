@@ -339,4 +339,4 @@ def _lone_sphere_inverse_inertia(body, inertia) -> float:
 
 
 def _quat_matrix(q):
-    return np.array(kernels.quat_to_matrix.py_func(q)).reshape(3, 3)
+    return np.array(kernels.quat_to_matrix.py_func(np.asarray(q, dtype=np.float64).reshape(1, 4), 0)).reshape(3, 3)
