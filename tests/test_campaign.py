@@ -104,7 +104,14 @@ def test_quick_calibration_writes_report_results_and_a_loadable_card(tmp_path, c
     env.reset(seed=0)
     info = env.step(env.unwrapped.to_action({"mu_s_pw": res["parameters"]["mu_s_pw"]}))[4]
     assert info["parameters"]["e_pw"] == res["parameters"]["e_pw"]  # the card's e_pw under the varied one
-    assert info["slip_angle_deg"] == tests["slip"]["simulated"]
+    from zbgym.benches import slip
+
+    # (the action's round trip moves mu_s_pw in its last digits)
+    assert info["slip_angle_deg"] == pytest.approx(
+        slip.run({"mu_s_pw": res["parameters"]["mu_s_pw"]}, material=card).value, rel=1e-7)
+    # the stage ran the study's slip procedure (no rolling friction); the card's mu_r_pw
+    # resists the board's rocking on the plate, which moves the onset by thousandths of a degree
+    assert info["slip_angle_deg"] == pytest.approx(tests["slip"]["simulated"], abs=0.01)
 
 
 def _count(db: Path) -> int:

@@ -202,3 +202,29 @@ def test_fast_path_only_for_a_centred_sphere():
     sim = Simulation([sphere, clump], [], [GRANULE], {(0, 0): Interaction(0.5, 0.5)}, ((-1,) * 3, (1,) * 3))
     assert sim.b_inv_i_sphere[0] == pytest.approx(1 / (0.4 * sim.b_mass[0] * R**2), rel=1e-12)
     assert sim.b_inv_i_sphere[1] == 0.0
+
+
+def test_near_wall_lists_hold_the_walls_within_the_skin_only():
+    sim = bed_simulation(4000, seed=2)  # 10 layers of 20 x 20
+    sim.run(800)  # the bottom layer has reached the floor
+    nw = len(sim.walls)
+    listed = [set(sim.sw_wall[s * nw:s * nw + sim.sw_count[s]]) for s in range(len(sim.s_radius))]
+    touching_floor = np.flatnonzero(sim.s_pos[:, 2] < sim.s_radius)
+    assert len(touching_floor) > 10 and all(0 in listed[s] for s in touching_floor)
+    assert np.mean(sim.sw_count == 0) > 0.3  # inner granules test no wall at all
+    far = sim.s_pos[:, 2] > sim.s_radius + 2 * sim.skin
+    assert not any(0 in listed[s] for s in np.flatnonzero(far))
+
+
+def test_a_moving_wall_reaches_a_sphere_listed_far_from_it():
+    # The sphere's near-wall list is built while the wall is 45 mm away; the wall's own travel
+    # must trigger the rebuild that lets it push the sphere (else it would pass through it).
+    inter = Interaction(0.5, 0.3)
+    sphere = make_sphere((0.05, 0.0, 0.0), R, 0, RHO)
+    wall = Plane((0.0, 0.0, 0.0), (1, 0, 0), 1, motion=Translation((0.5, 0.0, 0.0)))
+    sim = Simulation([sphere], [wall], [GRANULE, SILICONE], {(0, 0): inter, (0, 1): inter},
+                     ((-0.1,) * 3, (0.5,) * 3), engine_config(gravity=(0.0, 0.0, 0.0)))
+    assert sim.sw_count[0] == 0
+    sim.run_for(0.2)
+    assert sim.b_pos[0, 0] > 0.1 + R  # ahead of the wall, which has reached x = 0.1
+    assert sim.b_vel[0, 0] > 0.5

@@ -18,7 +18,7 @@ from numba import njit, prange
 
 from .contact import contact_force, jkr_holds, pair_coefficients
 from .model import M_H_NORMAL, M_H_ROLLING, M_H_TANGENTIAL, M_NORMAL, M_ROLLING, MODEL_LENGTH, NORMAL_JKR, ROLLING_C
-from .walls import PLANE, update_wall_poses, wall_closest_point, wall_point_velocity
+from .walls import PLANE, update_wall_poses, wall_closest_point, wall_point_velocity, wall_travel
 
 assert MODEL_LENGTH == 9, "the kernel unpacks exactly MODEL_LENGTH model entries into `law`"
 
@@ -110,11 +110,12 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                b_pos, b_vel, b_quat, b_angmom, b_omega, b_mass, b_inv_inertia, b_i_scalar,
                b_inv_i_sphere, b_sph_start, b_force, b_torque, b_status, b_bad_value,
                s_body, s_offset, s_radius, s_material, s_pos, s_vel, s_force, s_torque,
-               s_pos_build, s_disp2, s_overlap,
+               s_pos_build, s_disp2, s_overlap, s_pos_wbuild, s_disp2w,
                row_start, pair_j, pair_hist, inc_start, inc_code, pair_out,
                w_type, w_geom0, w_motion, w_mparam, w_material, w_now, w_hist,
+               w_speed, w_tau_build, sw_count, sw_wall,
                model, coef,
-               lo, hi, ncell, cell_size, skin, use_pairs, max_overlap):
+               lo, hi, ncell, cell_size, skin, reach, use_pairs, max_overlap):
     """Advance up to n_steps; mode PRIME only computes the forces at the current state.
 
     `model` and `coef` are the contact law's tables (model.assemble); `gravity` and `b_drag`
@@ -124,6 +125,13 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
     its value, time). Status REBUILD means a
     sphere has moved half the skin: the caller rebuilds the pair list and calls again with
     mode RESUME, which finishes the interrupted step without drifting twice.
+
+    Each sphere tests only the walls near it: sw_wall[s * nw : s * nw + sw_count[s]], those
+    within its radius plus the skin (and the cohesive reach) when the list was built (at s_pos_wbuild, wall travel
+    w_tau_build). The kernel rebuilds these lists itself once a sphere's displacement plus
+    the fastest wall's (w_speed: m/s bound) since then could exceed the skin: a wall left out
+    cannot have reached the sphere. A wall out of the list would only have had its (zero)
+    history cleared, so the lists change no result.
     """
     nb = b_pos.shape[0]
     ns = s_pos.shape[0]
@@ -163,6 +171,11 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                     d = s_pos[s, a] - s_pos_build[s, a]
                     d2 += d * d
                 s_disp2[s] = d2
+                d2 = 0.0
+                for a in range(3):
+                    d = s_pos[s, a] - s_pos_wbuild[s, a]
+                    d2 += d * d
+                s_disp2w[s] = d2
                 continue
             R = quat_to_matrix(b_quat, b)
             wx, wy, wz = world_omega(R, b_inv_inertia, b_angmom, b)
@@ -188,10 +201,41 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                 d1 = s_pos[s, 1] - s_pos_build[s, 1]
                 d2 = s_pos[s, 2] - s_pos_build[s, 2]
                 s_disp2[s] = d0 * d0 + d1 * d1 + d2 * d2
+                d0 = s_pos[s, 0] - s_pos_wbuild[s, 0]
+                d1 = s_pos[s, 1] - s_pos_wbuild[s, 1]
+                d2 = s_pos[s, 2] - s_pos_wbuild[s, 2]
+                s_disp2w[s] = d0 * d0 + d1 * d1 + d2 * d2
         if not resuming:
             t += step_dt
             update_wall_poses(t, w_type, w_geom0, w_motion, w_mparam, w_now)
-            # 2. The pair list holds while no sphere has moved half the skin since it was built.
+            # 2a. The near-wall lists hold while no sphere and wall can have closed the skin.
+            if nw > 0:
+                worst = 0.0
+                for s in range(ns):
+                    worst = max(worst, s_disp2w[s])
+                moved = 0.0
+                for w in range(nw):
+                    moved = max(moved, w_speed[w] * abs(wall_travel(t, w, w_motion, w_mparam) - w_tau_build[w]))
+                if math.sqrt(worst) + moved > skin:
+                    for s in prange(ns):
+                        px, py, pz = s_pos[s, 0], s_pos[s, 1], s_pos[s, 2]
+                        count = 0
+                        for w in range(nw):
+                            cpx, cpy, cpz, nx, ny, nz = wall_closest_point(w, w_type, w_now, px, py, pz)
+                            if w_type[w] == PLANE:
+                                dist = (px - cpx) * nx + (py - cpy) * ny + (pz - cpz) * nz
+                            else:
+                                dist = math.sqrt((px - cpx) ** 2 + (py - cpy) ** 2 + (pz - cpz) ** 2)
+                            if dist < s_radius[s] + skin + reach:
+                                sw_wall[s * nw + count] = w
+                                count += 1
+                        sw_count[s] = count
+                        for a in range(3):
+                            s_pos_wbuild[s, a] = s_pos[s, a]
+                        s_disp2w[s] = 0.0
+                    for w in range(nw):
+                        w_tau_build[w] = wall_travel(t, w, w_motion, w_mparam)
+            # 2b. The pair list holds while no sphere has moved half the skin since it was built.
             if use_pairs:
                 worst = 0.0
                 for s in range(ns):
@@ -286,7 +330,8 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
             b = s_body[s]
             r = s_radius[s]
             px, py, pz = s_pos[s, 0], s_pos[s, 1], s_pos[s, 2]
-            for w in range(nw):
+            for q in range(sw_count[s]):
+                w = sw_wall[s * nw + q]
                 h = s * nw + w
                 cpx, cpy, cpz, nx, ny, nz = wall_closest_point(w, w_type, w_now, px, py, pz)
                 if w_type[w] == PLANE:

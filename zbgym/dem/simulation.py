@@ -15,7 +15,7 @@ from .bodies import Body
 from .materials import Interaction, InteractionTable, Material, rayleigh_time_step
 from .model import M_NORMAL, M_WIDTH, NORMAL_JKR, BodyForces, ContactLaw, assemble, jkr_separation_overlap
 from .neighbors import build_pairs, cell_grid, incidence, transfer_history
-from .walls import pack_walls
+from .walls import pack_walls, speed_bounds
 
 
 class SimulationError(RuntimeError):
@@ -124,9 +124,16 @@ class Simulation:
         self.s_pos_build = self.s_pos.copy()
         self.s_disp2 = np.zeros(ns)
         self.s_overlap = np.zeros(ns)
+        # The near-wall lists (kernels._run_steps): built by the kernel on its first call.
+        self.s_pos_wbuild = np.full((ns, 3), np.inf)
+        self.s_disp2w = np.full(ns, np.inf)
 
         (self.w_type, self.w_geom0, self.w_motion, self.w_mparam, self.w_material) = pack_walls(self.walls)
         self.w_now = self.w_geom0.copy()
+        self.w_speed = speed_bounds(self.w_motion, self.w_mparam, self.lo, self.hi)
+        self.w_tau_build = np.zeros(len(self.walls))
+        self.sw_count = np.zeros(ns, dtype=np.int64)
+        self.sw_wall = np.zeros(ns * len(self.walls), dtype=np.int64)
         self.model, self.coef = assemble(self.config.law, self.table)
         width = int(self.model[M_WIDTH])
         self.w_hist = np.zeros((ns * len(self.walls), width))
@@ -214,11 +221,12 @@ class Simulation:
             self.b_inv_inertia, self.b_i_scalar, self.b_inv_i_sphere, self.b_sph_start, self.b_force, self.b_torque,
             self.b_status, self.b_bad_value,
             self.s_body, self.s_offset, self.s_radius, self.s_material, self.s_pos, self.s_vel,
-            self.s_force, self.s_torque, self.s_pos_build, self.s_disp2, self.s_overlap,
+            self.s_force, self.s_torque, self.s_pos_build, self.s_disp2, self.s_overlap, self.s_pos_wbuild, self.s_disp2w,
             self.row_start, self.pair_j, self.pair_hist, self.inc_start, self.inc_code, self.pair_out,
             self.w_type, self.w_geom0, self.w_motion, self.w_mparam, self.w_material, self.w_now, self.w_hist,
+            self.w_speed, self.w_tau_build, self.sw_count, self.sw_wall,
             self.model, self.coef,
-            self.lo, self.hi, self.ncell, self.cell_size, self.skin, self.use_pairs,
+            self.lo, self.hi, self.ncell, self.cell_size, self.skin, self.reach, self.use_pairs,
             float(self.config.max_overlap_fraction))
         self.steps += done
         return status, done, bad_body, bad_value
@@ -281,10 +289,11 @@ class Simulation:
         body_index = np.cumsum(keep_b) - 1
         self.s_body = body_index[self.s_body[keep_s]].astype(np.int64)
         for name in ("s_offset", "s_radius", "s_material", "s_pos", "s_vel", "s_force", "s_torque",
-                     "s_pos_build", "s_disp2", "s_overlap"):
+                     "s_pos_build", "s_disp2", "s_overlap", "s_pos_wbuild", "s_disp2w", "sw_count"):
             setattr(self, name, np.ascontiguousarray(getattr(self, name)[keep_s]))
         width = self.w_hist.shape[1]
         self.w_hist = np.ascontiguousarray(self.w_hist.reshape(ns_old, nw, width)[keep_s].reshape(-1, width))
+        self.sw_wall = np.ascontiguousarray(self.sw_wall.reshape(ns_old, nw)[keep_s].reshape(-1))
         # The pair list stays valid without the removed spheres: filter it, renumber it (the
         # renumbering keeps the order, so rows stay sorted and i < j).
         sphere_index = np.cumsum(keep_s) - 1
@@ -304,10 +313,12 @@ class Simulation:
         """Start wall k's prescribed motion now (build it with t_start = math.inf to wait)."""
         self.w_mparam[k, 6] = self.time
         self.w_mparam[k, 7] = max(self.w_mparam[k, 7], self.time)
+        self.s_pos_wbuild[:] = np.inf  # the near-wall lists are rebuilt at the next step
 
     def stop_wall(self, k: int):
         """End wall k's prescribed motion now: it stays where it is."""
         self.w_mparam[k, 7] = min(self.w_mparam[k, 7], self.time)
+        self.s_pos_wbuild[:] = np.inf
 
     # -- observing -----------------------------------------------------------------------
     @property

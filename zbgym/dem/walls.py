@@ -169,6 +169,32 @@ def _rotate(x, y, z, ax, ay, az, c, s):
             z * c + cz * s + az * d * (1.0 - c))
 
 
+def speed_bounds(w_motion, w_mparam, lo, hi) -> np.ndarray:
+    """The fastest any point of each wall inside the domain (lo, hi) moves, m/s: |v| for a
+    translation, |omega| times the farthest domain corner from the hinge axis for a
+    rotation, 0 for a static wall (the near-wall lists use it to know when to rebuild)."""
+    out = np.zeros(len(w_motion))
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    for k, mt in enumerate(w_motion):
+        if mt == TRANSLATE:
+            out[k] = float(np.linalg.norm(w_mparam[k, 0:3]))
+        elif mt == ROTATE:
+            rel = corners - w_mparam[k, 0:3]
+            axial = rel @ w_mparam[k, 3:6]
+            lever = float(np.sqrt(np.max(np.sum(rel * rel, axis=1) - axial * axial)))
+            out[k] = abs(float(w_mparam[k, 8])) * lever
+    return out
+
+
+@njit(cache=True, inline="always")
+def wall_travel(t, k, w_motion, w_mparam):
+    """Time wall k has moved so far at time t (a start time of +inf means "not started yet")."""
+    if w_motion[k] == STATIC:
+        return 0.0
+    t0 = w_mparam[k, 6]
+    return 0.0 if t <= t0 else min(t, w_mparam[k, 7]) - t0
+
+
 @njit(cache=True)
 def update_wall_poses(t, w_type, w_geom0, w_motion, w_mparam, w_now):
     """Write each wall's geometry at time t into w_now (same layout as w_geom0)."""
@@ -178,10 +204,7 @@ def update_wall_poses(t, w_type, w_geom0, w_motion, w_mparam, w_now):
         mt = w_motion[k]
         if mt == STATIC:
             continue
-        t0 = w_mparam[k, 6]
-        t1 = w_mparam[k, 7]
-        # Time moved so far (a start time of +inf means "not started yet").
-        tau = 0.0 if t <= t0 else min(t, t1) - t0
+        tau = wall_travel(t, k, w_motion, w_mparam)
         if mt == TRANSLATE:
             for q in range(3):
                 w_now[k, q] += w_mparam[k, q] * tau
@@ -257,3 +280,4 @@ def wall_closest_point(k, w_type, w_now, x, y, z):
     rad = g[k, 6]
     return (g[k, 0] + hc * ax + rad * ex, g[k, 1] + hc * ay + rad * ey,
             g[k, 2] + hc * az + rad * ez, -ex, -ey, -ez)
+
