@@ -8,6 +8,7 @@ import math
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from . import kernels
@@ -158,6 +159,7 @@ class Simulation:
         self.steps = 0
         self.n_rebuilds = 0
         self._failed: str | None = None
+        self._entry = None  # the kernel's compiled entry point, after the first call
 
         if self.use_pairs:
             self.row_start, self.pair_j = build_pairs(self.s_pos, self.s_radius, self.s_body, self.lo,
@@ -215,7 +217,7 @@ class Simulation:
             raise SimulationError(self._failed)
 
     def _kernel_call(self, n_steps, mode):
-        status, done, bad_body, bad_value, self.time = self._kernel(
+        args = (
             n_steps, mode, self.time, self.dt, self.gravity, self.b_drag,
             self.b_pos, self.b_vel, self.b_quat, self.b_angmom, self.b_omega, self.b_mass,
             self.b_inv_inertia, self.b_i_scalar, self.b_inv_i_sphere, self.b_sph_start, self.b_force, self.b_torque,
@@ -228,6 +230,16 @@ class Simulation:
             self.model, self.coef,
             self.lo, self.hi, self.ncell, self.cell_size, self.skin, self.reach, self.use_pairs,
             float(self.config.max_overlap_fraction))
+        if self._entry is None:
+            status, done, bad_body, bad_value, self.time = self._kernel(*args)
+            # From now on the compiled entry point of exactly these argument types: it skips
+            # the dispatcher's type resolution of the 60 arguments (about 10 us a call, a fifth
+            # of a roll evaluation). The types cannot change: every array the simulation
+            # replaces (rebuilds, removals) is made with the same dtype and C layout.
+            compiled = self._kernel.overloads.get(tuple(numba.typeof(a) for a in args))
+            self._entry = compiled.entry_point if compiled is not None else self._kernel
+        else:
+            status, done, bad_body, bad_value, self.time = self._entry(*args)
         self.steps += done
         return status, done, bad_body, bad_value
 
