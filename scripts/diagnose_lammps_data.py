@@ -1,8 +1,11 @@
-"""The diagnosis on drop data zbgym did not make: LAMMPS (fix wall/gran) with EDEM's damping
+"""The diagnosis on data zbgym did not make: LAMMPS drops (fix wall/gran) with EDEM's damping
 (the sphere model: the verdict should be none) and with LAMMPS's viscoelastic damping (the
-restitution falls with impact speed: restitution_speed).
+restitution falls with impact speed: restitution_speed); with --roll also LAMMPS rolls with
+its `sds` rolling law (a spring with a slider: zbgym's type C is of that kind, and in steady
+rolling it gives type A's torque, so none or rolling_type_c are both right).
 
-    python scripts/diagnose_lammps_data.py [--eta 7.5e5] [--seeds 3] [--quick] [--workers 2] [--out DIR] [--json]
+    python scripts/diagnose_lammps_data.py [--eta 7.5e5] [--seeds 3] [--roll] [--mu-r 0.061]
+        [--quick] [--workers 2] [--out DIR] [--json]
 """
 from __future__ import annotations
 
@@ -13,13 +16,15 @@ import tempfile
 from pathlib import Path
 
 from zbgym.diagnosis import diagnose
-from zbgym.verify.lammps import drop_measurements, lmp_executable
+from zbgym.verify.lammps import drop_measurements, lmp_executable, roll_measurements
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--eta", type=float, default=7.5e5, help="viscoelastic eta_n0 (1/(m s))")
     ap.add_argument("--seeds", type=int, default=3, help="noise draws per law")
+    ap.add_argument("--roll", action="store_true", help="also roll data made with LAMMPS's sds rolling")
+    ap.add_argument("--mu-r", type=float, default=0.061, help="--roll: rolling friction (default: zbgym's calibrated)")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default=None, help="folder for the files and the shared runs")
@@ -32,22 +37,26 @@ def main(argv=None):
     with tempfile.TemporaryDirectory(prefix="zbgym-lammps-data-") as tmp:
         folder = Path(a.out or tmp)
         (folder / "runs").mkdir(parents=True, exist_ok=True)
-        for law, coefficient, truth in (("coeff_restitution", 0.437, "none"), ("viscoelastic", a.eta, "restitution_speed")):
+        cases = [("coeff_restitution", 0.437, ("none",)), ("viscoelastic", a.eta, ("restitution_speed",))]
+        if a.roll:
+            cases.append(("sds_rolling", a.mu_r, ("none", "rolling_type_c")))
+        for law, coefficient, truth in cases:
             for seed in range(a.seeds):
-                table = drop_measurements(law, coefficient, seed=seed)
+                table = (roll_measurements(coefficient, seed=seed) if law == "sds_rolling"
+                         else drop_measurements(law, coefficient, seed=seed))
                 r = diagnose(table, quick=a.quick, workers=a.workers, cache_dir=folder / "runs", seed=seed,
                              progress=False)
                 top = r["ranking"][0]
-                results.append({"lammps_damping": law, "coefficient": coefficient, "seed": seed, "expected": truth,
+                results.append({"lammps_law": law, "coefficient": coefficient, "seed": seed, "expected": list(truth),
                                 "verdict": r["verdict"], "top": top["effect"], "statistic": top["statistic"],
                                 "threshold": r["threshold"], "strength": top["strength"],
                                 "gap_before": r["gap_before"]["deviance_gap"],
                                 "gap_after": r["gap_after"]["deviance_gap"]})
                 x = results[-1]
-                print(f"{law} (seed {seed}): verdict {x['verdict']} (expected {truth}); best {x['top']} "
+                print(f"{law} (seed {seed}): verdict {x['verdict']} (expected {' or '.join(truth)}); best {x['top']} "
                       f"statistic {x['statistic']:.1f} vs threshold {x['threshold']:.1f}, strength {x['strength']:.2f}; "
                       f"gap {x['gap_before']:.2f} -> {x['gap_after']:.2f}", flush=True)
-    right = sum(x["verdict"] == x["expected"] for x in results)
+    right = sum(x["verdict"] in x["expected"] for x in results)
     print(f"{right} of {len(results)} right")
     if a.json:
         print(json.dumps({"results": results, "right": right, "cases": len(results)}))

@@ -314,3 +314,69 @@ def repose_run(setup, ranks: int = 2) -> dict:
             "particle_steps": int(sum(int(n) * int(a) for _, n, a in loops)),
             "granules": len(rows), "angle_deg": float(np.mean([v.angle_deg for v in views])),
             "ranks": ranks, "version": version, "deck": deck}
+
+
+def roll_distance_mm(slope_angle_deg: float = 45.0, slope_length_mm: float = 40.0, mu_r: float = 0.0136,
+                     e: float = 0.437, mu_s: float = 0.758, k_roll: float = 1000.0, dt: float | None = None,
+                     run_time: float = 20.0) -> float:
+    """The roll bench in LAMMPS, with LAMMPS's own rolling law: the study's sphere released at
+    rest on a silicone slope `slope_length_mm` above its foot rolls down onto the flat sheet
+    and stops; the distance from the foot to its final contact point, in mm. The slope is a
+    `wall/gran/region` plane through the foot, the sheet a `wall/gran` plane; rolling is `sds`
+    (a spring of stiffness k_roll, N/m, saturating at mu_roll R F_n): in steady rolling the
+    same torque as zbgym's type A, elastic below it, so data that zbgym's law did not make."""
+    from ..dem.materials import effective_shear_modulus, effective_youngs_modulus, rayleigh_time_step
+    from ..study import GRANULE, GRANULE_DIAMETER, SILICONE
+
+    r = GRANULE_DIAMETER / 2
+    e_star = effective_youngs_modulus(GRANULE, SILICONE)
+    g_star = effective_shear_modulus(GRANULE, SILICONE)
+    e_wall, nu_wall = equivalent_wall(e_star, g_star)
+    law = granular_law(e_wall, e, nu_wall, tangential_damping_ratio(e_star, g_star), mu_s, mu_r, k_roll, 0.0)
+    dt = 0.2 * rayleigh_time_step(r, GRANULE) if dt is None else dt
+    b = math.radians(slope_angle_deg)
+    length = slope_length_mm * 1e-3
+    down = np.array([math.cos(b), 0.0, -math.sin(b)])
+    normal = np.array([math.sin(b), 0.0, math.cos(b)])
+    start = -down * length + normal * r
+    lo = (-length - 0.05, -0.5, -0.01)
+    hi = (5.0, 0.5, float(start[2]) + 0.05)
+    with tempfile.TemporaryDirectory() as tmp:
+        data = Path(tmp, "in.data")
+        write_data(data, [tuple(start)], [(0.0, 0.0, 0.0)], GRANULE_DIAMETER, GRANULE.density, lo, hi)
+        deck = granular_deck(law, dt, 0.3 * r, f"""fix sheet all wall/gran granular {law} zplane 0.0 NULL
+region slope plane 0 0 0 {normal[0]:.12g} 0 {normal[2]:.12g} side in units box
+fix face all wall/gran/region granular {law} region slope
+fix g all gravity 9.81 vector 0 0 -1
+run {int(run_time / dt)}
+write_dump all custom final.txt id x y z vx vy vz modify format float %.15g""")
+        _, files = run_deck(deck, {"in.data": data.read_text()})
+    row = read_dump(files["final.txt"])[0]
+    if math.hypot(*row[4:7]) > 1e-4:
+        raise RuntimeError(f"LAMMPS roll: the sphere still moves at {math.hypot(*row[4:7]):.3g} m/s after {run_time:g} s")
+    return float(row[1] * 1e3)
+
+
+def roll_measurements(mu_r: float = 0.0136, k_roll: float = 1000.0, lengths_mm=None, repeats: int = 5,
+                      noise_sd: float | None = None, seed: int = 0):
+    """A roll measurement table (zbgym.measurements format) made by LAMMPS with `sds` rolling,
+    not by zbgym: the distance at each slope length (synth's default conditions) plus Gaussian
+    noise per repeat (synth's default s.d.)."""
+    import pandas as pd
+
+    from ..measurements import condition_columns
+    from ..synth import DEFAULT_CONDITIONS, NOISE_SD
+
+    lengths = [c["slope_length_mm"] for c in DEFAULT_CONDITIONS["roll"]] if lengths_mm is None else lengths_mm
+    sd = NOISE_SD["roll"] if noise_sd is None else noise_sd
+    rng = np.random.default_rng([seed, 6])
+    rows = []
+    for length in lengths:
+        value = roll_distance_mm(slope_length_mm=length, mu_r=mu_r, k_roll=k_roll)
+        for rep in range(repeats):
+            row = {c: math.nan for c in condition_columns()}
+            row.update({"test": "roll", "observable": "rolling_distance_mm", "kind": "repeat", "sd": math.nan, "n": 1,
+                        "value": max(0.0, value + sd * rng.standard_normal()), "repeat": rep + 1,
+                        "slope_length_mm": float(length), "slope_angle_deg": 45.0})
+            rows.append(row)
+    return pd.DataFrame(rows)
