@@ -6,7 +6,8 @@ and the rest (Python between calls) accumulated by wrapping the simulation's own
 The kernel is then split by running it on the same spheres without contacts (a lattice
 3 diameters apart, no gravity: integration, wall tests and the pair loop's empty rows) and
 without walls as well (integration alone). Pair forces and gather = bed kernel - no-contact
-kernel; wall tests = no-contact - no-walls.
+kernel (wall contacts included); wall tests = no-contact - no-walls (with the near-wall
+lists, spheres away from the walls test almost none).
 
     python scripts/profile_engine.py [--particles 4000] [--steps 20000] [--threads T] [--json]
 """
@@ -92,8 +93,8 @@ def main(argv=None) -> int:
     ns = a.particles * a.steps * 1e-9
     rows = {
         "kick, drift, body update (no contacts, no walls)": free[False],
-        "wall tests (no contacts)": free[True] - free[False],
-        "pair forces, history and gather": spent["kernel"] - free[True],
+        "wall tests of spheres away from the walls": free[True] - free[False],
+        "pair forces, wall contacts, history and gather": spent["kernel"] - free[True],
         "neighbour-list rebuilds": spent["rebuild"],
         "Python between kernel calls": total - spent["kernel"] - spent["rebuild"],
     }
@@ -108,7 +109,7 @@ def main(argv=None) -> int:
               f"{result['particle_steps_per_s']:.3e} particle-steps/s, {contacts:.2f} contacts per granule, "
               f"{rebuilds} rebuilds")
         for k, v in rows.items():
-            print(f"  {k:50s} {v:7.2f} s  {100 * v / total:5.1f} %  {v / ns:6.1f} ns per particle-step")
+            print(f"  {k:48s} {v:7.2f} s  {100 * v / total:5.1f} %  {v / ns:6.1f} ns per particle-step")
     return 0
 
 
