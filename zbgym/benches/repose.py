@@ -145,12 +145,7 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
     the start with half the time-step fraction, at most MAX_STEP_HALVINGS times; the result's
     details record the fraction used and the failures. A fixed `time_step` is never changed."""
     parameters, granule, config = apply_material(material, parameters, granule, config)
-    granule, cfg = resolve_physics(granule, config, effects)
-    # The silicone (sheet and lining) is 250 times softer than the granule and keeps its
-    # stiffness when the granule's is scaled down: the fill presses its largest granules (size
-    # spread) past half their radius into the sheet and the lining, where the engine's default
-    # guard against a bad impact stops at 50 %. As in the drop bench, the guard moves up.
-    cfg = engine_config(cfg, max_overlap_fraction=max(cfg.max_overlap_fraction, SILICONE_OVERLAP_LIMIT))
+    granule, cfg = _physics(granule, config, effects)
     failures = []
     while True:
         try:
@@ -186,11 +181,22 @@ class Setup:
     still_ke: float  # J per granule: "still" below it
 
 
+def _physics(granule, config, effects):
+    """The run's granule and engine settings (benches.base.resolve_physics) with the
+    silicone's overlap guard. The silicone (sheet and lining) is 250 times softer than the
+    granule and keeps its stiffness when the granule's is scaled down: the fill presses its
+    largest granules (size spread) past half their radius into the sheet and the lining, where
+    the engine's default guard against a bad impact stops at 50 %. As in the drop bench, the
+    guard moves up."""
+    granule, cfg = resolve_physics(granule, config, effects)
+    return granule, engine_config(cfg, max_overlap_fraction=max(cfg.max_overlap_fraction, SILICONE_OVERLAP_LIMIT))
+
+
 def prepare(parameters: dict | None = None, conditions: dict | None = None, seed: int = 0,
-            config: EngineConfig | None = None, fidelity: str = "paper", granule: Granule | None = None) -> Setup:
+            config: EngineConfig | None = None, fidelity: str = "paper", granule: Granule | None = None,
+            effects: dict | None = None) -> Setup:
     """Validate the inputs and build the test (the first half of `run`, without its reruns)."""
-    granule, cfg = resolve_physics(granule, config, None)
-    cfg = engine_config(cfg, max_overlap_fraction=max(cfg.max_overlap_fraction, SILICONE_OVERLAP_LIMIT))
+    granule, cfg = _physics(granule, config, effects)
     return _prepare(parameters, conditions, seed, cfg, fidelity, granule)
 
 

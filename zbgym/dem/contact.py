@@ -5,11 +5,11 @@ normal: Hertz or JKR; damping: EDEM's restitution-based dashpot or the speed-dep
 dashpot; tangential: Mindlin no-slip with Coulomb cap; rolling: type A (constant directional
 torque) or type C (elastic-plastic spring-dashpot, Ai et al. 2011). `contact_force` composes
 the sub-models the model table names for one contact; sphere-sphere and sphere-wall contacts
-both call it, so the law exists once. A contact's history travels as a tuple of scalars
-(HISTORY: tangential displacement, rolling torque, JKR flag), which the kernel reads from and
-writes back to its own columns of the history row (offsets in the model table): an array
-handed to an inlined function costs an atomic reference count per contact, measured at a
-sixth of a step's time.
+both call it, so the law exists once. A contact's history travels as a tuple of
+HISTORY_LENGTH scalars (tangential displacement, rolling torque, JKR flag), which the kernel
+reads from and writes back to its own columns of the history row (offsets in the model
+table): an array handed to an inlined function is reference-counted, an atomic operation,
+on every contact.
 """
 from __future__ import annotations
 

@@ -18,7 +18,7 @@ from numba import njit, prange
 
 from .contact import contact_force, jkr_holds, pair_coefficients
 from .model import M_H_NORMAL, M_H_ROLLING, M_H_TANGENTIAL, M_NORMAL, M_ROLLING, MODEL_LENGTH, NORMAL_JKR, ROLLING_C
-from .walls import PLANE, update_wall_poses, wall_closest_point, wall_point_velocity, wall_travel
+from .walls import PLANE, update_wall_poses, wall_closest_point, wall_distance, wall_point_velocity, wall_travel
 
 assert MODEL_LENGTH == 9, "the kernel unpacks exactly MODEL_LENGTH model entries into `law`"
 
@@ -32,8 +32,8 @@ PRIME = 1  # mode: compute forces at the current state, no motion
 RESUME = 2  # mode: continue a step whose drift was done before a rebuild
 
 PAIR_OUT_WIDTH = 10  # F on i (3), torque on i (3), torque on j (3), overlap / min radius
-# pair_out[k, 9] of a pair whose out-of-contact row (zero forces) and cleared history were
-# already written: the next steps out of contact skip rewriting them.
+# pair_out[k, 9] of a pair out of contact whose zero row and cleared history are written: the
+# next steps out of contact skip rewriting them (measured: 3 % of the bed's step).
 NO_CONTACT = -math.inf
 
 
@@ -82,6 +82,15 @@ def rotate_quaternion(q, b, wx, wy, wz, dt):
     nz = c * z + rx * y - ry * x + rz * w
     norm = math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
     q[b, 0], q[b, 1], q[b, 2], q[b, 3] = nw / norm, nx / norm, ny / norm, nz / norm
+
+
+@njit(cache=True)  # a compiled call that LLVM inlines, as load_history below
+def moved2(s_pos, ref, s):
+    """Squared distance of sphere s from its position `ref[s]` at a list build."""
+    d0 = s_pos[s, 0] - ref[s, 0]
+    d1 = s_pos[s, 1] - ref[s, 1]
+    d2 = s_pos[s, 2] - ref[s, 2]
+    return d0 * d0 + d1 * d1 + d2 * d2
 
 
 # A compiled call, not inlined into the kernel's IR: an array handed to an IR-inlined function
@@ -163,19 +172,12 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                 # A lone sphere: no quaternion, no rotation of its inertia (a third of the
                 # step's cost in a bed of spheres, measured).
                 s = b_sph_start[b]
-                d2 = 0.0
                 for a in range(3):
                     b_omega[b, a] = inv_i * b_angmom[b, a]
                     s_pos[s, a] = b_pos[b, a]
                     s_vel[s, a] = b_vel[b, a]
-                    d = s_pos[s, a] - s_pos_build[s, a]
-                    d2 += d * d
-                s_disp2[s] = d2
-                d2 = 0.0
-                for a in range(3):
-                    d = s_pos[s, a] - s_pos_wbuild[s, a]
-                    d2 += d * d
-                s_disp2w[s] = d2
+                s_disp2[s] = moved2(s_pos, s_pos_build, s)
+                s_disp2w[s] = moved2(s_pos, s_pos_wbuild, s)
                 continue
             R = quat_to_matrix(b_quat, b)
             wx, wy, wz = world_omega(R, b_inv_inertia, b_angmom, b)
@@ -197,14 +199,8 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                 s_vel[s, 0] = b_vel[b, 0] + wy * oz - wz * oy
                 s_vel[s, 1] = b_vel[b, 1] + wz * ox - wx * oz
                 s_vel[s, 2] = b_vel[b, 2] + wx * oy - wy * ox
-                d0 = s_pos[s, 0] - s_pos_build[s, 0]
-                d1 = s_pos[s, 1] - s_pos_build[s, 1]
-                d2 = s_pos[s, 2] - s_pos_build[s, 2]
-                s_disp2[s] = d0 * d0 + d1 * d1 + d2 * d2
-                d0 = s_pos[s, 0] - s_pos_wbuild[s, 0]
-                d1 = s_pos[s, 1] - s_pos_wbuild[s, 1]
-                d2 = s_pos[s, 2] - s_pos_wbuild[s, 2]
-                s_disp2w[s] = d0 * d0 + d1 * d1 + d2 * d2
+                s_disp2[s] = moved2(s_pos, s_pos_build, s)
+                s_disp2w[s] = moved2(s_pos, s_pos_wbuild, s)
         if not resuming:
             t += step_dt
             update_wall_poses(t, w_type, w_geom0, w_motion, w_mparam, w_now)
@@ -221,11 +217,7 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                         px, py, pz = s_pos[s, 0], s_pos[s, 1], s_pos[s, 2]
                         count = 0
                         for w in range(nw):
-                            cpx, cpy, cpz, nx, ny, nz = wall_closest_point(w, w_type, w_now, px, py, pz)
-                            if w_type[w] == PLANE:
-                                dist = (px - cpx) * nx + (py - cpy) * ny + (pz - cpz) * nz
-                            else:
-                                dist = math.sqrt((px - cpx) ** 2 + (py - cpy) ** 2 + (pz - cpz) ** 2)
+                            dist, nx, ny, nz = wall_distance(w, w_type, w_now, px, py, pz)
                             if dist < s_radius[s] + skin + reach:
                                 sw_wall[s * nw + count] = w
                                 count += 1
@@ -333,10 +325,10 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
             for q in range(sw_count[s]):
                 w = sw_wall[s * nw + q]
                 h = s * nw + w
+                # walls.wall_distance, written out: as a call (LLVM keeps it one here) it cost the
+                # slip bench 15 %; inlined into the IR it reference-counts the wall arrays.
                 cpx, cpy, cpz, nx, ny, nz = wall_closest_point(w, w_type, w_now, px, py, pz)
                 if w_type[w] == PLANE:
-                    # One-sided: a centre behind the plane is a deep overlap, not a contact
-                    # from the other side.
                     dist = (px - cpx) * nx + (py - cpy) * ny + (pz - cpz) * nz
                 else:
                     ex, ey, ez = px - cpx, py - cpy, pz - cpz

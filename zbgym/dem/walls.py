@@ -281,3 +281,18 @@ def wall_closest_point(k, w_type, w_now, x, y, z):
     return (g[k, 0] + hc * ax + rad * ex, g[k, 1] + hc * ay + rad * ey,
             g[k, 2] + hc * az + rad * ez, -ex, -ey, -ez)
 
+
+
+@njit(cache=True)  # a compiled call: an IR-inlined one reference-counts the wall arrays
+def wall_distance(k, w_type, w_now, x, y, z):
+    """Distance from (x, y, z) to wall k's surface and the unit normal towards the point. A
+    plane is one-sided: a centre behind it has a negative distance (a deep overlap, not a
+    contact from the other side)."""
+    cpx, cpy, cpz, nx, ny, nz = wall_closest_point(k, w_type, w_now, x, y, z)
+    if w_type[k] == PLANE:
+        return (x - cpx) * nx + (y - cpy) * ny + (z - cpz) * nz, nx, ny, nz
+    ex, ey, ez = x - cpx, y - cpy, z - cpz
+    dist = math.sqrt(ex * ex + ey * ey + ez * ez)
+    if dist > 0.0:
+        nx, ny, nz = ex / dist, ey / dist, ez / dist
+    return dist, nx, ny, nz

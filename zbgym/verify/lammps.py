@@ -77,6 +77,11 @@ neigh_modify delay 0 every 1 check yes{exclude}
 
 def write_data(path, pos, vel, diameter, density, box_lo, box_hi, omega=None):
     """A LAMMPS data file (atom_style sphere) of equal spheres (spins `omega`, default 0)."""
+    Path(path).write_text(data_text(pos, vel, diameter, density, box_lo, box_hi, omega))
+
+
+def data_text(pos, vel, diameter, density, box_lo, box_hi, omega=None) -> str:
+    """The text of write_data's file."""
     omega = np.zeros((len(pos), 3)) if omega is None else np.asarray(omega, dtype=np.float64)
     n = len(pos)
     lines = ["LAMMPS data file written by zbgym", "", f"{n} atoms", "1 atom types", ""]
@@ -88,7 +93,7 @@ def write_data(path, pos, vel, diameter, density, box_lo, box_hi, omega=None):
     lines += ["", "Velocities", ""]
     lines += [f"{i + 1} {v[0]:.12g} {v[1]:.12g} {v[2]:.12g} {w[0]:.12g} {w[1]:.12g} {w[2]:.12g}"
               for i, (v, w) in enumerate(zip(vel, omega))]
-    Path(path).write_text("\n".join(lines) + "\n")
+    return "\n".join(lines) + "\n"
 
 
 def run_deck(deck: str, files: dict[str, str] | None = None, ranks: int = 1, timeout: float = 1800):
@@ -194,22 +199,27 @@ def drop_measurements(damping: str = "coeff_restitution", coefficient: float = 0
     """A drop measurement table (zbgym.measurements format) made by LAMMPS, not by zbgym: the
     rebound at each height (synth's default heights) plus Gaussian noise per repeat (synth's
     default s.d.)."""
-    import pandas as pd
-
-    from ..measurements import condition_columns
     from ..synth import DEFAULT_CONDITIONS, NOISE_SD
 
     heights = [c["drop_height_mm"] for c in DEFAULT_CONDITIONS["drop"]] if heights_mm is None else heights_mm
-    sd = NOISE_SD["drop"] if noise_sd is None else noise_sd
-    rng = np.random.default_rng([seed, 5])
+    values = [({"drop_height_mm": float(h)}, drop_rebound_mm(h, damping, coefficient)) for h in heights]
+    return _repeat_table("drop", "rebound_height_mm", values, NOISE_SD["drop"] if noise_sd is None else noise_sd,
+                         repeats, np.random.default_rng([seed, 5]))
+
+
+def _repeat_table(test, observable, values, sd, repeats, rng):
+    """Measurement rows (zbgym.measurements format): each (conditions, value) repeated with
+    Gaussian noise of s.d. `sd`, clipped at zero."""
+    import pandas as pd
+
+    from ..measurements import condition_columns
+
     rows = []
-    for h in heights:
-        value = drop_rebound_mm(h, damping, coefficient)
+    for conditions, value in values:
         for r in range(repeats):
             row = {c: math.nan for c in condition_columns()}
-            row.update({"test": "drop", "observable": "rebound_height_mm", "kind": "repeat", "sd": math.nan, "n": 1,
-                        "value": max(0.0, value + sd * rng.standard_normal()), "repeat": r + 1,
-                        "drop_height_mm": float(h)})
+            row.update({"test": test, "observable": observable, "kind": "repeat", "sd": math.nan, "n": 1,
+                        "value": max(0.0, value + sd * rng.standard_normal()), "repeat": r + 1, **conditions})
             rows.append(row)
     return pd.DataFrame(rows)
 
@@ -248,10 +258,7 @@ def repose_deck(setup, ranks_side_by_side: bool = True) -> tuple[str, dict[str, 
     lo = (-half - 0.05, -half - 0.05, -2 * r)
     hi = (half + 0.05, half + 0.05, float(sim.s_pos[:, 2].max()) + 4 * r)
     data = "fill.data"
-    path = Path(tempfile.mkdtemp(prefix="zbgym-repose-")) / data
-    write_data(path, sim.b_pos, sim.b_vel, 2 * r, granule.density, lo, hi)
-    text = path.read_text()
-    shutil.rmtree(path.parent, ignore_errors=True)
+    text = data_text(sim.b_pos, sim.b_vel, 2 * r, granule.density, lo, hi)
     n_check = setup.check_steps
     n_min = int(math.ceil(MIN_PHASE_TIME / sim.dt))
     n_max = int(math.ceil(MAX_SETTLE_TIME / sim.dt))
@@ -362,21 +369,10 @@ def roll_measurements(mu_r: float = 0.0136, k_roll: float = 1000.0, lengths_mm=N
     """A roll measurement table (zbgym.measurements format) made by LAMMPS with `sds` rolling,
     not by zbgym: the distance at each slope length (synth's default conditions) plus Gaussian
     noise per repeat (synth's default s.d.)."""
-    import pandas as pd
-
-    from ..measurements import condition_columns
     from ..synth import DEFAULT_CONDITIONS, NOISE_SD
 
     lengths = [c["slope_length_mm"] for c in DEFAULT_CONDITIONS["roll"]] if lengths_mm is None else lengths_mm
-    sd = NOISE_SD["roll"] if noise_sd is None else noise_sd
-    rng = np.random.default_rng([seed, 6])
-    rows = []
-    for length in lengths:
-        value = roll_distance_mm(slope_length_mm=length, mu_r=mu_r, k_roll=k_roll)
-        for rep in range(repeats):
-            row = {c: math.nan for c in condition_columns()}
-            row.update({"test": "roll", "observable": "rolling_distance_mm", "kind": "repeat", "sd": math.nan, "n": 1,
-                        "value": max(0.0, value + sd * rng.standard_normal()), "repeat": rep + 1,
-                        "slope_length_mm": float(length), "slope_angle_deg": 45.0})
-            rows.append(row)
-    return pd.DataFrame(rows)
+    values = [({"slope_length_mm": float(x), "slope_angle_deg": 45.0},
+               roll_distance_mm(slope_length_mm=x, mu_r=mu_r, k_roll=k_roll)) for x in lengths]
+    return _repeat_table("roll", "rolling_distance_mm", values, NOISE_SD["roll"] if noise_sd is None else noise_sd,
+                         repeats, np.random.default_rng([seed, 6]))
