@@ -35,6 +35,30 @@ def test_strength_zero_is_the_sphere_model(effect):
         assert m.run(seed=1, effects={effect: 0.0}).value == m.run(seed=1).value
 
 
+@pytest.mark.parametrize("effect", sorted(effects.EFFECTS))
+def test_an_effect_is_nested_exactly_when_a_weak_one_is_near_the_sphere(effect):
+    """`Effect.nested` (the diagnosis puts the sphere at strength 0 of a nested effect's
+    surface) must be what the physics does: at S = 0.001 a nested effect's 160 mm drop and
+    40 mm roll stay within half a repeat's noise (synth.NOISE_SD) of the sphere's. A 3-sphere
+    clump does not: three coincident spheres strike the sheet together, three contacts each
+    damped for the whole body (measured: 6.97 mm against 30.0 mm). Type C rolling switches
+    the law: with almost no damping the granule rocks on and the roll never ends."""
+    from zbgym.dem import EngineConfig
+    from zbgym.synth import NOISE_SD
+
+    cfg = EngineConfig(time_step_fraction=0.05)
+    gaps = []
+    for bench, conditions in (("drop", {"drop_height_mm": 160}), ("roll", {"slope_length_mm": 40})):
+        m = BENCHES[bench]
+        sphere = m.run(conditions=conditions, config=cfg).value
+        try:
+            weak = m.run(conditions=conditions, config=cfg, seed=1, effects={effect: 0.001}).value
+        except RuntimeError:  # the bench's own verdict: the granule never came to rest
+            weak = math.inf
+        gaps.append(abs(weak - sphere) / NOISE_SD[bench])
+    assert (max(gaps) < 0.5) == effects.EFFECTS[effect].nested, gaps
+
+
 @pytest.mark.parametrize("effect", ["air_drag", "restitution_speed", "shape", "cohesion"])
 def test_effects_move_the_drop_rebound(effect):
     base = BENCHES["drop"].run(conditions={"drop_height_mm": 160}).value

@@ -170,6 +170,32 @@ def test_drop_rebound_on_silicone_matches_lammps(height):
     assert ours == pytest.approx(lmp.drop_rebound_mm(height, dt=5e-6), rel=1e-8)
 
 
+@pytest.mark.parametrize("height", [40.0, 160.0])
+def test_clump_drop_rebound_matches_lammps_fix_rigid(height):
+    """The drop bench with the shape effect (3 overlapping spheres, aspect ratio 1.5, a random
+    orientation per seed: the union's mass and inertia, one end strikes and the clump spins
+    off) against LAMMPS's fix rigid with the same body (zbgym.verify.lammps.clump_drop_rebound_mm).
+    Measured: 0.0004-0.19 % apart at 10-320 mm. The same clump given its spheres' summed mass
+    and inertia (fix rigid without infile) rebounds 28-99 % lower in these cases."""
+    from dataclasses import replace
+
+    from zbgym.benches import drop
+    from zbgym.benches.drop import CONVERGED_TIME_STEP_FRACTION
+    from zbgym.study import STUDY_GRANULE
+
+    granule = replace(STUDY_GRANULE, aspect_ratio=1.5, spheres=3)
+    for seed in (0, 2):
+        rng = np.random.default_rng([seed, 1])  # the bench's draw: size, then orientation
+        granule.draw_diameters(rng, 1)
+        q = granule.orientation(rng)
+        ours = drop.run(conditions={"drop_height_mm": height}, seed=seed, effects={"shape": 0.5},
+                        config=EngineConfig(time_step_fraction=CONVERGED_TIME_STEP_FRACTION)).value
+        assert ours == pytest.approx(lmp.clump_drop_rebound_mm(height, 1.5, q), rel=5e-3)
+    sphere = drop.run(conditions={"drop_height_mm": height},
+                      config=EngineConfig(time_step_fraction=CONVERGED_TIME_STEP_FRACTION)).value
+    assert abs(ours - sphere) > 0.2 * sphere  # the shape, not the sphere, set the rebound
+
+
 def test_exported_material_card_reproduces_the_drop_in_lammps(tmp_path):
     """`zbgym export lammps` of a calibrated card, its wall line run in LAMMPS on the drop
     bench, against zbgym's drop with the same card at the same time step."""

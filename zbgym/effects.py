@@ -8,12 +8,26 @@ all four benches. Adding an effect is one `Effect` entry here.
 
 | effect | physical parameter(s) at S = 1 | what changes |
 |---|---|---|
-| shape | aspect_ratio 2 (1 + S), spheres 3 | a 3-sphere clump, random orientation per repeat |
+| shape | aspect_ratio 2 (1 + S), spheres 3 | a 3-sphere clump, random orientation per repeat (not nested: see below) |
 | size_spread | size_sd 0.2 (0.2 S) | log-normal diameters, mean 5.127 mm |
-| cohesion | work_of_adhesion 0.02 J/m^2 (0.02 S): pull-off 0.17 x a granule's weight | JKR normal sub-model on every granule contact |
+| cohesion | work_of_adhesion 0.02 J/m^2 (0.02 S): pull-off 0.17 x a granule's weight | JKR normal sub-model on every granule contact (not nested: see below) |
 | restitution_speed | speed_exponent 0.2 (0.2 S) | power-law dashpot; e(40 mm drop) stays e |
 | rolling_type_c | rolling_damping 1 (S) | type C rolling instead of type A (not nested: any S > 0 switches) |
 | air_drag | drag_coefficient 10 (10 S) | 1/2 rho C_d A v^2 on each body |
+
+Shape is not nested in the sphere model: as S -> 0 the clump becomes three coincident
+spheres, not one. Their three wall contacts act in parallel, each damped for the whole
+body's mass (as in EDEM and LAMMPS's fix rigid), so an impact loses more: at S = 0.001 a
+160 mm drop rebounds 6.97 mm against the sphere's 30.0 mm; the mean rebound then stays near
+7-11 mm up to S = 1 while the repeats' spread grows (0.35 mm at S = 0.05, 2.3 at 0.5, 6.0 at
+1). Measured with `zbgym.benches.drop` at the converged step; reproduced by LAMMPS's fix
+rigid to 0.2 % (tests/test_vs_lammps.py).
+
+Cohesion is not nested either: its JKR sub-model caps friction and rolling at the elastic
+force plus twice the pull-off (Thornton, as LAMMPS's jkr), where Hertz caps them at the
+damped normal force, so even as Gamma -> 0 the roll changes: at S = 0.001 the 40 mm roll
+ends 21 mm (2 repeats' noise) from the sphere's 1223 mm (tests/test_effects.py checks every
+effect's flag this way).
 """
 from __future__ import annotations
 
@@ -47,11 +61,12 @@ class Effect:
 EFFECTS = {e.name: e for e in (
     Effect("shape", "aspect_ratio", "", 1.0, 2.0,
            "multi-sphere clump (3 spheres on a line) of length/width 1 + S, random orientation per repeat",
-           random=True),
+           random=True, nested=False),
     Effect("size_spread", "size_sd", "", 0.0, 0.2,
            "log-normal diameters about 5.127 mm with relative s.d. 0.2 S", random=True),
     Effect("cohesion", "work_of_adhesion", "J/m^2", 0.0, 0.02,
-           "JKR adhesion, work of adhesion Gamma = 0.02 S J/m^2 (EDEM surface energy Gamma / 2)"),
+           "JKR adhesion, work of adhesion Gamma = 0.02 S J/m^2 (EDEM surface energy Gamma / 2)",
+           nested=False),
     Effect("restitution_speed", "speed_exponent", "", 0.0, 0.2,
            "restitution falling with impact speed, 1 - e ~ v^(0.2 S); S = 1 is Kuwabara-Kono"),
     Effect("rolling_type_c", "rolling_damping", "", 0.0, 1.0,

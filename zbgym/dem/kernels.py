@@ -17,7 +17,8 @@ import types
 from numba import njit, prange
 
 from .contact import contact_force, jkr_holds, pair_coefficients
-from .model import M_H_NORMAL, M_H_ROLLING, M_H_TANGENTIAL, M_NORMAL, M_ROLLING, MODEL_LENGTH, NORMAL_JKR, ROLLING_C
+from .model import (M_H_NORMAL, M_H_ROLLING, M_H_TANGENTIAL, M_NORMAL, M_ROLLING, MODEL_LENGTH, NORMAL_JKR,
+                    ROLLING_A, ROLLING_C)
 from .walls import PLANE, update_wall_poses, wall_closest_point, wall_distance, wall_point_velocity, wall_travel
 
 assert MODEL_LENGTH == 9, "the kernel unpacks exactly MODEL_LENGTH model entries into `law`"
@@ -154,6 +155,10 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
     # The model's codes as a tuple of scalars: passed by value to the contact law, so the
     # threads share no array (and no reference count) for them.
     law = (model[0], model[1], model[2], model[3], model[4], model[5], model[6], model[7], model[8])  # MODEL_LENGTH
+    # The inverse inertias only the rolling law in use needs: a division costs as much as a
+    # square root, and a contact has a dozen of each.
+    roll_a = model[M_ROLLING] == ROLLING_A
+    roll_c = model[M_ROLLING] == ROLLING_C
     n_iter = 1 if prime else n_steps
     half = 0.0 if prime else 0.5 * dt
     step_dt = 0.0 if prime else dt
@@ -274,12 +279,12 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                 mj = b_mass[bj]
                 ii = b_i_scalar[bi]
                 ij = b_i_scalar[bj]
+                inv_i_sum = 1.0 / ii + 1.0 / ij if roll_a else 0.0
+                inv_ir = 1.0 / (ii + mi * arm_i * arm_i) + 1.0 / (ij + mj * arm_j * arm_j) if roll_c else 0.0
                 fx, fy, fz, tx, ty, tz, mx, my, mz, h0, h1, h2, h3, h4, h5, h6 = contact_force(
                     load_history(pair_hist, k, columns), law, pair_coefficients(coef, ma, mb), nx, ny, nz, delta, vx, vy, vz,
                     wix - wjx, wiy - wjy, wiz - wjz,
-                    ri * rj / rsum, mi * mj / (mi + mj), arm_i,
-                    1.0 / ii + 1.0 / ij, 1.0 / (ii + mi * arm_i * arm_i) + 1.0 / (ij + mj * arm_j * arm_j),
-                    step_dt)
+                    ri * rj / rsum, mi * mj / (mi + mj), arm_i, inv_i_sum, inv_ir, step_dt)
                 store_history(pair_hist, k, columns, (h0, h1, h2, h3, h4, h5, h6))
                 cx = ny * tz - nz * ty
                 cy = nz * tx - nx * tz
@@ -351,10 +356,12 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                 vz = s_vel[s, 2] - arm * (wix * ny - wiy * nx) - vwz
                 m = b_mass[b]
                 ii = b_i_scalar[b]
+                inv_i_sum = 1.0 / ii if roll_a else 0.0
+                inv_ir = 1.0 / (ii + m * arm * arm) if roll_c else 0.0
                 cfx, cfy, cfz, ctx, cty, ctz, mx, my, mz, h0, h1, h2, h3, h4, h5, h6 = contact_force(
                     load_history(w_hist, h, columns), law, pair_coefficients(coef, ma, mb), nx, ny, nz, delta, vx, vy, vz,
                     wix - wwx, wiy - wwy, wiz - wwz,
-                    r, m, arm, 1.0 / ii, 1.0 / (ii + m * arm * arm), step_dt)
+                    r, m, arm, inv_i_sum, inv_ir, step_dt)
                 store_history(w_hist, h, columns, (h0, h1, h2, h3, h4, h5, h6))
                 fx += cfx
                 fy += cfy

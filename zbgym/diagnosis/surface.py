@@ -63,6 +63,19 @@ CALIBRATION = {
 SUPPORTED_TESTS = tuple(CALIBRATION)
 STRENGTHS = (0.25, 0.5, 0.75, 1.0)
 QUICK_STRENGTHS = (0.5, 1.0)
+# Effects not nested in the sphere (zbgym.effects) get a node near 0, since their surface
+# starts at its lowest node: a clump's mean rebound falls from the sphere's to a third of it
+# already at S = 0.05 and then barely moves, so nodes from 0.25 up would misplace a weak shape.
+_LOW_NODES = ((0.05, 0.25, 0.5, 0.75, 1.0), (0.05, 0.25, 0.5, 1.0))
+EFFECT_STRENGTHS = {"shape": _LOW_NODES, "cohesion": _LOW_NODES}
+
+
+def strength_nodes(effect: str, quick: bool) -> tuple:
+    """The strengths at which the diagnosis simulates an effect (full or quick grid)."""
+    if effect == "none":
+        return ()
+    full, fast = EFFECT_STRENGTHS.get(effect, (STRENGTHS, QUICK_STRENGTHS))
+    return fast if quick else full
 SEEDS = 6  # per node, for an effect that draws a new granule every repeat
 QUICK_SEEDS = 3
 # Simulation seeds start here: apart from those zbgym synth uses (100 x seed + repeat).
@@ -95,9 +108,6 @@ class Plan:
     effects: tuple
     quick: bool
 
-    def strengths(self) -> tuple:
-        return QUICK_STRENGTHS if self.quick else STRENGTHS
-
     def seeds(self, effect: str) -> list[int]:
         k = (QUICK_SEEDS if self.quick else SEEDS) if effect != "none" and EFFECTS[effect].random else 1
         return [SEED_BASE + i for i in range(k)]
@@ -109,7 +119,7 @@ class Plan:
             params = [{cal.parameter: float(v)} for v in cal.grid(self.quick)]
             groups = {}
             for effect in ("none", *self.effects):
-                sets = [{}] if effect == "none" else [{effect: s} for s in self.strengths()]
+                sets = [{}] if effect == "none" else [{effect: s} for s in strength_nodes(effect, self.quick)]
                 groups.setdefault(len(self.seeds(effect)), []).extend(sets)
             for k, sets in groups.items():
                 yield test, params, sets, [SEED_BASE + i for i in range(k)]
@@ -141,8 +151,7 @@ class Surface:
         self.keys = [condition_key(test, c) for c in conditions]
         self.theta_nodes = cal.to_axis(cal.grid(quick))
         nested = effect == "none" or EFFECTS[effect].nested
-        strengths = () if effect == "none" else (QUICK_STRENGTHS if quick else STRENGTHS)
-        self.s_nodes = np.array(([0.0] if nested else []) + list(strengths))
+        self.s_nodes = np.array(([0.0] if nested else []) + list(strength_nodes(effect, quick)))
         self.nested = nested
         shape = (len(self.keys), len(self.theta_nodes), len(self.s_nodes))
         mean, sd, count = np.full(shape, np.nan), np.zeros(shape), np.zeros(shape, dtype=int)
@@ -238,4 +247,4 @@ def observable_unit(test: str) -> str:
 
 
 __all__ = ["CALIBRATION", "Calibrated", "Plan", "Surface", "SUPPORTED_TESTS", "run_plan", "simulated_conditions",
-           "condition_key"]
+           "condition_key", "strength_nodes"]

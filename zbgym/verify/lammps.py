@@ -209,19 +209,137 @@ def drop_measurements(damping: str = "coeff_restitution", coefficient: float = 0
 
 def _repeat_table(test, observable, values, sd, repeats, rng):
     """Measurement rows (zbgym.measurements format): each (conditions, value) repeated with
-    Gaussian noise of s.d. `sd`, clipped at zero."""
+    Gaussian noise of s.d. `sd`, clipped at zero; a value may also be a sequence, one per
+    repeat (a granule that differs from repeat to repeat)."""
     import pandas as pd
 
     from ..measurements import condition_columns
 
     rows = []
     for conditions, value in values:
+        per_repeat = np.broadcast_to(np.asarray(value, dtype=np.float64), (repeats,))
         for r in range(repeats):
             row = {c: math.nan for c in condition_columns()}
             row.update({"test": test, "observable": observable, "kind": "repeat", "sd": math.nan, "n": 1,
-                        "value": max(0.0, value + sd * rng.standard_normal()), "repeat": r + 1, **conditions})
+                        "value": max(0.0, per_repeat[r] + sd * rng.standard_normal()), "repeat": r + 1, **conditions})
             rows.append(row)
     return pd.DataFrame(rows)
+
+
+def clump_drop_rebound_mm(height_mm: float, aspect_ratio: float, quaternion, spheres: int = 3, e: float = 0.437,
+                          time_step_fraction: float | None = None) -> float:
+    """The drop bench with a clump in LAMMPS: zbgym's clump of `spheres` overlapping spheres
+    on a line (zbgym.granule, the study's volume-equivalent diameter, length/width
+    `aspect_ratio`) turned by `quaternion`, released at rest with its lowest point
+    `height_mm` above the silicone; the rebound of the lowest point, in mm, by the bench's
+    definition (zbgym.benches.drop). The clump is `fix rigid single`, its mass and inertia
+    those of the union of its spheres (`infile`: LAMMPS would count the overlaps twice),
+    gravity on the body through `fix rigid ... gravity`, the sheet `fix wall/gran` with the
+    drop's law (e_pw = e, no friction). Time step: the fraction of the sphere's Rayleigh step
+    (default: the drop's converged one)."""
+    from dataclasses import replace
+
+    from ..benches.drop import CONVERGED_TIME_STEP_FRACTION
+    from ..dem.materials import effective_shear_modulus, effective_youngs_modulus, rayleigh_time_step
+    from ..granule import rotation_matrix
+    from ..study import GRANULE, SILICONE, STUDY_GRANULE
+
+    granule = replace(STUDY_GRANULE, aspect_ratio=float(aspect_ratio), spheres=int(spheres))
+    if granule.is_sphere:
+        raise ValueError("clump_drop_rebound_mm needs a clump: aspect_ratio > 1 and spheres >= 2")
+    q = np.asarray(quaternion, dtype=np.float64)
+    q = q / np.linalg.norm(q)
+    d = granule.diameter
+    offsets, radii = granule.spheres_at(d, q)
+    r = float(radii[0])
+    body = granule.body((0.0, 0.0, 0.0), 0, d, q)
+    rot = rotation_matrix(q)
+    inertia = rot @ body.inertia @ rot.T  # world frame, as infile wants it
+    h = height_mm * 1e-3
+    com = np.array([0.0, 0.0, h - float(np.min(offsets[:, 2] - radii))])
+    e_star = effective_youngs_modulus(GRANULE, SILICONE)
+    g_star = effective_shear_modulus(GRANULE, SILICONE)
+    e_wall, nu_wall = equivalent_wall(e_star, g_star)
+    law = (f"hertz/material {e_wall:.10g} {e:.10g} {nu_wall:.10g} tangential mindlin NULL "
+           f"{tangential_damping_ratio(e_star, g_star):.10g} 0.0 damping coeff_restitution")
+    fraction = CONVERGED_TIME_STEP_FRACTION if time_step_fraction is None else time_step_fraction
+    dt = fraction * rayleigh_time_step(r, GRANULE)
+    g = 9.81
+    every = 10  # steps between samples; the apex of the lowest point moves < 1 um between them
+    chunk = 20  # the bench looks at the state every 20 steps (drop._CHUNK)
+    t_end = 2.2 * math.sqrt(2 * h / g) + 0.05
+    # Without friction the sheet pushes only along z: the clump never moves sideways, so a
+    # narrow box (LAMMPS's neighbour bins fill the whole box).
+    lo, hi = (-0.03, -0.03, -0.01), (0.03, 0.03, h + 0.05)
+    i = inertia
+    infile = (f"1\n1 {body.mass:.17g} {com[0]:.17g} {com[1]:.17g} {com[2]:.17g} {i[0, 0]:.17g} {i[1, 1]:.17g} "
+              f"{i[2, 2]:.17g} {i[0, 1]:.17g} {i[0, 2]:.17g} {i[1, 2]:.17g} 0 0 0 0 0 0 0 0 0\n")
+    data = data_text(com + offsets, np.zeros((len(radii), 3)), 2 * r, GRANULE.density, lo, hi)
+    deck = f"""units si
+atom_style sphere
+atom_modify map array
+boundary f f f
+newton off
+comm_modify vel yes
+read_data in.data
+pair_style granular
+pair_coeff * * {law}
+group none empty
+fix g none gravity {g} vector 0 0 -1
+fix body all rigid single infile body.txt gravity g
+thermo_style custom step
+timestep {dt:.12g}
+neighbor {0.3 * r:.10g} bin
+neigh_modify delay 0 every 1 check yes exclude type 1 1
+fix wz all wall/gran granular {law} zplane 0.0 NULL
+variable zl atom z-radius
+compute low all reduce min v_zl
+fix out all print {every} "$(step) $(c_low:%.15g) $(f_body[1][6]:%.15g) $(f_body[1][3]:%.15g)" file traj.txt screen no
+run {int(t_end / dt)}
+"""
+    _, files = run_deck(deck, {"in.data": data, "body.txt": infile})
+    rows = np.array([[float(x) for x in line.split()] for line in files["traj.txt"].splitlines()
+                     if line and line[0].isdigit()])
+    step, low, vz, zc = rows.T
+    reach = granule.bounding_radius(d)
+    # The bench's procedure on the sampled path: at each look (every `chunk` steps) a touch
+    # (lowest point below the sheet), then the first look clear of it: moving up, the apex
+    # follows; already falling, no rebound.
+    looks = np.flatnonzero(step % chunk == 0)
+    touched = looks[low[looks] < 0.0]
+    if not len(touched):
+        raise RuntimeError("LAMMPS clump drop: the clump never reached the sheet")
+    clear = looks[(looks > touched[0]) & (low[looks] >= 0.0)]
+    if not len(clear):
+        raise RuntimeError("LAMMPS clump drop: the clump did not leave the sheet in the time run")
+    k = clear[0]
+    if vz[k] <= 0.0:
+        return 0.0
+    best, apex = low[k], zc[k]
+    for n in range(k + 1, len(step)):
+        if low[n] < 0.0:
+            break
+        best, apex = max(best, low[n]), max(apex, zc[n])
+        if vz[n] < 0.0 and zc[n] < apex - reach:
+            break
+    return float(best * 1e3)
+
+
+def clump_drop_measurements(aspect_ratio: float = 1.5, spheres: int = 3, e: float = 0.437, heights_mm=None,
+                            repeats: int = 5, noise_sd: float | None = None, seed: int = 0):
+    """A drop measurement table made by LAMMPS with a clump (clump_drop_rebound_mm): a new
+    uniformly random orientation for every repeat at every height (synth's default heights),
+    plus Gaussian noise per repeat (synth's default s.d.)."""
+    from ..granule import random_quaternion
+    from ..synth import DEFAULT_CONDITIONS, NOISE_SD
+
+    heights = [c["drop_height_mm"] for c in DEFAULT_CONDITIONS["drop"]] if heights_mm is None else heights_mm
+    turns = np.random.default_rng([seed, 7])
+    values = [({"drop_height_mm": float(h)},
+               [clump_drop_rebound_mm(h, aspect_ratio, random_quaternion(turns), spheres, e) for _ in range(repeats)])
+              for h in heights]
+    return _repeat_table("drop", "rebound_height_mm", values, NOISE_SD["drop"] if noise_sd is None else noise_sd,
+                         repeats, np.random.default_rng([seed, 5]))
 
 
 def repose_deck(setup, ranks_side_by_side: bool = True) -> tuple[str, dict[str, str]]:
