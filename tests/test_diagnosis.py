@@ -69,6 +69,38 @@ def test_condition_likelihood_is_the_normal_and_chi2_densities():
     assert ll[0] - ll[1] != pytest.approx(0.0, abs=0.1)
 
 
+def test_heavy_tailed_scatter_gives_the_spread_satterthwaites_degrees_of_freedom():
+    """With the model's scatter of excess kurtosis k, the spread term is the density of s^2
+    where d s^2 / v ~ chi2_d, d = (n - 1) / (1 + (n - 1) k_y / (2 n)), k_y = k (sd^2 / v)^2."""
+    d = stats.TestData("drop", [{"drop_height_mm": 40.0}], np.array([5.0]), np.array([2.0]), np.array([5.0]), 0.2)
+    mean = np.array([[[5.0], [5.0]]])
+    sd = np.array([[[1.0], [2.0]]])  # two models, same mean, different scatter
+    kurt = 10.0
+    ll = stats.condition_terms(d, mean, sd, np.zeros_like(sd), kurtosis=kurt)[0, :, 0]
+    expected = []
+    for s in (1.0, 2.0):
+        v = 0.2**2 + s**2
+        dof = 4 / (1 + 4 * kurt * (s * s / v) ** 2 / 10)
+        assert dof < 4 / 2  # heavy tails: the spread of 5 repeats tells less than 2 degrees of freedom
+        expected.append(st.norm.logpdf(5.0, 5.0, math.sqrt(v / 5)) + st.chi2.logpdf(dof * 2.0 / v, dof)
+                        + math.log(dof / v))
+    assert ll == pytest.approx(expected, abs=1e-9)  # the whole density: d differs between the models
+    gauss = stats.condition_terms(d, mean, sd, np.zeros_like(sd))[0, :, 0]
+    assert abs((gauss[1] - gauss[0]) - (ll[1] - ll[0])) > 0.1  # the kurtosis changes the comparison
+
+
+@pytest.mark.parametrize("draw, excess", [("normal", 0.0), ("laplace", 3.0), ("exponential", 6.0)])
+def test_pooled_kurtosis_of_node_runs(draw, excess):
+    """Nodes of 12 runs at different scales (as a surface's nodes are): the pooled estimate
+    recovers the distribution's excess kurtosis."""
+    from zbgym.diagnosis.surface import pooled_excess_kurtosis
+
+    rng = np.random.default_rng(0)
+    groups = [getattr(rng, draw)(size=12) * scale for scale in rng.uniform(0.5, 2.0, size=3000)]
+    assert pooled_excess_kurtosis(groups) == pytest.approx(excess, abs=0.1 + 0.15 * excess)
+    assert pooled_excess_kurtosis([[1.0, 2.0, 3.0]]) == 0.0  # fewer than 4 runs: not estimated
+
+
 def test_lack_of_fit_f_is_the_textbook_one():
     d = stats.TestData("drop", [{}] * 3, np.array([1.0, 2.0, 4.0]), np.array([0.04, 0.09, 0.01]), np.array([4.0, 4.0, 4.0]), 0.2)
     mu = np.array([1.1, 2.0, 3.6])
@@ -89,6 +121,7 @@ class AnalyticSurface:
         self.a, self.b, self.scatter = a, b, scatter
         self.theta_nodes = np.array([0.5, 2.0])
         self.nested = nested
+        self.kurtosis = 0.0  # Gaussian scatter
 
     def strength_range(self):
         return (0.0 if self.nested else 0.25), 1.0
@@ -150,7 +183,7 @@ def test_an_effect_is_found_with_its_strength_and_predicts_held_out_conditions()
 
 # ---------------------------------------------------------------- end to end
 
-EFFECTS = ["restitution_speed", "air_drag", "shape"]
+EFFECTS = ["restitution_speed", "air_drag", "size_spread"]  # one random effect; a clump's runs cost more
 
 
 @pytest.fixture(scope="module")

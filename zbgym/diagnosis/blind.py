@@ -10,7 +10,6 @@ so all cases share one cache of them.
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np

@@ -112,7 +112,7 @@ def markdown(result, figures) -> str:
              + (f"; left out (not covered): {', '.join(result['skipped_tests'])}" if result["skipped_tests"] else "")
              + f". {result['runs']} bench runs, {result['seconds']:.0f} s"
              + (", quick grids" if result["quick"] else "") + ".",
-             f"Measurement noise assumed (s.d. per repeat): "
+             "Measurement noise assumed (s.d. per repeat): "
              + ", ".join(f"{t} {v:g}" for t, v in result["noise_sd"].items()) + ".", ""]
     lines += ["## Where: the sphere model, calibrated", "",
               "| test | parameter | fitted | lack of fit chi2 (dof, p) | F vs pure error (p) | repeats' s.d. / model's |",

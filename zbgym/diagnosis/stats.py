@@ -8,7 +8,13 @@ noise, known per test, plus the model's own run-to-run scatter); the simulated m
 own variance sigma_sim^2 / K (K runs per node). The mean and the spread of the repeats are
 independent sufficient statistics, so a condition contributes
 
-    log N(ybar; mu, v / n + sigma_sim^2 / K)  +  log chi2_{n-1}((n - 1) s^2 / v)  (if s known).
+    log N(ybar; mu, v / n + sigma_sim^2 / K)  +  log f_d(s^2; v)  (if s known),
+
+f_d the density of s^2 when d s^2 / v ~ chi2_d. For Gaussian repeats d = n - 1. A model
+whose runs scatter with excess kurtosis kappa (a clump's rebounds over orientations are
+skewed and heavy-tailed) gives y excess kurtosis kappa_y = kappa (sigma_sim^2 / v)^2, so
+Var(s^2) = v^2 (2 / (n - 1) + kappa_y / n), and d is Satterthwaite's 2 v^2 / Var(s^2): the
+spread of a few repeats then weighs as little as it tells.
 """
 from __future__ import annotations
 
@@ -17,9 +23,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import stats as st
+from scipy.special import gammaln
 
 from ..measurements import experiment_conditions
-from .surface import Surface, condition_key
+from .surface import condition_key
 
 # Points of the fine parameter axis: the log-likelihood of precise data peaks within a few
 # tenths of a percent of the observable, and with 121 points the parabola through the best
@@ -79,9 +86,18 @@ def pool(test: str, rows, noise_sd: float) -> TestData:
     return TestData(test, conds, np.array(ybar), np.array(s2), np.array(n), float(noise_sd))
 
 
-def condition_terms(data: TestData, mean, sd, mean_var, ybar=None, s2=None):
+def spread_dof(n, sd, v, kurtosis: float):
+    """Satterthwaite's degrees of freedom of the spread s^2 of n repeats whose model scatter sd
+    (of variance v with the noise) has excess kurtosis `kurtosis`: n - 1 for Gaussian
+    repeats, fewer for heavy tails (never more: a light-tailed scatter is not credited)."""
+    k_y = max(kurtosis, 0.0) * (sd**2 / v) ** 2
+    return (n - 1) / (1 + (n - 1) * k_y / (2 * n))
+
+
+def condition_terms(data: TestData, mean, sd, mean_var, ybar=None, s2=None, kurtosis: float = 0.0):
     """Log-likelihood of every condition on the grid: (conditions, theta, strength), or with
-    bootstrap data ybar, s2 of shape (B, conditions): (B, conditions, theta, strength)."""
+    bootstrap data ybar, s2 of shape (B, conditions): (B, conditions, theta, strength).
+    `kurtosis`: the excess kurtosis of the model's run-to-run scatter (Surface.kurtosis)."""
     m = data.m
     mean, sd, mean_var = mean[:m], sd[:m], mean_var[:m]
     ybar = data.ybar if ybar is None else ybar
@@ -93,9 +109,12 @@ def condition_terms(data: TestData, mean, sd, mean_var, ybar=None, s2=None):
     out = -0.5 * np.log(2 * np.pi * var_mean) - (y - mean) ** 2 / (2 * var_mean)
     has = data.has_s
     if has.any():
-        dof = (data.n - 1)[:, None, None]
-        s = np.where(has, np.nan_to_num(s2), 0.0)[..., None, None]
-        spread = -0.5 * dof * np.log(v) - dof * s / (2 * v)
+        # The whole density of s^2 (d s^2 / v ~ chi2_d), constants included: d varies with
+        # the model where its scatter is heavy-tailed.
+        d = np.maximum(spread_dof(n, sd, v, kurtosis), 1e-9)  # 0 only where n = 1 (masked below)
+        s = np.maximum(np.where(has, np.nan_to_num(s2), 1.0), 1e-300)[..., None, None]
+        x = d * s / v
+        spread = np.log(d / v) + (0.5 * d - 1) * np.log(x) - 0.5 * x - 0.5 * d * math.log(2.0) - gammaln(0.5 * d)
         out = out + np.where(has[:, None, None], spread, 0.0)
     return out
 
@@ -111,6 +130,7 @@ class Model:
     terms: dict = field(default_factory=dict)  # test -> (conditions, theta, strength)
     surfaces: dict = field(default_factory=dict)
     numerical: dict = field(default_factory=dict)  # test -> variance per condition, shared by all models
+    kurtosis: dict = field(default_factory=dict)  # test -> excess kurtosis of the model's scatter
 
     @classmethod
     def build(cls, effect, surfaces: dict, data: dict[str, TestData], numerical: dict | None = None):
@@ -121,12 +141,13 @@ class Model:
         strengths = np.array([0.0]) if effect == "none" else np.linspace(lo, hi, STRENGTH_POINTS)
         numerical = numerical or {t: s.numerical_variance() for t, s in surfaces.items()}
         theta, pred, terms = {}, {}, {}
+        kurtosis = {test: s.kurtosis for test, s in surfaces.items()}
         for test, s in surfaces.items():
             theta[test] = np.linspace(s.theta_nodes[0], s.theta_nodes[-1], THETA_POINTS)
             mean, sd, mean_var = s.evaluate(theta[test], strengths)
             pred[test] = (mean, sd, mean_var + numerical[test][:, None, None])
-            terms[test] = condition_terms(data[test], *pred[test])
-        return cls(effect, theta, strengths, pred, terms, dict(surfaces), numerical)
+            terms[test] = condition_terms(data[test], *pred[test], kurtosis=kurtosis[test])
+        return cls(effect, theta, strengths, pred, terms, dict(surfaces), numerical, kurtosis)
 
 
 def refine(values, axis):
@@ -230,7 +251,8 @@ def bootstrap_threshold(sphere: Model, sphere_fit: Fit, models: list[Model], dat
         out = []
         for a in range(0, draws, BOOTSTRAP_CHUNK):
             part = slice(a, min(draws, a + BOOTSTRAP_CHUNK))
-            terms = {t: condition_terms(data[t], *model.pred[t], ybar=ybar[t][part], s2=s2[t][part]) for t in data}
+            terms = {t: condition_terms(data[t], *model.pred[t], ybar=ybar[t][part], s2=s2[t][part],
+                                        kurtosis=model.kurtosis.get(t, 0.0)) for t in data}
             tot, _ = profile(terms)
             out.append(refine(tot, axis=-1)[0])
         return np.concatenate(out)

@@ -17,7 +17,6 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 
-from ..benches import BENCHES
 from ..benches.drop import CONVERGED_TIME_STEP_FRACTION
 from ..dem import EngineConfig
 from ..effects import EFFECTS
@@ -76,8 +75,15 @@ def strength_nodes(effect: str, quick: bool) -> tuple:
         return ()
     full, fast = EFFECT_STRENGTHS.get(effect, (STRENGTHS, QUICK_STRENGTHS))
     return fast if quick else full
-SEEDS = 6  # per node, for an effect that draws a new granule every repeat
-QUICK_SEEDS = 3
+
+
+# Runs per node for an effect that draws a new granule every repeat. Its scatter can be heavy-
+# tailed (a clump's rebound over orientations: pooled excess kurtosis about 75), and then a few
+# runs mostly miss the tail: with 3 or 6 per node a shape of 0.5 in LAMMPS's drops came out at
+# 0.84-1.00 with intervals missing it; with 12 (and the kurtosis in the spread's likelihood)
+# at 0.14-0.77, every interval holding 0.5 (docs/diagnosis.md). The full grids keep 12: more
+# is unmeasured, and a full drop, roll and slip file already needs 18900 runs.
+SEEDS = 12
 # Simulation seeds start here: apart from those zbgym synth uses (100 x seed + repeat).
 SEED_BASE = 1_000_000
 LOO_INFLATION = 8.0
@@ -109,7 +115,7 @@ class Plan:
     quick: bool
 
     def seeds(self, effect: str) -> list[int]:
-        k = (QUICK_SEEDS if self.quick else SEEDS) if effect != "none" and EFFECTS[effect].random else 1
+        k = SEEDS if effect != "none" and EFFECTS[effect].random else 1
         return [SEED_BASE + i for i in range(k)]
 
     def calls(self):
@@ -139,6 +145,26 @@ def run_plan(plan: Plan, workers: int = 1, cache_dir=None, progress: bool | None
                    config=CALIBRATION[test].config, workers=workers, out=path, progress=progress)
         out[test] = pd.concat([out[test], df], ignore_index=True) if test in out else df
     return out
+
+
+def pooled_excess_kurtosis(groups) -> float:
+    """Excess kurtosis of the runs about their node means, pooled over the nodes of 4 runs or
+    more: the sum of the nodes' fourth cumulants over the sum of their sigma^4, each estimated
+    without bias (Fisher's k4; sigma^4 from k2^2, whose mean is sigma^4 (1 + 2 / (K - 1)) + k4 /
+    K), so nodes of wide scatter weigh most; 0 where no node has 4 runs or any scatter."""
+    k4_sum = s4_sum = 0.0
+    for values in groups:
+        v = np.asarray(values, dtype=float)
+        k = len(v)
+        if k < 4:
+            continue
+        dev = v - v.mean()
+        m2, m4 = float(np.mean(dev**2)), float(np.mean(dev**4))
+        k2 = k * m2 / (k - 1)
+        k4 = k * k * ((k + 1) * m4 - 3 * (k - 1) * m2 * m2) / ((k - 1) * (k - 2) * (k - 3))
+        k4_sum += k4
+        s4_sum += (k2 * k2 - k4 / k) / (1 + 2 / (k - 1))
+    return max(0.0, k4_sum / s4_sum) if s4_sum > 0.0 else 0.0
 
 
 class Surface:
@@ -175,6 +201,7 @@ class Surface:
             if i is None or m is None or abs(self.theta_nodes[j] - t) > 1e-9:
                 continue
             groups.setdefault((i, j, m), []).append(rec["value"])
+        self.kurtosis = pooled_excess_kurtosis(groups.values())
         for (i, j, m), values in groups.items():
             v = np.asarray(values)
             # The arithmetic mean (what repeats average to), on the log axis for a rolling distance.
