@@ -282,7 +282,6 @@ def wall_closest_point(k, w_type, w_now, x, y, z):
             g[k, 2] + hc * az + rad * ez, -ex, -ey, -ez)
 
 
-
 @njit(cache=True)  # a compiled call: an IR-inlined one reference-counts the wall arrays
 def wall_distance(k, w_type, w_now, x, y, z):
     """Distance from (x, y, z) to wall k's surface and the unit normal towards the point. A

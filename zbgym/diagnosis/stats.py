@@ -88,9 +88,9 @@ def pool(test: str, rows, noise_sd: float) -> TestData:
 
 def spread_dof(n, sd, v, kurtosis: float):
     """Satterthwaite's degrees of freedom of the spread s^2 of n repeats whose model scatter sd
-    (of variance v with the noise) has excess kurtosis `kurtosis`: n - 1 for Gaussian
-    repeats, fewer for heavy tails (never more: a light-tailed scatter is not credited)."""
-    k_y = max(kurtosis, 0.0) * (sd**2 / v) ** 2
+    (of variance v with the noise) has excess kurtosis `kurtosis` (>= 0: Surface.kurtosis):
+    n - 1 for Gaussian repeats, fewer for heavy tails."""
+    k_y = kurtosis * (sd**2 / v) ** 2
     return (n - 1) / (1 + (n - 1) * k_y / (2 * n))
 
 

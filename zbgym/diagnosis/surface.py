@@ -62,9 +62,11 @@ CALIBRATION = {
 SUPPORTED_TESTS = tuple(CALIBRATION)
 STRENGTHS = (0.25, 0.5, 0.75, 1.0)
 QUICK_STRENGTHS = (0.5, 1.0)
-# Effects not nested in the sphere (zbgym.effects) get a node near 0, since their surface
-# starts at its lowest node: a clump's mean rebound falls from the sphere's to a third of it
-# already at S = 0.05 and then barely moves, so nodes from 0.25 up would misplace a weak shape.
+# Shape and cohesion are not nested in the sphere (zbgym.effects), so their surfaces start at
+# their lowest node, and they get one near 0: a clump's mean rebound falls from the sphere's to
+# a third of it already at S = 0.05 and then barely moves, so nodes from 0.25 up would misplace
+# a weak shape. (Type C rolling, not nested either, cannot: with almost no damping a roll never
+# ends.)
 _LOW_NODES = ((0.05, 0.25, 0.5, 0.75, 1.0), (0.05, 0.25, 0.5, 1.0))
 EFFECT_STRENGTHS = {"shape": _LOW_NODES, "cohesion": _LOW_NODES}
 

@@ -50,13 +50,14 @@ def granular_law(E, e, nu, xt, mu, mu_roll=0.0, k_roll=0.0, gamma_roll=0.0) -> s
     return law
 
 
-def granular_deck(pair_law, dt, skin, body="", data_file="in.data", rigid=False) -> str:
+def granular_deck(pair_law, dt, skin, body="", data_file="in.data", rigid=False, rigid_options="") -> str:
     """An input deck for equal spheres read from `data_file`, with `pair_style granular`,
     velocity-Verlet (nve/sphere) and a checked neighbour list; `body` holds the walls,
     gravity, runs and outputs of the case. `rigid`: all spheres are one rigid body (fix rigid
-    single, no pair forces inside it, thermo output reduced to the step: a rigid body leaves
-    the temperature compute no degrees of freedom)."""
-    motion = "fix int all nve/sphere" if not rigid else "fix body all rigid single\nthermo_style custom step"
+    single with `rigid_options`, no pair forces inside it, thermo output reduced to the step:
+    a rigid body leaves the temperature compute no degrees of freedom)."""
+    motion = ("fix int all nve/sphere" if not rigid
+              else f"fix body all rigid single {rigid_options}".rstrip() + "\nthermo_style custom step")
     exclude = " exclude type 1 1" if rigid else ""
     return f"""units si
 atom_style sphere
@@ -275,28 +276,15 @@ def clump_drop_rebound_mm(height_mm: float, aspect_ratio: float, quaternion, sph
     infile = (f"1\n1 {body.mass:.17g} {com[0]:.17g} {com[1]:.17g} {com[2]:.17g} {i[0, 0]:.17g} {i[1, 1]:.17g} "
               f"{i[2, 2]:.17g} {i[0, 1]:.17g} {i[0, 2]:.17g} {i[1, 2]:.17g} 0 0 0 0 0 0 0 0 0\n")
     data = data_text(com + offsets, np.zeros((len(radii), 3)), 2 * r, GRANULE.density, lo, hi)
-    deck = f"""units si
-atom_style sphere
-atom_modify map array
-boundary f f f
-newton off
-comm_modify vel yes
-read_data in.data
-pair_style granular
-pair_coeff * * {law}
-group none empty
+    # Gravity on the body at its centre of mass (an empty group for fix gravity): on the atoms
+    # it would act with their summed, overlap-counted mass.
+    deck = granular_deck(law, dt, 0.3 * r, f"""group none empty
 fix g none gravity {g} vector 0 0 -1
-fix body all rigid single infile body.txt gravity g
-thermo_style custom step
-timestep {dt:.12g}
-neighbor {0.3 * r:.10g} bin
-neigh_modify delay 0 every 1 check yes exclude type 1 1
 fix wz all wall/gran granular {law} zplane 0.0 NULL
 variable zl atom z-radius
 compute low all reduce min v_zl
 fix out all print {every} "$(step) $(c_low:%.15g) $(f_body[1][6]:%.15g) $(f_body[1][3]:%.15g)" file traj.txt screen no
-run {int(t_end / dt)}
-"""
+run {int(t_end / dt)}""", rigid=True, rigid_options="infile body.txt gravity g")
     _, files = run_deck(deck, {"in.data": data, "body.txt": infile})
     rows = np.array([[float(x) for x in line.split()] for line in files["traj.txt"].splitlines()
                      if line and line[0].isdigit()])
