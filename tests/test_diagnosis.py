@@ -89,6 +89,27 @@ def test_heavy_tailed_scatter_gives_the_spread_satterthwaites_degrees_of_freedom
     assert abs((gauss[1] - gauss[0]) - (ll[1] - ll[0])) > 0.1  # the kurtosis changes the comparison
 
 
+@pytest.mark.parametrize("kurt", [0.0, 10.0])
+def test_spread_deviance_is_twice_the_spread_likelihood_below_its_best(kurt):
+    """The gap scores a spread with the degrees of freedom the likelihood gives it: the
+    deviance is 2 (max over v - value at v) of the spread term with d held, so a heavy-tailed
+    scatter (fewer degrees of freedom) makes the same spread mismatch cost less."""
+    s2, n, noise, sd = 2.0, 5.0, 0.2, 1.0
+    d = stats.TestData("drop", [{"drop_height_mm": 40.0}], np.array([5.0]), np.array([s2]), np.array([n]), noise)
+    v = noise**2 + sd**2
+    dof = stats.spread_dof(n, sd, v, kurt)
+
+    def spread_ll(var):
+        return st.chi2.logpdf(dof * s2 / var, dof) + math.log(dof / var)
+
+    expected = 2 * (spread_ll(s2) - spread_ll(v))
+    assert stats.spread_deviance(d, np.array([sd]), kurt) == pytest.approx(expected, rel=1e-9)
+    if kurt:
+        assert stats.spread_deviance(d, np.array([sd]), kurt) < 0.5 * stats.spread_deviance(d, np.array([sd]))
+    check = stats.spread_check(d, np.array([sd]), kurt)
+    assert check["dof"] == pytest.approx(dof) and check["p_too_wide"] == pytest.approx(st.chi2.sf(dof * s2 / v, dof))
+
+
 @pytest.mark.parametrize("draw, excess", [("normal", 0.0), ("laplace", 3.0), ("exponential", 6.0)])
 def test_pooled_kurtosis_of_node_runs(draw, excess):
     """Nodes of 12 runs at different scales (as a surface's nodes are): the pooled estimate

@@ -170,7 +170,7 @@ def _assess(model: Model, f, data: dict, fitted: int) -> dict:
         mean, sd, mean_var = predictions(model, f, test)
         z = standardized(d, mean, sd, mean_var)
         z_all += list(z)
-        deviance += float(np.sum(z**2)) + stats.spread_deviance(d, sd)
+        deviance += float(np.sum(z**2)) + stats.spread_deviance(d, sd, model.kurtosis.get(test, 0.0))
         cal = CALIBRATION[test]
         value = float(cal.from_axis(f.theta[test]))
         axis = model.theta[test]
@@ -184,7 +184,7 @@ def _assess(model: Model, f, data: dict, fitted: int) -> dict:
                           for c, y, mu, r in zip(d.conditions, d.ybar, mean, z)],
             "lack_of_fit": lack_of_fit(d, mean, sd, mean_var, fitted),
             "trends": stats.trends(d, z),
-            "spread": stats.spread_check(d, sd),
+            "spread": stats.spread_check(d, sd, model.kurtosis.get(test, 0.0)),
         }
         located += [{"test": test, "condition": dict(c), "residual": float(r)}
                     for c, r in zip(d.conditions, z) if abs(r) > 2]

@@ -244,7 +244,8 @@ def bootstrap_threshold(sphere: Model, sphere_fit: Fit, models: list[Model], dat
         v = d.noise_sd**2 + sd[: d.m] ** 2
         se = np.sqrt(v / d.n + mean_var[: d.m])
         ybar[test] = mean[: d.m] + se * rng.standard_normal((draws, d.m))
-        dof = np.maximum(d.n - 1, 1)
+        # The spreads with the degrees of freedom the likelihood gives them (spread_dof).
+        dof = np.where(d.n > 1, spread_dof(d.n, sd[: d.m], v, sphere.kurtosis.get(test, 0.0)), 1.0)
         s2[test] = np.where(d.has_s, v * rng.chisquare(dof, size=(draws, d.m)) / dof, np.nan)
 
     def total(model):
@@ -299,29 +300,35 @@ def lack_of_fit(data: TestData, mean, sd, mean_var, fitted: int) -> dict:
     return out
 
 
-def spread_check(data: TestData, sd) -> dict | None:
-    """Do the repeats scatter as the model says (noise plus its own scatter)?"""
+def spread_check(data: TestData, sd, kurtosis: float = 0.0) -> dict | None:
+    """Do the repeats scatter as the model says (noise plus its own scatter)? Each spread
+    counts with its Satterthwaite degrees of freedom (spread_dof), as in the likelihood."""
     has = data.has_s
     if not has.any():
         return None
-    v = data.noise_sd**2 + sd[: data.m] ** 2
-    dof = data.n[has] - 1
-    stat = float((dof * data.s2[has] / v[has]).sum())
+    v = data.noise_sd**2 + sd[: data.m][has] ** 2
+    dof = spread_dof(data.n[has], sd[: data.m][has], v, kurtosis)
+    stat = float((dof * data.s2[has] / v).sum())
     total = float(dof.sum())
-    ratio = math.sqrt(float((dof * data.s2[has]).sum()) / float((dof * v[has]).sum()))
+    ratio = math.sqrt(float(((data.n[has] - 1) * data.s2[has]).sum()) / float(((data.n[has] - 1) * v).sum()))
     return {"sd_ratio": ratio, "p_too_wide": float(st.chi2.sf(stat, total)),
-            "p_too_narrow": float(st.chi2.cdf(stat, total)), "dof": int(total)}
+            "p_too_narrow": float(st.chi2.cdf(stat, total)), "dof": float(total)}
 
 
-def spread_deviance(data: TestData, sd) -> float:
+def spread_deviance(data: TestData, sd, kurtosis: float = 0.0) -> float:
     """Deviance of the repeats' spreads against the model's variance v: the sum over
-    conditions of (n - 1) (s^2/v - 1 - log(s^2/v)), zero when they scatter as predicted."""
+    conditions of d (s^2/v - 1 - log(s^2/v)), d the spread's Satterthwaite degrees of freedom
+    (spread_dof, n - 1 for Gaussian repeats), zero when they scatter as predicted: twice the
+    spread term's log-likelihood below its best over v (d held), so the gap weighs a spread
+    as the fit does."""
     has = data.has_s
     if not has.any():
         return 0.0
-    v = data.noise_sd**2 + sd[: data.m][has] ** 2
+    sd = sd[: data.m][has]
+    v = data.noise_sd**2 + sd**2
     r = data.s2[has] / v
-    return float(((data.n[has] - 1) * (r - 1 - np.log(np.maximum(r, 1e-300)))).sum())
+    d = spread_dof(data.n[has], sd, v, kurtosis)
+    return float((d * (r - 1 - np.log(np.maximum(r, 1e-300)))).sum())
 
 
 def trends(data: TestData, z) -> list[dict]:
