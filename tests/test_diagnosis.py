@@ -14,6 +14,7 @@ from zbgym.cli import main
 from zbgym.diagnosis import diagnose, stats
 from zbgym.diagnosis.stats import Model, fit, heldout, lack_of_fit, pool
 from zbgym.dem import EngineConfig
+from zbgym.effects import EFFECTS as ALL_EFFECTS
 from zbgym.measurements import read_measurements
 from zbgym.synth import NOISE_SD, synthesize
 
@@ -202,6 +203,89 @@ def test_an_effect_is_found_with_its_strength_and_predicts_held_out_conditions()
     assert gap(models[0]) < 2 < gap(sphere)
 
 
+# ---------------------------------------------------------------- repose's plumbing
+
+@pytest.mark.parametrize("quick", [True, False])
+@pytest.mark.parametrize("effect", list(ALL_EFFECTS))
+def test_a_costly_tests_strength_grid_spans_the_same_range(effect, quick):
+    """All tests share one strength, so repose's coarser grid must reach the same ends as the
+    drop's (a non-nested effect's lowest node, or the sphere at 0) and be coarser."""
+    from zbgym.diagnosis.surface import strength_nodes
+
+    cheap, costly = strength_nodes(effect, quick), strength_nodes(effect, quick, "repose")
+    assert max(costly) == max(cheap) and set(costly) <= set(cheap) | set(strength_nodes(effect, True))
+    assert min(costly) == min(cheap) or ALL_EFFECTS[effect].nested
+    assert len(costly) <= len(cheap) and (not quick or len(costly) <= 2)  # coarser: a quick grid's ends only
+
+
+def test_repose_is_simulated_at_the_measured_fill_and_no_slower_than_the_fidelitys_lift():
+    from zbgym.diagnosis.surface import bench_conditions
+
+    measured = {"lift_speed_mm_s": 0.5, "cylinder_diameter_mm": 60.0, "fill_height_mm": 100.0, "sheet_side_mm": 180.0}
+    sim = bench_conditions("repose", measured, "paper")
+    assert sim["lift_speed_mm_s"] == 2.0 and sim["fill_height_mm"] == 100.0 and sim["cylinder_diameter_mm"] == 60.0
+    assert sim["stiffness_scale"] == pytest.approx(0.1)
+    assert bench_conditions("repose", {**measured, "lift_speed_mm_s": 8.0}, "fast")["lift_speed_mm_s"] == 8.0
+    assert bench_conditions("drop", {"drop_height_mm": 40.0}) == {"drop_height_mm": 40.0}
+
+
+def test_repose_surface_pools_each_nodes_scatter_over_the_parameter():
+    """Three runs per node give a rough s.d.; repose's surface uses, per condition and
+    strength, the runs' s.d. pooled over the parameter's nodes (degrees of freedom weighted)."""
+    import pandas as pd
+
+    from zbgym.diagnosis.surface import CALIBRATION, Surface, bench_conditions
+
+    cal = CALIBRATION["repose"]
+    cond = bench_conditions("repose", {"lift_speed_mm_s": 5.0, "cylinder_diameter_mm": 40.0, "fill_height_mm": 61.3,
+                                       "sheet_side_mm": 120.0})
+    rng = np.random.default_rng(0)
+    rows, values = [], {}
+    for j, mu in enumerate(cal.grid(True)):
+        values[j] = 10 + 5 * j + rng.normal(0, 1.0 + j, size=3)
+        rows += [{**cond, "status": "ok", "value": float(v), "parameters": json.dumps({"mu_r_pp": float(mu)}),
+                  "effects": "{}"} for v in values[j]]
+    s = Surface("repose", "none", pd.DataFrame(rows), [cond], quick=True)
+    pooled = math.sqrt(np.mean([np.var(v, ddof=1) for v in values.values()]))
+    assert s.node_sd[0, :, 0] == pytest.approx([pooled] * len(values))
+    assert s.node_mean[0, :, 0] == pytest.approx([v.mean() for v in values.values()])
+
+
+def test_repose_surface_from_three_runs_per_node_recovers_parameter_and_strength():
+    """Repose's plumbing end to end on an analytic pile: angle = 5 + 3 ln(mu_r / 0.005) + an
+    effect of 2 S deg at 40 mm and 6 S at 50 mm, with 0.5 deg run-to-run scatter, 3 runs per
+    node, its quick grid (S = 0 and 1 only). The sphere cannot follow the two cylinders; the
+    effect's strength and mu_r come back within their intervals."""
+    import pandas as pd
+
+    from zbgym.diagnosis.surface import CALIBRATION, Surface, bench_conditions
+
+    cal, rng = CALIBRATION["repose"], np.random.default_rng(5)
+    base = {"lift_speed_mm_s": 5.0, "fill_height_mm": 61.3, "sheet_side_mm": 120.0}
+    conds = [bench_conditions("repose", {**base, "cylinder_diameter_mm": d}) for d in (40.0, 50.0)]
+
+    def angle(mu, strength, d):
+        return 5 + 3 * math.log(mu / 0.005) + strength * (2 if d == 40.0 else 6)
+
+    rows = [{**c, "status": "ok", "value": angle(mu, st_, c["cylinder_diameter_mm"]) + 0.5 * rng.standard_normal(),
+             "parameters": json.dumps({"mu_r_pp": float(mu)}), "effects": json.dumps({"cohesion": st_} if st_ else {})}
+            for c in conds for mu in cal.grid(True) for st_ in (0.0, 0.05, 1.0) for _ in range(cal.seeds)]
+    runs = pd.DataFrame(rows)
+    n, noise = 10, 0.3
+    y = np.array([[angle(0.03, 0.6, c["cylinder_diameter_mm"]) + math.hypot(noise, 0.5) * rng.standard_normal()
+                   for _ in range(n)] for c in conds])
+    data = {"repose": stats.TestData("repose", [{**base, "cylinder_diameter_mm": c["cylinder_diameter_mm"]} for c in conds],
+                                     y.mean(1), y.var(1, ddof=1), np.full(2, float(n)), noise)}
+    sphere = Model.build("none", {"repose": Surface("repose", "none", runs, conds, quick=True)}, data)
+    effect = Model.build("cohesion", {"repose": Surface("repose", "cohesion", runs, conds, quick=True)}, data)
+    sf, ef = fit(sphere), fit(effect)
+    assert 2 * (ef.loglik - sf.loglik) > 10
+    lo, hi = ef.interval
+    assert lo <= 0.6 <= hi and hi - lo < 0.5
+    assert float(cal.from_axis(ef.theta["repose"])) == pytest.approx(0.03, rel=0.3)
+    assert effect.surfaces["repose"].node_sd.max() == pytest.approx(0.5, rel=0.4)  # pooled over 3 x 3 runs
+
+
 # ---------------------------------------------------------------- end to end
 
 EFFECTS = ["restitution_speed", "air_drag", "size_spread"]  # one random effect; a clump's runs cost more
@@ -245,7 +329,13 @@ def test_diagnose_command_rejects_bad_input_before_any_run(tmp_path, capsys):
     (busy / "notes.txt").write_text("mine")
     bad = tmp_path / "bad.csv"
     bad.write_text("test,observable,value\ndrop,rebound_height_mm,-1\n")
+    pile = tmp_path / "pile.csv"
+    pile.write_text("test,observable,value\nrepose,angle_of_repose_deg,17.5\n")
     for argv, message in [
+        ([str(pile)], "repose is diagnosed when asked"),
+        ([str(good), "--tests", "drop,bounce"], "does not cover test 'bounce'"),
+        ([str(good), "--tests", "roll"], "test 'roll' has no rows in the file"),
+        ([str(pile), "--tests", "repose", "--fidelity", "rough"], "unknown repose fidelity 'rough'"),
         ([str(bad)], "bad.csv, line 2, column value"),
         ([str(good), "--effects", "shape,gravity"], "unknown effect 'gravity'"),
         ([str(good), "--out", str(other)], "holds another diagnosis"),

@@ -6,7 +6,8 @@
     zbgym synth --effect NAME[=S] | none [--effect ...] [--tests drop,roll,slip,repose]
           [--conditions FILE] [--repeats 5] [--noise-sd TEST=SD ...] [--seed N]
           [--fidelity fast] [--workers N] --out FILE [--json]
-    zbgym diagnose FILE [--effects all|LIST] [--budget N] [--workers N] [--out DIR] [--quick]
+    zbgym diagnose FILE [--effects all|LIST] [--tests LIST] [--fidelity F] [--budget N] [--workers N]
+                   [--out DIR] [--quick]
           [--noise-sd TEST=SD ...] [--seed N] [--json]
     zbgym calibrate [--data FILE] [--calibrator gpbo|rsm|grid|random] [--budget N]
           [--repose-budget FAST,PAPER] [--workers N] [--scheduler ADDRESS] [--out DIR] [--resume]
@@ -110,6 +111,10 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--workers", default="1", help="runs at once, in processes (default 1)")
     d.add_argument("--out", default="diagnosis", metavar="DIR", help="folder of the report and runs (default %(default)s)")
     d.add_argument("--quick", action="store_true", help="coarser grids, fewer seeds and bootstrap draws")
+    d.add_argument("--tests", default=None, metavar="LIST",
+                   help="tests to diagnose, comma-separated (default: the file's, repose only when named)")
+    d.add_argument("--fidelity", default=REPOSE_FIDELITY, help="repose only: the bench preset of its numerics: "
+                   "paper, fast (default) or tiny")
     d.add_argument("--noise-sd", action="append", metavar="TEST=SD",
                    help="measurement noise s.d. per repeat (default " + ", ".join(f"{k}={v:g}" for k, v in NOISE_SD.items()) + ")")
     d.add_argument("--seed", default="0", help="seed of the bootstrap (integer >= 0)")
@@ -285,9 +290,10 @@ def cmd_diagnose(a) -> int:
     workers = _whole(a.workers, "--workers", 1, 64)
     seed = _whole(a.seed, "--seed", 0)
     noise = _numbers(_pairs(a.noise_sd, "--noise-sd"), "--noise-sd")
+    tests = None if a.tests is None else [t.strip() for t in a.tests.split(",") if t.strip()]
     try:
         result = diagnose(table, effects=effects, quick=a.quick, workers=workers, out_dir=a.out, noise_sd=noise,
-                          budget=budget, seed=seed, progress=None, name=a.file)
+                          budget=budget, seed=seed, progress=None, name=a.file, tests=tests, fidelity=a.fidelity)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if a.json:

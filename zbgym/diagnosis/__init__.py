@@ -26,25 +26,43 @@ import time
 
 import numpy as np
 
+from ..benches.repose import FIDELITIES
 from ..effects import EFFECTS
 from ..study import STUDY_SWEEP_RANGES
-from ..synth import NOISE_SD
+from ..synth import NOISE_SD, REPOSE_FIDELITY
 from . import stats
 from .stats import LEVEL, TIE_MARGIN, Model, fit, heldout, lack_of_fit, pool, predictions, standardized
-from .surface import CALIBRATION, SUPPORTED_TESTS, Plan, Surface, run_plan, simulated_conditions
+from .surface import CALIBRATION, DEFAULT_TESTS, SUPPORTED_TESTS, Plan, Surface, run_plan, simulated_conditions
 
 BOOTSTRAP_DRAWS = 400
 QUICK_BOOTSTRAP_DRAWS = 200
 
 
-def check_inputs(table, effects=None, noise_sd=None, budget=None, quick=False):
+def check_inputs(table, effects=None, noise_sd=None, budget=None, quick=False, tests=None,
+                 fidelity=REPOSE_FIDELITY):
     """(the tests diagnosed, tests left out, effects, noise s.d. per test, the plan): every
-    input judged before any simulation."""
-    tests = [t for t in dict.fromkeys(table["test"]) if t in SUPPORTED_TESTS]
-    skipped = [t for t in dict.fromkeys(table["test"]) if t not in SUPPORTED_TESTS]
-    if not tests:
-        raise ValueError(f"the file has no rows of a test the diagnosis covers ({', '.join(SUPPORTED_TESTS)}); "
-                         f"it has: {', '.join(skipped)}")
+    input judged before any simulation. `tests`: those to diagnose (default: the file's, but
+    repose only when named, for its cost)."""
+    present = list(dict.fromkeys(table["test"]))
+    if tests is None:
+        tests = [t for t in present if t in DEFAULT_TESTS]
+        if not tests:
+            extra = ("; repose is diagnosed when asked (tests=[\"repose\"], --tests repose): its runs take "
+                     "seconds to minutes each" if "repose" in present else "")
+            raise ValueError(f"the file has no rows of a test the diagnosis covers by default "
+                             f"({', '.join(DEFAULT_TESTS)}); it has: {', '.join(present)}{extra}")
+    else:
+        tests = list(dict.fromkeys(tests))
+        for t in tests:
+            if t not in SUPPORTED_TESTS:
+                raise ValueError(f"the diagnosis does not cover test {t!r}; tests: {', '.join(SUPPORTED_TESTS)}")
+            if t not in present:
+                raise ValueError(f"test {t!r} has no rows in the file; it has: {', '.join(present)}")
+        if not tests:
+            raise ValueError("no tests to diagnose")
+    if fidelity not in FIDELITIES:
+        raise ValueError(f"unknown repose fidelity {fidelity!r}; choose one of: {', '.join(FIDELITIES)}")
+    skipped = [t for t in present if t not in tests]
     effects = tuple(EFFECTS) if effects in (None, "all") else tuple(effects)
     for e in effects:
         if e not in EFFECTS:
@@ -60,23 +78,25 @@ def check_inputs(table, effects=None, noise_sd=None, budget=None, quick=False):
         noise[t] = float(v)
     measured = {t: table[table["test"] == t].to_dict("records") for t in tests}
     data = {t: pool(t, rows, noise[t]) for t, rows in measured.items()}
-    plan = Plan({t: simulated_conditions(t, data[t].conditions) for t in tests}, effects, quick)
+    plan = Plan({t: simulated_conditions(t, data[t].conditions) for t in tests}, effects, quick, fidelity)
     if budget is not None and plan.runs() > budget:
         raise ValueError(f"the diagnosis needs {plan.runs()} bench runs, more than --budget {budget}; "
-                         f"raise the budget, use --quick ({Plan(plan.tests, effects, True).runs()} runs) "
+                         f"raise the budget, use --quick ({Plan(plan.tests, effects, True, fidelity).runs()} runs) "
                          f"or name fewer effects")
     return tests, skipped, effects, noise, data, plan
 
 
 def diagnose(table, effects=None, quick: bool = False, workers: int = 1, out_dir=None, noise_sd=None,
              budget: int | None = None, seed: int = 0, progress: bool | None = None,
-             name: str = "the measurements", cache_dir=None) -> dict:
+             name: str = "the measurements", cache_dir=None, tests=None, fidelity: str = REPOSE_FIDELITY) -> dict:
     """Diagnose a measurement table (zbgym.measurements); returns the result as a dict (and,
     with out_dir, writes report.md, figures and diagnosis.json there, its runs under
     out_dir/runs). `cache_dir` keeps the runs elsewhere: they depend only on the conditions,
-    not on the measured values, so diagnoses of files at the same conditions share them."""
+    not on the measured values, so diagnoses of files at the same conditions share them.
+    `tests`: the tests to diagnose (default: the file's except repose, which is costly);
+    `fidelity`: the repose bench's preset for its numerics (surface.bench_conditions)."""
     t0 = time.perf_counter()
-    tests, skipped, effects, noise, data, plan = check_inputs(table, effects, noise_sd, budget, quick)
+    tests, skipped, effects, noise, data, plan = check_inputs(table, effects, noise_sd, budget, quick, tests, fidelity)
     cache = cache_dir
     if out_dir is not None:
         import hashlib
@@ -86,12 +106,17 @@ def diagnose(table, effects=None, quick: bool = False, workers: int = 1, out_dir
 
         digest = hashlib.sha256(table.drop(columns=["line", "note"], errors="ignore").to_csv(index=False).encode())
         claim(out_dir, {"file": name, "sha256": digest.hexdigest(),
-                        "options": {"effects": list(effects), "quick": quick, "noise_sd": noise, "seed": seed}})
+                        "options": {"effects": list(effects), "quick": quick, "noise_sd": noise, "seed": seed,
+                                    "tests": list(tests), "fidelity": fidelity}})
         if cache is None:
             cache = Path(out_dir) / "runs"
-            cache.mkdir(exist_ok=True)
+    if cache is not None:
+        from pathlib import Path
+
+        Path(cache).mkdir(parents=True, exist_ok=True)
     runs = run_plan(plan, workers, cache, progress)
-    surfaces = {e: {t: Surface(t, e, runs[t], plan.tests[t], quick) for t in tests} for e in ("none", *effects)}
+    surfaces = {e: {t: Surface(t, e, runs[t], plan.bench_conditions(t), quick) for t in tests}
+                for e in ("none", *effects)}
     notes = []
     if not all(s.usable for s in surfaces["none"].values()):
         bad = [t for t, s in surfaces["none"].items() if not s.usable]
@@ -148,7 +173,7 @@ def diagnose(table, effects=None, quick: bool = False, workers: int = 1, out_dir
         "where": before,
         "after": after,
         "tests": tests, "skipped_tests": skipped, "effects": list(effects), "notes": notes,
-        "noise_sd": noise, "quick": quick, "runs": plan.runs(),
+        "noise_sd": noise, "quick": quick, "runs": plan.runs(), "fidelity": fidelity,
         "calibrated": {t: CALIBRATION[t].parameter for t in tests},
     }
     result["seconds"] = time.perf_counter() - t0

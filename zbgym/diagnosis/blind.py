@@ -39,7 +39,8 @@ def draw_cases(n: int, seed: int, effects=tuple(EFFECTS)) -> list[dict]:
 def run_case(case: dict, tests, quick: bool, workers: int, cache_dir, seed: int) -> dict:
     effects = {} if case["truth"] == "none" else {case["truth"]: case["strength"]}
     table = synthesize(effects, tests, repeats=5, seed=1000 * seed + case["case"], workers=workers, progress=False)
-    r = diagnose(table, quick=quick, workers=workers, cache_dir=cache_dir, seed=case["case"], progress=False)
+    r = diagnose(table, quick=quick, workers=workers, cache_dir=cache_dir, seed=case["case"], progress=False,
+                 tests=list(tests))
     named = next((x for x in r["ranking"] if x["effect"] == r["verdict"]), None)
     return {**case, "verdict": r["verdict"], "right": r["verdict"] == case["truth"],
             "statistic": r["ranking"][0]["statistic"], "threshold": r["threshold"],

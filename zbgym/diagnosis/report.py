@@ -109,7 +109,7 @@ def markdown(result, figures) -> str:
              f"**Verdict: {result['verdict']}**" + (" (no effect beats the sphere model beyond noise)"
                                                     if result["verdict"] == "none" else ""), "",
              f"Tests: {', '.join(result['tests'])}"
-             + (f"; left out (not covered): {', '.join(result['skipped_tests'])}" if result["skipped_tests"] else "")
+             + (f"; left out (not asked for: `--tests`): {', '.join(result['skipped_tests'])}" if result["skipped_tests"] else "")
              + f". {result['runs']} bench runs, {result['seconds']:.0f} s"
              + (", quick grids" if result["quick"] else "") + ".",
              "Measurement noise assumed (s.d. per repeat): "

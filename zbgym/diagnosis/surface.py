@@ -22,7 +22,9 @@ from ..dem import EngineConfig
 from ..effects import EFFECTS
 from ..measurements import experiment_conditions
 from ..sweep import sweep
-from ..synth import DEFAULT_CONDITIONS
+from ..benches.repose import conditions_for
+from ..synth import DEFAULT_CONDITIONS, REPOSE_FIDELITY
+from ..synth import simulation_conditions as simulation_conditions_of
 
 
 @dataclass(frozen=True)
@@ -37,6 +39,19 @@ class Calibrated:
     quick_nodes: int
     log_output: bool  # interpolate log(observable): rolling distance ~ 1 / mu_r
     config: EngineConfig | None = None  # numerics (None: the bench's defaults)
+    # Runs per node of a model without a random effect: 1 where the bench is deterministic;
+    # more where the bench's own set-up scatters (a repose fill's packing is seeded).
+    seeds: int = 1
+    # Runs per node of a model with one (SEEDS, below; fewer where one run already averages
+    # over many granules' draws, as a pile does).
+    random_seeds: int | None = None
+    # Pool each node's run-to-run s.d. over the parameter's nodes (per condition and strength):
+    # where a node has a few runs only, its own s.d. is too rough to interpolate.
+    pooled_scatter: bool = False
+    # One run costs seconds, not milliseconds: the effects' strength grids are coarser (the
+    # quick grid's ends in a quick run, the quick grid in a full one) and only the file's own
+    # conditions are simulated, no probes.
+    costly: bool = False
 
     def to_axis(self, value):
         v = np.asarray(value, dtype=float)
@@ -58,8 +73,15 @@ CALIBRATION = {
                        EngineConfig(time_step_fraction=CONVERGED_TIME_STEP_FRACTION)),
     "roll": Calibrated("mu_r_pw", 0.01, 0.3, "log", 13, 9, True),
     "slip": Calibrated("mu_s_pw", 0.3, 1.6, "atan", 5, 4, False),
+    # The pile's angle against its rolling friction, the parameter the sphere model has to
+    # absorb a shape or a size spread into. 3 runs per node for every model: the fill's
+    # packing is seeded, and a pile averages over its granules' shapes and sizes.
+    "repose": Calibrated("mu_r_pp", 0.005, 0.3, "log", 4, 3, False, seeds=3, random_seeds=3,
+                         pooled_scatter=True, costly=True),
 }
 SUPPORTED_TESTS = tuple(CALIBRATION)
+# Diagnosed only when asked (`tests=`): a repose run costs seconds to minutes, not milliseconds.
+DEFAULT_TESTS = tuple(t for t in SUPPORTED_TESTS if t != "repose")
 STRENGTHS = (0.25, 0.5, 0.75, 1.0)
 QUICK_STRENGTHS = (0.5, 1.0)
 # Shape and cohesion are not nested in the sphere (zbgym.effects), so their surfaces start at
@@ -71,12 +93,19 @@ _LOW_NODES = ((0.05, 0.25, 0.5, 0.75, 1.0), (0.05, 0.25, 0.5, 1.0))
 EFFECT_STRENGTHS = {"shape": _LOW_NODES, "cohesion": _LOW_NODES}
 
 
-def strength_nodes(effect: str, quick: bool) -> tuple:
-    """The strengths at which the diagnosis simulates an effect (full or quick grid)."""
+def strength_nodes(effect: str, quick: bool, test: str | None = None) -> tuple:
+    """The strengths at which the diagnosis simulates an effect (full or quick grid) in a
+    test. A costly test's grid is coarser: the grid's ends in a quick run, the quick grid and
+    the full grid's ends in a full one, so that its range is every other test's (they share
+    one strength; a nested effect's lower end is the sphere, S = 0)."""
     if effect == "none":
         return ()
     full, fast = EFFECT_STRENGTHS.get(effect, (STRENGTHS, QUICK_STRENGTHS))
-    return fast if quick else full
+    grid = fast if quick else full
+    if test is None or not CALIBRATION[test].costly:
+        return grid
+    ends = {max(grid)} if EFFECTS[effect].nested else {min(grid), max(grid)}
+    return tuple(sorted(ends if quick else ends | set(fast)))
 
 
 # Runs per node for an effect that draws a new granule every repeat. Its scatter can be heavy-
@@ -95,12 +124,25 @@ def condition_key(test: str, values: dict) -> tuple:
     return tuple(float(values[k]) for k in experiment_conditions(test))
 
 
+def bench_conditions(test: str, measured: dict, fidelity: str = REPOSE_FIDELITY) -> dict:
+    """The bench conditions that simulate a measurement's conditions: the same, except for
+    repose, which fills to the measured height at the fidelity's numerics
+    (synth.simulation_conditions) and lifts no slower than the fidelity's lift speed (the
+    `paper` preset's 2 mm/s is converged: the angle no longer changes below it)."""
+    if test != "repose":
+        return dict(measured)
+    out = simulation_conditions_of(test, measured, fidelity)
+    out["lift_speed_mm_s"] = max(float(measured["lift_speed_mm_s"]), conditions_for(fidelity)["lift_speed_mm_s"].default)
+    return out
+
+
 def simulated_conditions(test: str, measured: list[dict]) -> list[dict]:
     """The file's condition sets of a test, then the probes (synth's default conditions with
-    the file's first set's other conditions), without repeats."""
+    the file's first set's other conditions; none for a costly test), without repeats."""
     base = dict(measured[0])
+    probes = [] if CALIBRATION[test].costly else [{**base, **p} for p in DEFAULT_CONDITIONS[test]]
     out, seen = [], set()
-    for c in list(measured) + [{**base, **p} for p in DEFAULT_CONDITIONS[test]]:
+    for c in list(measured) + probes:
         k = condition_key(test, c)
         if k not in seen:
             seen.add(k)
@@ -115,10 +157,16 @@ class Plan:
     tests: dict  # test -> list of condition dicts (file's first, then probes)
     effects: tuple
     quick: bool
+    fidelity: str = REPOSE_FIDELITY  # the repose bench's preset (its numerics)
 
-    def seeds(self, effect: str) -> list[int]:
-        k = SEEDS if effect != "none" and EFFECTS[effect].random else 1
+    def seeds(self, effect: str, test: str) -> list[int]:
+        cal = CALIBRATION[test]
+        random = effect != "none" and EFFECTS[effect].random
+        k = (cal.random_seeds or SEEDS) if random else cal.seeds
         return [SEED_BASE + i for i in range(k)]
+
+    def bench_conditions(self, test: str) -> list[dict]:
+        return [bench_conditions(test, c, self.fidelity) for c in self.tests[test]]
 
     def calls(self):
         """(test, parameter sets, effect sets, seeds) of every sweep call."""
@@ -127,8 +175,8 @@ class Plan:
             params = [{cal.parameter: float(v)} for v in cal.grid(self.quick)]
             groups = {}
             for effect in ("none", *self.effects):
-                sets = [{}] if effect == "none" else [{effect: s} for s in strength_nodes(effect, self.quick)]
-                groups.setdefault(len(self.seeds(effect)), []).extend(sets)
+                sets = [{}] if effect == "none" else [{effect: s} for s in strength_nodes(effect, self.quick, test)]
+                groups.setdefault(len(self.seeds(effect, test)), []).extend(sets)
             for k, sets in groups.items():
                 yield test, params, sets, [SEED_BASE + i for i in range(k)]
 
@@ -143,7 +191,8 @@ def run_plan(plan: Plan, workers: int = 1, cache_dir=None, progress: bool | None
     out = {}
     for test, params, effect_sets, seeds in plan.calls():
         path = None if cache_dir is None else f"{cache_dir}/{test}.csv"
-        df = sweep(test, plan.tests[test], seeds, parameters=params, effects=effect_sets,
+        df = sweep(test, plan.bench_conditions(test), seeds, parameters=params, effects=effect_sets,
+                   fidelity=plan.fidelity if test == "repose" else None,
                    config=CALIBRATION[test].config, workers=workers, out=path, progress=progress)
         out[test] = pd.concat([out[test], df], ignore_index=True) if test in out else df
     return out
@@ -174,12 +223,13 @@ class Surface:
     calibrated parameter (on its axis) and one effect's strength."""
 
     def __init__(self, test: str, effect: str, runs, conditions: list[dict], quick: bool):
+        """`conditions`: the bench conditions simulated (Plan.bench_conditions)."""
         cal = CALIBRATION[test]
         self.test, self.effect, self.cal = test, effect, cal
         self.keys = [condition_key(test, c) for c in conditions]
         self.theta_nodes = cal.to_axis(cal.grid(quick))
         nested = effect == "none" or EFFECTS[effect].nested
-        self.s_nodes = np.array(([0.0] if nested else []) + list(strength_nodes(effect, quick)))
+        self.s_nodes = np.array(([0.0] if nested else []) + list(strength_nodes(effect, quick, test)))
         self.nested = nested
         shape = (len(self.keys), len(self.theta_nodes), len(self.s_nodes))
         mean, sd, count = np.full(shape, np.nan), np.zeros(shape), np.zeros(shape, dtype=int)
@@ -210,6 +260,11 @@ class Surface:
             mean[i, j, m] = math.log(max(v.mean(), 1e-9)) if cal.log_output else v.mean()
             sd[i, j, m] = v.std(ddof=1) if len(v) > 1 else 0.0
             count[i, j, m] = len(v)
+        if cal.pooled_scatter:
+            dof = np.maximum(count - 1, 0)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                pooled = np.sqrt((dof * sd**2).sum(axis=1, keepdims=True) / dof.sum(axis=1, keepdims=True))
+            sd = np.broadcast_to(np.nan_to_num(pooled), sd.shape).copy()
         self.node_mean, self.node_sd, self.node_count = mean, sd, count
         self.usable = bool(np.isfinite(mean).all())
         self.missing = int(np.isnan(mean).sum())
@@ -275,5 +330,5 @@ def observable_unit(test: str) -> str:
     return {"drop": "mm", "roll": "mm", "slip": "deg", "repose": "deg"}[test]
 
 
-__all__ = ["CALIBRATION", "Calibrated", "Plan", "Surface", "SUPPORTED_TESTS", "run_plan", "simulated_conditions",
-           "condition_key", "strength_nodes"]
+__all__ = ["CALIBRATION", "Calibrated", "DEFAULT_TESTS", "Plan", "Surface", "SUPPORTED_TESTS", "bench_conditions",
+           "run_plan", "simulated_conditions", "condition_key", "strength_nodes"]
