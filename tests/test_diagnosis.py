@@ -348,3 +348,13 @@ def test_diagnose_command_rejects_bad_input_before_any_run(tmp_path, capsys):
         err = capsys.readouterr().err
         assert message in err and "Traceback" not in err and err.count("\n") == 1
     assert not (tmp_path / "fresh" / "runs").exists() or not any((tmp_path / "fresh" / "runs").iterdir())
+
+
+@pytest.mark.parametrize("cases, message", [([("none", 0.0), ("gravity", 0.5)], "unknown effect 'gravity'"),
+                                            ([("shape", 0.5), ("air_drag", 1.5)], "must be in [0, 1]")])
+def test_named_cases_are_judged_before_any_run(cases, message, monkeypatch):
+    from zbgym.diagnosis import blind
+
+    monkeypatch.setattr(blind, "synthesize", lambda *a, **k: pytest.fail("ran before judging every case"))
+    with pytest.raises(ValueError, match=message.replace("[", r"\[").replace("]", r"\]")):
+        blind.listed_study(cases, ("drop",))

@@ -6,7 +6,8 @@
 Each case: effect "none" with probability NONE_SHARE, else one of the candidates uniformly;
 strength uniform in [STRENGTH_LOW, 1]; the file is `zbgym synth`'s (default conditions, 5
 repeats, default noise) with its own seed. The diagnosis's runs depend only on the conditions,
-so all cases share one cache of them.
+so all cases share one cache of them. `listed_study` runs named cases instead
+(scripts/diagnose_cases.py), optionally diagnosing each file twice, on more and on fewer tests.
 """
 from __future__ import annotations
 
@@ -36,16 +37,51 @@ def draw_cases(n: int, seed: int, effects=tuple(EFFECTS)) -> list[dict]:
     return cases
 
 
-def run_case(case: dict, tests, quick: bool, workers: int, cache_dir, seed: int) -> dict:
+def run_case(case: dict, tests, quick: bool, workers: int, cache_dir, seed: int, conditions=None,
+             synth_seed: int | None = None) -> dict:
+    """Write the case's file with zbgym synth (`conditions`: synth's, default its defaults)
+    and diagnose it without telling; `synth_seed` defaults to 1000 seed + case."""
     effects = {} if case["truth"] == "none" else {case["truth"]: case["strength"]}
-    table = synthesize(effects, tests, repeats=5, seed=1000 * seed + case["case"], workers=workers, progress=False)
+    synth_seed = 1000 * seed + case["case"] if synth_seed is None else synth_seed
+    table = synthesize(effects, tests, conditions=conditions, repeats=5, seed=synth_seed, workers=workers,
+                       progress=False)
+    return score(case, table, tests, quick, workers, cache_dir)
+
+
+def score(case: dict, table, tests, quick: bool, workers: int, cache_dir) -> dict:
+    """Diagnose a case's table on `tests` and score the verdict against the truth."""
     r = diagnose(table, quick=quick, workers=workers, cache_dir=cache_dir, seed=case["case"], progress=False,
                  tests=list(tests))
     named = next((x for x in r["ranking"] if x["effect"] == r["verdict"]), None)
     return {**case, "verdict": r["verdict"], "right": r["verdict"] == case["truth"],
             "statistic": r["ranking"][0]["statistic"], "threshold": r["threshold"],
+            "named_statistic": named["statistic"] if named else None,
+            "truth_statistic": next((x["statistic"] for x in r["ranking"] if x["effect"] == case["truth"]), None),
             "strength_found": named["strength"] if named else 0.0,
-            "gap_reduction": named["gap_reduction"] if named else 0.0, "seconds": r["seconds"]}
+            "strength_interval": named["strength_interval"] if named else None,
+            "gap_reduction": named["gap_reduction"] if named else 0.0, "seconds": r["seconds"],
+            "tests": ",".join(tests)}
+
+
+def listed_study(effects: list[tuple[str, float]], tests, compare_tests=None, conditions=None, quick: bool = True,
+                 workers: int = 1, cache_dir=None, seed_base: int = 0) -> pd.DataFrame:
+    """Named cases instead of drawn ones: case k is effect k (or "none") at its strength, its
+    file synth's with seed seed_base + k at `conditions`, diagnosed on `tests` and, when
+    given, again on `compare_tests` (what the extra tests add). One row per diagnosis."""
+    for effect, strength in effects:  # all judged before any run
+        if effect != "none" and effect not in EFFECTS:
+            raise ValueError(f"unknown effect {effect!r}; effects: none, {', '.join(EFFECTS)}")
+        if effect != "none" and not 0.0 <= strength <= 1.0:
+            raise ValueError(f"strength of {effect} must be in [0, 1], got {strength:g}")
+    rows = []
+    for k, (effect, strength) in enumerate(effects):
+        case = {"case": k, "truth": effect, "strength": float(strength)}
+        truth = {} if effect == "none" else {effect: float(strength)}
+        table = synthesize(truth, tests, conditions=conditions, repeats=5, seed=seed_base + k, workers=workers,
+                           progress=False)
+        for test_set in [tests] + ([compare_tests] if compare_tests else []):
+            rows.append(score(case, table, test_set, quick, workers, cache_dir))
+    return pd.DataFrame(rows)
 
 
 def detection_threshold(results: pd.DataFrame, effect: str) -> float | None:

@@ -1,0 +1,68 @@
+"""The diagnosis on named cases (zbgym.diagnosis.blind.listed_study): each case a zbgym synth
+file with one effect (or none) at a given strength, diagnosed without being told, on --tests
+and, with --compare, again on fewer tests (what the extra ones add).
+
+    python scripts/diagnose_cases.py --case rolling_type_c=0.6 --case none \\
+        --tests drop,roll,repose --compare drop,roll --repose-diameters 40,50 --seed-base 50 \\
+        [--full] [--workers 2] [--scratch DIR] [--json]
+
+Case k's file has synth seed SEED_BASE + k; the conditions are synth's defaults, except the
+repose's cylinder diameters (--repose-diameters). --scratch keeps the shared runs (a rerun
+resumes); by default they go to a temporary folder. With --json the last line is the rows as
+one JSON list.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+from zbgym.diagnosis.blind import listed_study
+from zbgym.synth import DEFAULT_CONDITIONS
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--case", action="append", required=True, metavar="EFFECT=S|none")
+    ap.add_argument("--tests", default="drop,roll")
+    ap.add_argument("--compare", default=None, metavar="TESTS")
+    ap.add_argument("--repose-diameters", default=None, metavar="D1,D2,...")
+    ap.add_argument("--seed-base", type=int, default=0)
+    ap.add_argument("--full", action="store_true", help="the diagnosis's full grids (default: --quick)")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--scratch", default=None)
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args(argv)
+    cases = []
+    for text in a.case:
+        name, _, value = text.partition("=")
+        try:
+            cases.append((name, 0.0 if name == "none" else float(value)))
+        except ValueError:
+            print(f"error: --case {text!r}: expected EFFECT=S or none", file=sys.stderr)
+            return 2
+    tests = a.tests.split(",")
+    conditions = [(t, c) for t in tests if t != "repose" for c in DEFAULT_CONDITIONS[t]]
+    if "repose" in tests:
+        diameters = ([float(d) for d in a.repose_diameters.split(",")] if a.repose_diameters
+                     else [c["cylinder_diameter_mm"] for c in DEFAULT_CONDITIONS["repose"]])
+        conditions += [("repose", {"cylinder_diameter_mm": d}) for d in diameters]
+    with tempfile.TemporaryDirectory(prefix="zbgym-cases-") as tmp:
+        runs = Path(a.scratch or tmp, "runs")
+        try:
+            rows = listed_study(cases, tests, a.compare.split(",") if a.compare else None, conditions,
+                                quick=not a.full, workers=a.workers, cache_dir=runs, seed_base=a.seed_base)
+        except ValueError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+    print(rows[["case", "truth", "strength", "tests", "verdict", "statistic", "threshold", "truth_statistic",
+                "strength_found", "gap_reduction"]].to_string(index=False, float_format=lambda x: f"{x:.2f}"))
+    if a.json:
+        print(json.dumps(rows.to_dict("records")))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
