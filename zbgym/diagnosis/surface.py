@@ -18,11 +18,11 @@ import numpy as np
 from scipy.interpolate import PchipInterpolator
 
 from ..benches.drop import CONVERGED_TIME_STEP_FRACTION
+from ..benches.repose import conditions_for
 from ..dem import EngineConfig
 from ..effects import EFFECTS
 from ..measurements import experiment_conditions
 from ..sweep import sweep
-from ..benches.repose import conditions_for
 from ..synth import DEFAULT_CONDITIONS, REPOSE_FIDELITY
 from ..synth import simulation_conditions as simulation_conditions_of
 
@@ -48,9 +48,8 @@ class Calibrated:
     # Pool each node's run-to-run s.d. over the parameter's nodes (per condition and strength):
     # where a node has a few runs only, its own s.d. is too rough to interpolate.
     pooled_scatter: bool = False
-    # One run costs seconds, not milliseconds: the effects' strength grids are coarser (the
-    # quick grid's ends in a quick run, the quick grid in a full one) and only the file's own
-    # conditions are simulated, no probes.
+    # One run costs seconds, not milliseconds: the effects' strength grids are coarser
+    # (strength_nodes) and only the file's own conditions are simulated, no probes.
     costly: bool = False
 
     def to_axis(self, value):
