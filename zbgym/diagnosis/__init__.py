@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -100,7 +101,6 @@ def diagnose(table, effects=None, quick: bool = False, workers: int = 1, out_dir
     cache = cache_dir
     if out_dir is not None:
         import hashlib
-        from pathlib import Path
 
         from .report import claim
 
@@ -111,8 +111,6 @@ def diagnose(table, effects=None, quick: bool = False, workers: int = 1, out_dir
         if cache is None:
             cache = Path(out_dir) / "runs"
     if cache is not None:
-        from pathlib import Path
-
         Path(cache).mkdir(parents=True, exist_ok=True)
     runs = run_plan(plan, workers, cache, progress)
     surfaces = {e: {t: Surface(t, e, runs[t], plan.bench_conditions(t), quick) for t in tests}
