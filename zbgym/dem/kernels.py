@@ -116,12 +116,59 @@ def store_history(hist, k, columns, h):
         hist[k, hn] = h[6]
 
 
+@njit(cache=True, inline="always")
+def kick_drift(b, half, step_dt, b_pos, b_vel, b_quat, b_angmom, b_omega, b_inv_mass, b_inv_inertia,
+               b_inv_i_sphere, b_sph_start, b_force, b_torque, s_offset, s_pos, s_vel,
+               s_pos_build, s_disp2, s_pos_wbuild, s_disp2w):
+    """First half kick and drift of body b; places its spheres and records how far each has
+    moved since the pair list and the near-wall lists were built."""
+    inv_m = b_inv_mass[b]
+    for a in range(3):
+        b_vel[b, a] += half * b_force[b, a] * inv_m
+        b_angmom[b, a] += half * b_torque[b, a]
+        b_pos[b, a] += step_dt * b_vel[b, a]
+    inv_i = b_inv_i_sphere[b]
+    if inv_i > 0.0:
+        # A lone sphere: no quaternion, no rotation of its inertia (a third of the
+        # step's cost in a bed of spheres, measured).
+        s = b_sph_start[b]
+        for a in range(3):
+            b_omega[b, a] = inv_i * b_angmom[b, a]
+            s_pos[s, a] = b_pos[b, a]
+            s_vel[s, a] = b_vel[b, a]
+        s_disp2[s] = moved2(s_pos, s_pos_build, s)
+        s_disp2w[s] = moved2(s_pos, s_pos_wbuild, s)
+        return
+    R = quat_to_matrix(b_quat, b)
+    wx, wy, wz = world_omega(R, b_inv_inertia, b_angmom, b)
+    rotate_quaternion(b_quat, b, wx, wy, wz, step_dt)
+    R = quat_to_matrix(b_quat, b)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+    # Contacts see the half-step velocities, as in LAMMPS. Predicting the full-step
+    # velocity (v + dt/2 a) made the dashpots more accurate at 20 % of Rayleigh but
+    # let granules in static packings spin up (an explicit damping instability).
+    wx, wy, wz = world_omega(R, b_inv_inertia, b_angmom, b)
+    b_omega[b, 0], b_omega[b, 1], b_omega[b, 2] = wx, wy, wz
+    for s in range(b_sph_start[b], b_sph_start[b + 1]):
+        ox = r00 * s_offset[s, 0] + r01 * s_offset[s, 1] + r02 * s_offset[s, 2]
+        oy = r10 * s_offset[s, 0] + r11 * s_offset[s, 1] + r12 * s_offset[s, 2]
+        oz = r20 * s_offset[s, 0] + r21 * s_offset[s, 1] + r22 * s_offset[s, 2]
+        s_pos[s, 0] = b_pos[b, 0] + ox
+        s_pos[s, 1] = b_pos[b, 1] + oy
+        s_pos[s, 2] = b_pos[b, 2] + oz
+        s_vel[s, 0] = b_vel[b, 0] + wy * oz - wz * oy
+        s_vel[s, 1] = b_vel[b, 1] + wz * ox - wx * oz
+        s_vel[s, 2] = b_vel[b, 2] + wx * oy - wy * ox
+        s_disp2[s] = moved2(s_pos, s_pos_build, s)
+        s_disp2w[s] = moved2(s_pos, s_pos_wbuild, s)
+
+
 def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
-               b_pos, b_vel, b_quat, b_angmom, b_omega, b_mass, b_inv_inertia, b_i_scalar,
-               b_inv_i_sphere, b_sph_start, b_force, b_torque, b_status, b_bad_value,
+               b_pos, b_vel, b_quat, b_angmom, b_omega, b_mass, b_inv_mass, b_inv_inertia, b_i_scalar,
+               b_inv_i_scalar, b_inv_i_sphere, b_sph_start, b_force, b_torque, b_status, b_bad_value,
                s_body, s_offset, s_radius, s_material, s_pos, s_vel, s_force, s_torque,
                s_pos_build, s_disp2, s_overlap, s_pos_wbuild, s_disp2w,
-               row_start, pair_j, pair_hist, inc_start, inc_code, pair_out,
+               row_start, pair_j, pair_reduced, pair_hist, inc_start, inc_code, pair_out,
                w_type, w_geom0, w_motion, w_mparam, w_material, w_now, w_hist,
                w_speed, w_tau_build, sw_count, sw_wall,
                model, coef,
@@ -129,7 +176,9 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
     """Advance up to n_steps; mode PRIME only computes the forces at the current state.
 
     `model` and `coef` are the contact law's tables (model.assemble); `gravity` and `b_drag`
-    (1/2 rho C_d A per body) the body forces. `b_inv_i_sphere` is 1/I for a body that is one
+    (1/2 rho C_d A per body) the body forces. `b_inv_mass` and `b_inv_i_scalar` are 1 / m and
+    1 / I_min, divided once at set-up (the same quotients, so the same bits, as dividing in
+    every step; a division per body and two per contact each step otherwise). `b_inv_i_sphere` is 1/I for a body that is one
     sphere at its centre (isotropic inertia: omega = L / I in any frame, and its orientation
     acts on nothing, so it is not integrated) and 0 for a clump. Returns (status, steps done, offending body,
     its value, time). Status REBUILD means a
@@ -163,49 +212,19 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
     half = 0.0 if prime else 0.5 * dt
     step_dt = 0.0 if prime else dt
     done = 0
+    drifted = False
     for it in range(n_iter):
         resuming = it == 0 and mode == RESUME
-        # 1. First half kick and drift of each body; place its spheres.
-        for b in prange(0 if resuming else nb):
-            inv_m = 1.0 / b_mass[b]
-            for a in range(3):
-                b_vel[b, a] += half * b_force[b, a] * inv_m
-                b_angmom[b, a] += half * b_torque[b, a]
-                b_pos[b, a] += step_dt * b_vel[b, a]
-            inv_i = b_inv_i_sphere[b]
-            if inv_i > 0.0:
-                # A lone sphere: no quaternion, no rotation of its inertia (a third of the
-                # step's cost in a bed of spheres, measured).
-                s = b_sph_start[b]
-                for a in range(3):
-                    b_omega[b, a] = inv_i * b_angmom[b, a]
-                    s_pos[s, a] = b_pos[b, a]
-                    s_vel[s, a] = b_vel[b, a]
-                s_disp2[s] = moved2(s_pos, s_pos_build, s)
-                s_disp2w[s] = moved2(s_pos, s_pos_wbuild, s)
-                continue
-            R = quat_to_matrix(b_quat, b)
-            wx, wy, wz = world_omega(R, b_inv_inertia, b_angmom, b)
-            rotate_quaternion(b_quat, b, wx, wy, wz, step_dt)
-            R = quat_to_matrix(b_quat, b)
-            r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
-            # Contacts see the half-step velocities, as in LAMMPS. Predicting the full-step
-            # velocity (v + dt/2 a) made the dashpots more accurate at 20 % of Rayleigh but
-            # let granules in static packings spin up (an explicit damping instability).
-            wx, wy, wz = world_omega(R, b_inv_inertia, b_angmom, b)
-            b_omega[b, 0], b_omega[b, 1], b_omega[b, 2] = wx, wy, wz
-            for s in range(b_sph_start[b], b_sph_start[b + 1]):
-                ox = r00 * s_offset[s, 0] + r01 * s_offset[s, 1] + r02 * s_offset[s, 2]
-                oy = r10 * s_offset[s, 0] + r11 * s_offset[s, 1] + r12 * s_offset[s, 2]
-                oz = r20 * s_offset[s, 0] + r21 * s_offset[s, 1] + r22 * s_offset[s, 2]
-                s_pos[s, 0] = b_pos[b, 0] + ox
-                s_pos[s, 1] = b_pos[b, 1] + oy
-                s_pos[s, 2] = b_pos[b, 2] + oz
-                s_vel[s, 0] = b_vel[b, 0] + wy * oz - wz * oy
-                s_vel[s, 1] = b_vel[b, 1] + wz * ox - wx * oz
-                s_vel[s, 2] = b_vel[b, 2] + wx * oy - wy * ox
-                s_disp2[s] = moved2(s_pos, s_pos_build, s)
-                s_disp2w[s] = moved2(s_pos, s_pos_wbuild, s)
+        # The next step's first half kick and drift join this step's second half kick (5.),
+        # one pass over the bodies instead of two; not on a call's last step, so that a call
+        # returns full-step velocities. The same operations in the same order: the same bits.
+        fuse = not prime and it + 1 < n_iter
+        # 1. First half kick and drift of each body; place its spheres. Done already at the end
+        # of the previous step (5.) within a call.
+        for b in prange(0 if resuming or drifted else nb):
+            kick_drift(b, half, step_dt, b_pos, b_vel, b_quat, b_angmom, b_omega, b_inv_mass, b_inv_inertia,
+                       b_inv_i_sphere, b_sph_start, b_force, b_torque, s_offset, s_pos, s_vel,
+                       s_pos_build, s_disp2, s_pos_wbuild, s_disp2w)
         if not resuming:
             t += step_dt
             update_wall_poses(t, w_type, w_geom0, w_motion, w_mparam, w_now)
@@ -256,7 +275,7 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                 ma = s_material[i]
                 mb = s_material[j]
                 if d2 >= rsum * rsum and not (jkr and jkr_holds(pair_hist[k, hn], law, pair_coefficients(coef, ma, mb),
-                                                                ri * rj / rsum, rsum - math.sqrt(d2))):
+                                                                pair_reduced[k, 0], rsum - math.sqrt(d2))):
                     if pair_out[k, 9] != NO_CONTACT:
                         for c in range(pair_hist.shape[1]):
                             pair_hist[k, c] = 0.0
@@ -279,12 +298,12 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                 mj = b_mass[bj]
                 ii = b_i_scalar[bi]
                 ij = b_i_scalar[bj]
-                inv_i_sum = 1.0 / ii + 1.0 / ij if roll_a else 0.0
+                inv_i_sum = b_inv_i_scalar[bi] + b_inv_i_scalar[bj] if roll_a else 0.0
                 inv_ir = 1.0 / (ii + mi * arm_i * arm_i) + 1.0 / (ij + mj * arm_j * arm_j) if roll_c else 0.0
                 fx, fy, fz, tx, ty, tz, mx, my, mz, h0, h1, h2, h3, h4, h5, h6 = contact_force(
                     load_history(pair_hist, k, columns), law, pair_coefficients(coef, ma, mb), nx, ny, nz, delta, vx, vy, vz,
                     wix - wjx, wiy - wjy, wiz - wjz,
-                    ri * rj / rsum, mi * mj / (mi + mj), arm_i, inv_i_sum, inv_ir, step_dt)
+                    pair_reduced[k, 0], pair_reduced[k, 1], arm_i, inv_i_sum, inv_ir, step_dt)
                 store_history(pair_hist, k, columns, (h0, h1, h2, h3, h4, h5, h6))
                 cx = ny * tz - nz * ty
                 cy = nz * tx - nx * tz
@@ -356,7 +375,7 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                 vz = s_vel[s, 2] - arm * (wix * ny - wiy * nx) - vwz
                 m = b_mass[b]
                 ii = b_i_scalar[b]
-                inv_i_sum = 1.0 / ii if roll_a else 0.0
+                inv_i_sum = b_inv_i_scalar[b] if roll_a else 0.0
                 inv_ir = 1.0 / (ii + m * arm * arm) if roll_c else 0.0
                 cfx, cfy, cfz, ctx, cty, ctz, mx, my, mz, h0, h1, h2, h3, h4, h5, h6 = contact_force(
                     load_history(w_hist, h, columns), law, pair_coefficients(coef, ma, mb), nx, ny, nz, delta, vx, vy, vz,
@@ -374,7 +393,8 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
             s_torque[s, 0], s_torque[s, 1], s_torque[s, 2] = tx, ty, tz
             s_overlap[s] = ov
 
-        # 5. Per body: total force and torque, second half kick, sanity checks.
+        # 5. Per body: total force and torque, second half kick, sanity checks; within a call,
+        # the next step's first half kick and drift (1.).
         for b in prange(nb):
             m = b_mass[b]
             fx = m * gravity[0]
@@ -411,7 +431,7 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                         bad = s_pos[s, a]
             b_force[b, 0], b_force[b, 1], b_force[b, 2] = fx, fy, fz
             b_torque[b, 0], b_torque[b, 1], b_torque[b, 2] = tx, ty, tz
-            inv_m = 1.0 / m
+            inv_m = b_inv_mass[b]
             for a in range(3):
                 b_vel[b, a] += half * b_force[b, a] * inv_m
                 b_angmom[b, a] += half * b_torque[b, a]
@@ -428,12 +448,17 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                 bad = total
             b_status[b] = status
             b_bad_value[b] = bad
+            if fuse:
+                kick_drift(b, half, step_dt, b_pos, b_vel, b_quat, b_angmom, b_omega, b_inv_mass, b_inv_inertia,
+                           b_inv_i_sphere, b_sph_start, b_force, b_torque, s_offset, s_pos, s_vel,
+                           s_pos_build, s_disp2, s_pos_wbuild, s_disp2w)
 
         for b in range(nb):
             if b_status[b] != OK:
                 return b_status[b], done, b, b_bad_value[b], t
         if not prime:
             done += 1
+        drifted = fuse
     return OK, done, -1, 0.0, t
 
 

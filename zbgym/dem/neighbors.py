@@ -114,6 +114,25 @@ def transfer_history(old_start, old_j, old_hist, new_start, new_j):
 
 
 @njit(cache=True)
+def reduced_pairs(row_start, pair_j, s_radius, s_body, b_mass):
+    """Per pair, the reduced radius R* = r_i r_j / (r_i + r_j) and mass m* = m_i m_j / (m_i + m_j),
+    formed once per list build (the same expressions as in the step, so the same bits; two
+    divisions per contact and step otherwise)."""
+    ns = row_start.shape[0] - 1
+    out = np.empty((pair_j.shape[0], 2))
+    for i in range(ns):
+        ri = s_radius[i]
+        mi = b_mass[s_body[i]]
+        for k in range(row_start[i], row_start[i + 1]):
+            j = pair_j[k]
+            rj = s_radius[j]
+            mj = b_mass[s_body[j]]
+            out[k, 0] = ri * rj / (ri + rj)
+            out[k, 1] = mi * mj / (mi + mj)
+    return out
+
+
+@njit(cache=True)
 def incidence(row_start, pair_j):
     """For each sphere, the pairs it is in, coded 2k (as i) or 2k + 1 (as j), in pair order."""
     ns = row_start.shape[0] - 1

@@ -15,7 +15,7 @@ from . import kernels
 from .bodies import Body
 from .materials import Interaction, InteractionTable, Material, rayleigh_time_step
 from .model import M_NORMAL, M_WIDTH, NORMAL_JKR, BodyForces, ContactLaw, assemble, jkr_separation_overlap
-from .neighbors import build_pairs, cell_grid, incidence, transfer_history
+from .neighbors import build_pairs, cell_grid, incidence, reduced_pairs, transfer_history
 from .walls import pack_walls, speed_bounds
 
 
@@ -101,6 +101,8 @@ class Simulation:
         # The rolling-torque limiter uses the smallest principal moment: the spin it stops
         # can never be reversed about any axis.
         self.b_i_scalar = np.linalg.eigvalsh(inertia)[:, 0].copy()
+        self.b_inv_i_scalar = 1.0 / self.b_i_scalar
+        self.b_inv_mass = 1.0 / self.b_mass
         self.b_inv_i_sphere = np.array([0.0 if self.config.sphere_orientation else _lone_sphere_inverse_inertia(b, I)
                                         for b, I in zip(bodies, inertia)])
         rot = np.array([_quat_matrix(q) for q in self.b_quat])
@@ -167,6 +169,7 @@ class Simulation:
         else:
             self.row_start, self.pair_j = np.zeros(ns + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)
         self.pair_hist = np.zeros((len(self.pair_j), width))
+        self.pair_reduced = reduced_pairs(self.row_start, self.pair_j, self.s_radius, self.s_body, self.b_mass)
         self.inc_start, self.inc_code = incidence(self.row_start, self.pair_j)
         self.pair_out = np.zeros((len(self.pair_j), kernels.PAIR_OUT_WIDTH))
         self._call(0, kernels.PRIME)
@@ -197,6 +200,7 @@ class Simulation:
                                        self.cell_size, self.ncell, self.skin + self.reach)
         self.pair_hist = transfer_history(self.row_start, self.pair_j, self.pair_hist, new_start, new_j)
         self.row_start, self.pair_j = new_start, new_j
+        self.pair_reduced = reduced_pairs(self.row_start, self.pair_j, self.s_radius, self.s_body, self.b_mass)
         self.inc_start, self.inc_code = incidence(self.row_start, self.pair_j)
         self.pair_out = np.zeros((len(self.pair_j), kernels.PAIR_OUT_WIDTH))
         self.s_pos_build[:] = self.s_pos
@@ -219,12 +223,12 @@ class Simulation:
     def _kernel_call(self, n_steps, mode):
         args = (
             n_steps, mode, self.time, self.dt, self.gravity, self.b_drag,
-            self.b_pos, self.b_vel, self.b_quat, self.b_angmom, self.b_omega, self.b_mass,
-            self.b_inv_inertia, self.b_i_scalar, self.b_inv_i_sphere, self.b_sph_start, self.b_force, self.b_torque,
+            self.b_pos, self.b_vel, self.b_quat, self.b_angmom, self.b_omega, self.b_mass, self.b_inv_mass,
+            self.b_inv_inertia, self.b_i_scalar, self.b_inv_i_scalar, self.b_inv_i_sphere, self.b_sph_start, self.b_force, self.b_torque,
             self.b_status, self.b_bad_value,
             self.s_body, self.s_offset, self.s_radius, self.s_material, self.s_pos, self.s_vel,
             self.s_force, self.s_torque, self.s_pos_build, self.s_disp2, self.s_overlap, self.s_pos_wbuild, self.s_disp2w,
-            self.row_start, self.pair_j, self.pair_hist, self.inc_start, self.inc_code, self.pair_out,
+            self.row_start, self.pair_j, self.pair_reduced, self.pair_hist, self.inc_start, self.inc_code, self.pair_out,
             self.w_type, self.w_geom0, self.w_motion, self.w_mparam, self.w_material, self.w_now, self.w_hist,
             self.w_speed, self.w_tau_build, self.sw_count, self.sw_wall,
             self.model, self.coef,
@@ -294,7 +298,7 @@ class Simulation:
         keep_s = keep_b[self.s_body]
         ns_old, nw = len(self.s_radius), len(self.walls)
         for name in ("b_pos", "b_vel", "b_quat", "b_angmom", "b_omega", "b_mass", "b_inv_inertia",
-                     "b_i_scalar", "b_inv_i_sphere", "b_force", "b_torque", "b_status", "b_bad_value", "b_drag"):
+                     "b_inv_mass", "b_i_scalar", "b_inv_i_scalar", "b_inv_i_sphere", "b_force", "b_torque", "b_status", "b_bad_value", "b_drag"):
             setattr(self, name, np.ascontiguousarray(getattr(self, name)[keep_b]))
         counts = np.diff(self.b_sph_start)[keep_b]
         self.b_sph_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
@@ -315,6 +319,7 @@ class Simulation:
         self.pair_j = sphere_index[self.pair_j[kept]].astype(np.int64)
         self.row_start = np.concatenate([[0], np.cumsum(np.bincount(new_i, minlength=int(keep_s.sum())))]).astype(np.int64)
         self.pair_hist = np.ascontiguousarray(self.pair_hist[kept])
+        self.pair_reduced = np.ascontiguousarray(self.pair_reduced[kept])
         self.pair_out = np.ascontiguousarray(self.pair_out[kept])
         self.inc_start, self.inc_code = incidence(self.row_start, self.pair_j)
         self.use_pairs = self.n_bodies > 1
