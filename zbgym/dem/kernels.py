@@ -168,7 +168,7 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                b_inv_i_scalar, b_inv_i_sphere, b_sph_start, b_force, b_torque, b_status, b_bad_value,
                s_body, s_offset, s_radius, s_material, s_pos, s_vel, s_force, s_torque,
                s_pos_build, s_disp2, s_overlap, s_pos_wbuild, s_disp2w,
-               row_start, pair_j, pair_reduced, pair_hist, inc_start, inc_code, pair_out,
+               row_start, pair_j, pair_reduced, pair_hist, inc_start, inc_pair, pair_out,
                w_type, w_geom0, w_motion, w_mparam, w_material, w_now, w_hist,
                w_speed, w_tau_build, sw_count, sw_wall,
                model, coef,
@@ -317,7 +317,7 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                 pair_out[k, 8] = -arm_j * cz - mz
                 pair_out[k, 9] = delta / min(ri, rj)
 
-        # 4. Per sphere: its pair forces in fixed order, then its wall contacts.
+        # 4. Per sphere: its pair forces in pair order (neighbors.incidence), then its wall contacts.
         for s in prange(ns):
             fx = 0.0
             fy = 0.0
@@ -326,22 +326,22 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
             ty = 0.0
             tz = 0.0
             ov = 0.0
-            for q in range(inc_start[s], inc_start[s + 1]):
-                k = inc_code[q] >> 1
-                if inc_code[q] & 1 == 0:
-                    fx += pair_out[k, 0]
-                    fy += pair_out[k, 1]
-                    fz += pair_out[k, 2]
-                    tx += pair_out[k, 3]
-                    ty += pair_out[k, 4]
-                    tz += pair_out[k, 5]
-                else:
-                    fx -= pair_out[k, 0]
-                    fy -= pair_out[k, 1]
-                    fz -= pair_out[k, 2]
-                    tx += pair_out[k, 6]
-                    ty += pair_out[k, 7]
-                    tz += pair_out[k, 8]
+            for q in range(inc_start[s], inc_start[s + 1]):  # pairs (i, s), i < s
+                k = inc_pair[q]
+                fx -= pair_out[k, 0]
+                fy -= pair_out[k, 1]
+                fz -= pair_out[k, 2]
+                tx += pair_out[k, 6]
+                ty += pair_out[k, 7]
+                tz += pair_out[k, 8]
+                ov = max(ov, pair_out[k, 9])
+            for k in range(row_start[s], row_start[s + 1]):  # pairs (s, j), s < j
+                fx += pair_out[k, 0]
+                fy += pair_out[k, 1]
+                fz += pair_out[k, 2]
+                tx += pair_out[k, 3]
+                ty += pair_out[k, 4]
+                tz += pair_out[k, 5]
                 ov = max(ov, pair_out[k, 9])
             b = s_body[s]
             r = s_radius[s]

@@ -3,8 +3,8 @@ contact history from the old list to the new one at each rebuild.
 
 The pair list is half (i < j) and stored row by row (CSR: pairs of sphere i are
 row_start[i]..row_start[i+1]), so each pair's force is computed once and written by the
-thread that owns row i; `incidence` lists, for every sphere, the pairs it takes part in,
-so forces are summed in a fixed order (bit-identical results with any thread count).
+thread that owns row i; `incidence` lists, for every sphere, the pairs it is the second
+sphere of, so forces are summed in a fixed order (bit-identical results with any thread count).
 """
 from __future__ import annotations
 
@@ -134,25 +134,24 @@ def reduced_pairs(row_start, pair_j, s_radius, s_body, b_mass):
 
 @njit(cache=True)
 def incidence(row_start, pair_j):
-    """For each sphere, the pairs it is in, coded 2k (as i) or 2k + 1 (as j), in pair order."""
+    """For each sphere j, the pairs (i, j) with i < j it is the second sphere of, in pair order
+    (CSR: inc_pair[inc_start[j]:inc_start[j + 1]]). Its own pairs are its row of the list.
+    The kernel sums a sphere's forces over these first, then over its row: the pair order in
+    which a sphere meets all its pairs (rows come in sphere order, j > i), fixed whatever
+    the threads."""
     ns = row_start.shape[0] - 1
     inc_start = np.zeros(ns + 1, dtype=np.int64)
-    for i in range(ns):
-        inc_start[i + 1] += row_start[i + 1] - row_start[i]
-        for k in range(row_start[i], row_start[i + 1]):
-            inc_start[pair_j[k] + 1] += 1
+    for k in range(pair_j.shape[0]):
+        inc_start[pair_j[k] + 1] += 1
     for i in range(ns):
         inc_start[i + 1] += inc_start[i]
     fill = inc_start[:-1].copy()
-    code = np.empty(inc_start[ns], dtype=np.int64)
-    for i in range(ns):
-        for k in range(row_start[i], row_start[i + 1]):
-            code[fill[i]] = 2 * k
-            fill[i] += 1
-            j = pair_j[k]
-            code[fill[j]] = 2 * k + 1
-            fill[j] += 1
-    return inc_start, code
+    inc_pair = np.empty(inc_start[ns], dtype=np.int64)
+    for k in range(pair_j.shape[0]):
+        j = pair_j[k]
+        inc_pair[fill[j]] = k
+        fill[j] += 1
+    return inc_start, inc_pair
 
 
 def cell_grid(lo, hi, cell_size, max_cells=4_000_000):

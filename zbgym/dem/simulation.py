@@ -170,7 +170,7 @@ class Simulation:
             self.row_start, self.pair_j = np.zeros(ns + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)
         self.pair_hist = np.zeros((len(self.pair_j), width))
         self.pair_reduced = reduced_pairs(self.row_start, self.pair_j, self.s_radius, self.s_body, self.b_mass)
-        self.inc_start, self.inc_code = incidence(self.row_start, self.pair_j)
+        self.inc_start, self.inc_pair = incidence(self.row_start, self.pair_j)
         self.pair_out = np.zeros((len(self.pair_j), kernels.PAIR_OUT_WIDTH))
         self._call(0, kernels.PRIME)
 
@@ -201,7 +201,7 @@ class Simulation:
         self.pair_hist = transfer_history(self.row_start, self.pair_j, self.pair_hist, new_start, new_j)
         self.row_start, self.pair_j = new_start, new_j
         self.pair_reduced = reduced_pairs(self.row_start, self.pair_j, self.s_radius, self.s_body, self.b_mass)
-        self.inc_start, self.inc_code = incidence(self.row_start, self.pair_j)
+        self.inc_start, self.inc_pair = incidence(self.row_start, self.pair_j)
         self.pair_out = np.zeros((len(self.pair_j), kernels.PAIR_OUT_WIDTH))
         self.s_pos_build[:] = self.s_pos
         self.n_rebuilds += 1
@@ -228,7 +228,7 @@ class Simulation:
             self.b_status, self.b_bad_value,
             self.s_body, self.s_offset, self.s_radius, self.s_material, self.s_pos, self.s_vel,
             self.s_force, self.s_torque, self.s_pos_build, self.s_disp2, self.s_overlap, self.s_pos_wbuild, self.s_disp2w,
-            self.row_start, self.pair_j, self.pair_reduced, self.pair_hist, self.inc_start, self.inc_code, self.pair_out,
+            self.row_start, self.pair_j, self.pair_reduced, self.pair_hist, self.inc_start, self.inc_pair, self.pair_out,
             self.w_type, self.w_geom0, self.w_motion, self.w_mparam, self.w_material, self.w_now, self.w_hist,
             self.w_speed, self.w_tau_build, self.sw_count, self.sw_wall,
             self.model, self.coef,
@@ -321,7 +321,7 @@ class Simulation:
         self.pair_hist = np.ascontiguousarray(self.pair_hist[kept])
         self.pair_reduced = np.ascontiguousarray(self.pair_reduced[kept])
         self.pair_out = np.ascontiguousarray(self.pair_out[kept])
-        self.inc_start, self.inc_code = incidence(self.row_start, self.pair_j)
+        self.inc_start, self.inc_pair = incidence(self.row_start, self.pair_j)
         self.use_pairs = self.n_bodies > 1
         self._call(0, kernels.PRIME)
         return int(mask.sum())
