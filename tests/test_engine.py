@@ -155,6 +155,24 @@ def test_deterministic_bits_and_thread_independence():
         np.testing.assert_array_equal(x, z)
 
 
+@pytest.mark.parametrize("parallel", [True, False], ids=["parallel", "serial"])
+@pytest.mark.parametrize("orientation", [False, True], ids=["lone_spheres", "quaternions"])
+def test_steps_in_one_call_equal_one_call_per_step(parallel, orientation):
+    # Within a call the next step's kick and drift run in the pass that ends a step (the
+    # kernel writes them out twice); a call's first step runs them on their own. So N steps
+    # in one call and N calls of one step take different copies, and must give the same bits
+    # (a list rebuild inside the call included). Both body paths: lone spheres and quaternions.
+    def run(calls, steps):
+        sim = bed_simulation(250, seed=5, config=EngineConfig(parallel=parallel, sphere_orientation=orientation))
+        for _ in range(calls):
+            sim.run(steps)
+        return sim
+    one, many = run(1, 600), run(600, 1)
+    assert one.n_rebuilds > 0 and one.steps == many.steps == 600
+    for name in ("b_pos", "b_vel", "b_angmom", "b_omega", "b_quat", "s_pos"):
+        np.testing.assert_array_equal(getattr(one, name), getattr(many, name), err_msg=name)
+
+
 def test_time_step_too_large_is_reported_not_returned():
     sim = sphere_on_plane(e=0.5, velocity=(0, 0, -3.0), time_step=5e-3)
     with pytest.raises(SimulationError, match="time step"):

@@ -116,53 +116,6 @@ def store_history(hist, k, columns, h):
         hist[k, hn] = h[6]
 
 
-@njit(cache=True, inline="always")
-def kick_drift(b, half, step_dt, b_pos, b_vel, b_quat, b_angmom, b_omega, b_inv_mass, b_inv_inertia,
-               b_inv_i_sphere, b_sph_start, b_force, b_torque, s_offset, s_pos, s_vel,
-               s_pos_build, s_disp2, s_pos_wbuild, s_disp2w):
-    """First half kick and drift of body b; places its spheres and records how far each has
-    moved since the pair list and the near-wall lists were built."""
-    inv_m = b_inv_mass[b]
-    for a in range(3):
-        b_vel[b, a] += half * b_force[b, a] * inv_m
-        b_angmom[b, a] += half * b_torque[b, a]
-        b_pos[b, a] += step_dt * b_vel[b, a]
-    inv_i = b_inv_i_sphere[b]
-    if inv_i > 0.0:
-        # A lone sphere: no quaternion, no rotation of its inertia (a third of the
-        # step's cost in a bed of spheres, measured).
-        s = b_sph_start[b]
-        for a in range(3):
-            b_omega[b, a] = inv_i * b_angmom[b, a]
-            s_pos[s, a] = b_pos[b, a]
-            s_vel[s, a] = b_vel[b, a]
-        s_disp2[s] = moved2(s_pos, s_pos_build, s)
-        s_disp2w[s] = moved2(s_pos, s_pos_wbuild, s)
-        return
-    R = quat_to_matrix(b_quat, b)
-    wx, wy, wz = world_omega(R, b_inv_inertia, b_angmom, b)
-    rotate_quaternion(b_quat, b, wx, wy, wz, step_dt)
-    R = quat_to_matrix(b_quat, b)
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
-    # Contacts see the half-step velocities, as in LAMMPS. Predicting the full-step
-    # velocity (v + dt/2 a) made the dashpots more accurate at 20 % of Rayleigh but
-    # let granules in static packings spin up (an explicit damping instability).
-    wx, wy, wz = world_omega(R, b_inv_inertia, b_angmom, b)
-    b_omega[b, 0], b_omega[b, 1], b_omega[b, 2] = wx, wy, wz
-    for s in range(b_sph_start[b], b_sph_start[b + 1]):
-        ox = r00 * s_offset[s, 0] + r01 * s_offset[s, 1] + r02 * s_offset[s, 2]
-        oy = r10 * s_offset[s, 0] + r11 * s_offset[s, 1] + r12 * s_offset[s, 2]
-        oz = r20 * s_offset[s, 0] + r21 * s_offset[s, 1] + r22 * s_offset[s, 2]
-        s_pos[s, 0] = b_pos[b, 0] + ox
-        s_pos[s, 1] = b_pos[b, 1] + oy
-        s_pos[s, 2] = b_pos[b, 2] + oz
-        s_vel[s, 0] = b_vel[b, 0] + wy * oz - wz * oy
-        s_vel[s, 1] = b_vel[b, 1] + wz * ox - wx * oz
-        s_vel[s, 2] = b_vel[b, 2] + wx * oy - wy * ox
-        s_disp2[s] = moved2(s_pos, s_pos_build, s)
-        s_disp2w[s] = moved2(s_pos, s_pos_wbuild, s)
-
-
 def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                b_pos, b_vel, b_quat, b_angmom, b_omega, b_mass, b_inv_mass, b_inv_inertia, b_i_scalar,
                b_inv_i_scalar, b_inv_i_sphere, b_sph_start, b_force, b_torque, b_status, b_bad_value,
@@ -222,9 +175,45 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
         # 1. First half kick and drift of each body; place its spheres. Done already at the end
         # of the previous step (5.) within a call.
         for b in prange(0 if resuming or drifted else nb):
-            kick_drift(b, half, step_dt, b_pos, b_vel, b_quat, b_angmom, b_omega, b_inv_mass, b_inv_inertia,
-                       b_inv_i_sphere, b_sph_start, b_force, b_torque, s_offset, s_pos, s_vel,
-                       s_pos_build, s_disp2, s_pos_wbuild, s_disp2w)
+            inv_m = b_inv_mass[b]
+            for a in range(3):
+                b_vel[b, a] += half * b_force[b, a] * inv_m
+                b_angmom[b, a] += half * b_torque[b, a]
+                b_pos[b, a] += step_dt * b_vel[b, a]
+            inv_i = b_inv_i_sphere[b]
+            if inv_i > 0.0:
+                # A lone sphere: no quaternion, no rotation of its inertia (a third of the
+                # step's cost in a bed of spheres, measured).
+                s = b_sph_start[b]
+                for a in range(3):
+                    b_omega[b, a] = inv_i * b_angmom[b, a]
+                    s_pos[s, a] = b_pos[b, a]
+                    s_vel[s, a] = b_vel[b, a]
+                s_disp2[s] = moved2(s_pos, s_pos_build, s)
+                s_disp2w[s] = moved2(s_pos, s_pos_wbuild, s)
+                continue
+            R = quat_to_matrix(b_quat, b)
+            wx, wy, wz = world_omega(R, b_inv_inertia, b_angmom, b)
+            rotate_quaternion(b_quat, b, wx, wy, wz, step_dt)
+            R = quat_to_matrix(b_quat, b)
+            r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+            # Contacts see the half-step velocities, as in LAMMPS. Predicting the full-step
+            # velocity (v + dt/2 a) made the dashpots more accurate at 20 % of Rayleigh but
+            # let granules in static packings spin up (an explicit damping instability).
+            wx, wy, wz = world_omega(R, b_inv_inertia, b_angmom, b)
+            b_omega[b, 0], b_omega[b, 1], b_omega[b, 2] = wx, wy, wz
+            for s in range(b_sph_start[b], b_sph_start[b + 1]):
+                ox = r00 * s_offset[s, 0] + r01 * s_offset[s, 1] + r02 * s_offset[s, 2]
+                oy = r10 * s_offset[s, 0] + r11 * s_offset[s, 1] + r12 * s_offset[s, 2]
+                oz = r20 * s_offset[s, 0] + r21 * s_offset[s, 1] + r22 * s_offset[s, 2]
+                s_pos[s, 0] = b_pos[b, 0] + ox
+                s_pos[s, 1] = b_pos[b, 1] + oy
+                s_pos[s, 2] = b_pos[b, 2] + oz
+                s_vel[s, 0] = b_vel[b, 0] + wy * oz - wz * oy
+                s_vel[s, 1] = b_vel[b, 1] + wz * ox - wx * oz
+                s_vel[s, 2] = b_vel[b, 2] + wx * oy - wy * ox
+                s_disp2[s] = moved2(s_pos, s_pos_build, s)
+                s_disp2w[s] = moved2(s_pos, s_pos_wbuild, s)
         if not resuming:
             t += step_dt
             update_wall_poses(t, w_type, w_geom0, w_motion, w_mparam, w_now)
@@ -449,9 +438,51 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
             b_status[b] = status
             b_bad_value[b] = bad
             if fuse:
-                kick_drift(b, half, step_dt, b_pos, b_vel, b_quat, b_angmom, b_omega, b_inv_mass, b_inv_inertia,
-                           b_inv_i_sphere, b_sph_start, b_force, b_torque, s_offset, s_pos, s_vel,
-                           s_pos_build, s_disp2, s_pos_wbuild, s_disp2w)
+                # The next step's 1., the same operations written out again. Not a shared
+                # function: one inlined into the serial kernel's IR reference-counts its 21 arrays
+                # at every call, atomically (the roll bench took twice as long), as a call LLVM
+                # keeps it one (the bed 20 % slower), and a single loop serving as both 1. and 5.
+                # compiled 15 % slower (all measured). tests/test_engine.py holds the copies equal:
+                # N steps in one call give the same bits as N calls of one step.
+                inv_m = b_inv_mass[b]
+                for a in range(3):
+                    b_vel[b, a] += half * b_force[b, a] * inv_m
+                    b_angmom[b, a] += half * b_torque[b, a]
+                    b_pos[b, a] += step_dt * b_vel[b, a]
+                inv_i = b_inv_i_sphere[b]
+                if inv_i > 0.0:
+                    # A lone sphere: no quaternion, no rotation of its inertia (a third of the
+                    # step's cost in a bed of spheres, measured).
+                    s = b_sph_start[b]
+                    for a in range(3):
+                        b_omega[b, a] = inv_i * b_angmom[b, a]
+                        s_pos[s, a] = b_pos[b, a]
+                        s_vel[s, a] = b_vel[b, a]
+                    s_disp2[s] = moved2(s_pos, s_pos_build, s)
+                    s_disp2w[s] = moved2(s_pos, s_pos_wbuild, s)
+                else:
+                    R = quat_to_matrix(b_quat, b)
+                    wx, wy, wz = world_omega(R, b_inv_inertia, b_angmom, b)
+                    rotate_quaternion(b_quat, b, wx, wy, wz, step_dt)
+                    R = quat_to_matrix(b_quat, b)
+                    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+                    # Contacts see the half-step velocities, as in LAMMPS. Predicting the full-step
+                    # velocity (v + dt/2 a) made the dashpots more accurate at 20 % of Rayleigh but
+                    # let granules in static packings spin up (an explicit damping instability).
+                    wx, wy, wz = world_omega(R, b_inv_inertia, b_angmom, b)
+                    b_omega[b, 0], b_omega[b, 1], b_omega[b, 2] = wx, wy, wz
+                    for s in range(b_sph_start[b], b_sph_start[b + 1]):
+                        ox = r00 * s_offset[s, 0] + r01 * s_offset[s, 1] + r02 * s_offset[s, 2]
+                        oy = r10 * s_offset[s, 0] + r11 * s_offset[s, 1] + r12 * s_offset[s, 2]
+                        oz = r20 * s_offset[s, 0] + r21 * s_offset[s, 1] + r22 * s_offset[s, 2]
+                        s_pos[s, 0] = b_pos[b, 0] + ox
+                        s_pos[s, 1] = b_pos[b, 1] + oy
+                        s_pos[s, 2] = b_pos[b, 2] + oz
+                        s_vel[s, 0] = b_vel[b, 0] + wy * oz - wz * oy
+                        s_vel[s, 1] = b_vel[b, 1] + wz * ox - wx * oz
+                        s_vel[s, 2] = b_vel[b, 2] + wx * oy - wy * ox
+                        s_disp2[s] = moved2(s_pos, s_pos_build, s)
+                        s_disp2w[s] = moved2(s_pos, s_pos_wbuild, s)
 
         for b in range(nb):
             if b_status[b] != OK:
