@@ -173,6 +173,28 @@ def test_steps_in_one_call_equal_one_call_per_step(parallel, orientation):
         np.testing.assert_array_equal(getattr(one, name), getattr(many, name), err_msg=name)
 
 
+def test_kernel_scans_match_the_plain_scan():
+    # The list checks' largest displacement (four running maxima) and the first failed body
+    # against the plain loops they replace, for every remainder of the length modulo 4,
+    # with NaN (passed over, as max(m, nan) does) and inf entries.
+    from zbgym.dem.kernels import OK, OVERLAP, first_failed, largest
+    rng = np.random.default_rng(4)
+    for n in range(0, 11):
+        a = rng.uniform(0, 1, n)
+        if n > 3:
+            a[1], a[n - 1] = np.nan, 7.5
+        plain = 0.0
+        for x in a:
+            plain = max(plain, x)
+        assert largest(a) == plain
+        status = np.full(n, OK, dtype=np.int64)
+        assert first_failed(status) == -1
+        if n:
+            status[n // 2:] = OVERLAP
+            assert first_failed(status) == n // 2
+    assert largest(np.array([0.1, np.inf, 0.2, 0.3, 0.4])) == np.inf
+
+
 def test_time_step_too_large_is_reported_not_returned():
     sim = sphere_on_plane(e=0.5, velocity=(0, 0, -3.0), time_step=5e-3)
     with pytest.raises(SimulationError, match="time step"):

@@ -94,6 +94,38 @@ def moved2(s_pos, ref, s):
     return d0 * d0 + d1 * d1 + d2 * d2
 
 
+@njit(cache=True)
+def largest(a):
+    """max(0, a[0], ..., a[n - 1]), as the scan `m = max(m, a[s])` gives it (NaN entries passed
+    over), with four running maxima: one chain of compares was the scan's cost. max is exact,
+    so the order does not matter."""
+    m0 = m1 = m2 = m3 = 0.0
+    n = a.shape[0]
+    q = n - n % 4
+    for s in range(0, q, 4):
+        m0 = max(m0, a[s])
+        m1 = max(m1, a[s + 1])
+        m2 = max(m2, a[s + 2])
+        m3 = max(m3, a[s + 3])
+    for s in range(q, n):
+        m0 = max(m0, a[s])
+    return max(max(m0, m1), max(m2, m3))
+
+
+@njit(cache=True)
+def first_failed(b_status):
+    """The first body whose status is not OK, or -1: counted first (a loop without an exit,
+    which the compiler vectorises), searched only when there is one."""
+    n_bad = 0
+    for b in range(b_status.shape[0]):
+        n_bad += 1 if b_status[b] != OK else 0
+    if n_bad > 0:
+        for b in range(b_status.shape[0]):
+            if b_status[b] != OK:
+                return b
+    return -1
+
+
 # A compiled call, not inlined into the kernel's IR: an array handed to an IR-inlined function
 # is reference-counted (an atomic operation) on every contact; LLVM still inlines these.
 @njit(cache=True)
@@ -219,9 +251,7 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
             update_wall_poses(t, w_type, w_geom0, w_motion, w_mparam, w_now)
             # 2a. The near-wall lists hold while no sphere and wall can have closed the skin.
             if nw > 0:
-                worst = 0.0
-                for s in range(ns):
-                    worst = max(worst, s_disp2w[s])
+                worst = largest(s_disp2w)
                 moved = 0.0
                 for w in range(nw):
                     moved = max(moved, w_speed[w] * abs(wall_travel(t, w, w_motion, w_mparam) - w_tau_build[w]))
@@ -241,12 +271,8 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                     for w in range(nw):
                         w_tau_build[w] = wall_travel(t, w, w_motion, w_mparam)
             # 2b. The pair list holds while no sphere has moved half the skin since it was built.
-            if use_pairs:
-                worst = 0.0
-                for s in range(ns):
-                    worst = max(worst, s_disp2[s])
-                if worst > 0.25 * skin * skin:
-                    return REBUILD, done, -1, 0.0, t
+            if use_pairs and largest(s_disp2) > 0.25 * skin * skin:
+                return REBUILD, done, -1, 0.0, t
 
         # 3. Sphere-sphere contacts, one row (sphere i and its partners j > i) per thread.
         for i in prange(ns):
@@ -484,9 +510,9 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                         s_disp2[s] = moved2(s_pos, s_pos_build, s)
                         s_disp2w[s] = moved2(s_pos, s_pos_wbuild, s)
 
-        for b in range(nb):
-            if b_status[b] != OK:
-                return b_status[b], done, b, b_bad_value[b], t
+        b = first_failed(b_status)
+        if b >= 0:
+            return b_status[b], done, b, b_bad_value[b], t
         if not prime:
             done += 1
         drifted = fuse
