@@ -163,9 +163,10 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
     `model` and `coef` are the contact law's tables (model.assemble); `gravity` and `b_drag`
     (1/2 rho C_d A per body) the body forces. `b_inv_mass` and `b_inv_i_scalar` are 1 / m and
     1 / I_min, divided once at set-up (the same quotients, so the same bits, as dividing in
-    every step; a division per body and two per contact each step otherwise). `b_inv_i_sphere` is 1/I for a body that is one
-    sphere at its centre (isotropic inertia: omega = L / I in any frame, and its orientation
-    acts on nothing, so it is not integrated) and 0 for a clump. Returns (status, steps done, offending body,
+    every step; a division per body and two per contact each step otherwise), and
+    `pair_reduced` the pairs' R* and m* (neighbors.reduced_pairs). `b_inv_i_sphere` is 1/I
+    for a body that is one sphere at its centre (isotropic inertia: omega = L / I in any
+    frame, and its orientation acts on nothing, so it is not integrated) and 0 for a clump. Returns (status, steps done, offending body,
     its value, time). Status REBUILD means a
     sphere has moved half the skin: the caller rebuilds the pair list and calls again with
     mode RESUME, which finishes the interrupted step without drifting twice.
