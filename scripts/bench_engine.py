@@ -8,8 +8,8 @@ and then the same S steps, timed by its own "Loop time", on 1 and 2 MPI ranks, s
 own users would: the same law, skin and time step, the box fitted to the bed (its top a few
 diameters above the highest granule, not the engine domain's empty headroom) and
 `processors * * 1`, so that two ranks split the bed side by side and each gets half the
-granules (a split in z would give the upper rank an almost empty half). The best LAMMPS
-figure is the one compared; the LAMMPS version and the deck's key lines are printed.
+granules (a split in z would give the upper rank an almost empty half), each with newton
+pair on (LAMMPS's default) and off. The best LAMMPS figure is the one compared; the LAMMPS version and the deck's key lines are printed.
 
     python scripts/bench_engine.py [--particles N] [--steps S] [--threads T] [--vs-lammps]
         [--ranks 1,2] [--json]
@@ -48,8 +48,9 @@ from zbgym.dem.materials import effective_shear_modulus, effective_youngs_modulu
 from zbgym.dem.scenes import BED_DIAMETER, BED_INTERACTION, BED_MATERIAL, bed_simulation
 
 
-def lammps_deck(sim, steps: int) -> tuple[str, str]:
-    """(deck, data file name) of the bed in LAMMPS: box fitted to the bed, ranks side by side."""
+def lammps_deck(sim, steps: int, newton: str = "on") -> tuple[str, str]:
+    """(deck, data file name) of the bed in LAMMPS: box fitted to the bed, ranks side by side,
+    `newton` pair on (LAMMPS's default) or off."""
     from zbgym.verify import lammps as lmp
 
     side = float(sim.w_geom0[2, 0])  # the +x wall
@@ -69,7 +70,7 @@ run 500
 run {steps}""", data_file=data)
     # ranks side by side: the processor grid is set before the box is read
     deck = deck.replace("read_data", "processors * * 1\nread_data", 1)
-    return deck, data
+    return deck.replace("newton off", f"newton {newton}", 1), data
 
 
 def fitted_box(sim):
@@ -81,10 +82,10 @@ def fitted_box(sim):
     return (-pad, -pad, -pad), (side + pad, side + pad, top)
 
 
-def lammps_rate(sim, steps: int, ranks: int) -> dict:
+def lammps_rate(sim, steps: int, ranks: int, newton: str = "on") -> dict:
     from zbgym.verify import lammps as lmp
 
-    deck, data = lammps_deck(sim, steps)
+    deck, data = lammps_deck(sim, steps, newton)
     lo, hi = fitted_box(sim)
     with tempfile.TemporaryDirectory() as tmp:
         p = Path(tmp, data)
@@ -257,24 +258,30 @@ def main(argv=None) -> int:
     if a.vs_lammps:
         best = None
         for ranks in (int(r) for r in a.ranks.split(",")):
-            run = lammps_rate(sim, a.steps, ranks)
+            # Both newton settings (pair forces across ranks computed once or on both sides):
+            # which is faster depends on the machine, so each is timed and the best one counts.
+            runs = {m: lammps_rate(sim, a.steps, ranks, m) for m in ("on", "off")}
+            for m, run in runs.items():
+                result[f"lammps_{ranks}_rank_newton_{m}_particle_steps_per_s"] = run["rate"]
+                log(f"LAMMPS {ranks} rank(s), newton {m}, processor grid {run['grid']}: {run['rate']:.3e} "
+                    f"particle-steps/s; zbgym/LAMMPS = {result['particle_steps_per_s'] / run['rate']:.2f}")
+            newton = max(runs, key=lambda m: runs[m]["rate"])
+            run = runs[newton]
             rate = run["rate"]
             result[f"lammps_{ranks}_rank_particle_steps_per_s"] = rate
             result[f"speedup_vs_lammps_{ranks}_rank"] = result["particle_steps_per_s"] / rate
-            log(f"LAMMPS {ranks} rank(s), processor grid {run['grid']}: {rate:.3e} particle-steps/s; "
-                f"zbgym/LAMMPS = {result['particle_steps_per_s'] / rate:.2f}")
             if best is None or rate > best[1]:
-                best = (ranks, rate)
+                best = (ranks, rate, newton)
+                result["lammps_deck_key_lines"] = [line for line in run["deck"].splitlines()
+                                                   if line.startswith(KEY_LINES)]
             result["lammps_version"] = run["version"]
             result["lammps_box"] = run["box"]
-            result["lammps_deck_key_lines"] = [line for line in run["deck"].splitlines()
-                                               if line.startswith(KEY_LINES)]
-        result["lammps_best_ranks"], result["lammps_best_particle_steps_per_s"] = best
+        result["lammps_best_ranks"], result["lammps_best_particle_steps_per_s"], result["lammps_best_newton"] = best
         result["speedup_vs_best_lammps"] = result["particle_steps_per_s"] / best[1]
         log(f"{result['lammps_version']}; box {result['lammps_box']}; deck:")
         for line in result["lammps_deck_key_lines"]:
             log(f"    {line}")
-        log(f"zbgym / best LAMMPS ({best[0]} rank(s)) = {result['speedup_vs_best_lammps']:.2f}")
+        log(f"zbgym / best LAMMPS ({best[0]} rank(s), newton {best[2]}) = {result['speedup_vs_best_lammps']:.2f}")
     if a.json:
         print(json.dumps(result))
     return 0
