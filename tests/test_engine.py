@@ -7,7 +7,7 @@ import pytest
 
 from zbgym.dem import (Cylinder, EngineConfig, Interaction, Plane, Rectangle, Rotation, Simulation,
                        SimulationError, Translation, make_clump, make_sphere, union_mass_properties)
-from zbgym.dem.neighbors import build_pairs, cell_grid, transfer_history
+from zbgym.dem.neighbors import build_pairs, cell_grid, empty_cells, transfer_history
 from zbgym.dem.scenes import bed_simulation
 from zbgym.study import GRANULE, SILICONE
 
@@ -108,12 +108,24 @@ def test_cell_list_finds_every_pair_a_brute_force_finds(rng):
     skin = 0.3e-3
     lo, hi = np.zeros(3), np.full(3, 0.03)
     ncell, size = cell_grid(lo, hi, 2 * radius.max() + skin)
-    start, pj = build_pairs(pos, radius, body, lo, size, ncell, skin)
+    heads = empty_cells(ncell)
+    start, pj = build_pairs(pos, radius, body, lo, size, ncell, skin, heads)
     found = {(i, int(j)) for i in range(400) for j in pj[start[i]:start[i + 1]]}
     d = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
     cut = radius[:, None] + radius[None] + skin
     brute = {(i, j) for i in range(400) for j in range(i + 1, 400) if d[i, j] < cut[i, j] and body[i] != body[j]}
     assert found == brute and len(found) > 100
+    # Each row in its fixed order (the forces' summation order): by cell, z-major (the
+    # stencil's order), and by index within a cell; the grid's workspace is left empty for
+    # the next build, which then finds the same list.
+    ix = np.minimum((pos / size).astype(int), ncell - 1)
+    cell = (ix[:, 2] * ncell[1] + ix[:, 1]) * ncell[0] + ix[:, 0]
+    for i in range(400):
+        row = pj[start[i]:start[i + 1]]
+        assert list(row) == sorted(row, key=lambda j: (cell[j], j))
+    assert (heads == -1).all()
+    again = build_pairs(pos, radius, body, lo, size, ncell, skin, heads)
+    np.testing.assert_array_equal(again[1], pj)
 
 
 def test_history_transfer_keeps_rows_of_surviving_pairs():

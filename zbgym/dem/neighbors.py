@@ -22,33 +22,37 @@ def _cell_of(x, lo, cell_size, ncell):
     return c
 
 
+def empty_cells(ncell):
+    """The cell grid's workspace for `build_pairs`: each cell's first sphere, -1 (none)."""
+    return np.full(int(np.prod(ncell)), -1, dtype=np.int64)
+
+
 @njit(cache=True, parallel=True)
-def build_pairs(s_pos, s_radius, s_body, lo, cell_size, ncell, skin):
+def build_pairs(s_pos, s_radius, s_body, lo, cell_size, ncell, skin, head):
     """Half Verlet list of sphere pairs of different bodies closer than r_i + r_j + skin.
 
     Returns (row_start, pair_j). Rows are filled in cell order, and within a cell in index
     order, so the list is the same on every run.
+
+    `head` (empty_cells(ncell), kept by the caller) is every cell's first sphere, -1 on entry
+    and again on return; a cell's spheres are chained through `chain`. Only the cells that
+    hold a sphere are touched, so a rebuild costs O(spheres), not O(cells): a dense count
+    over the whole grid cost 1.3 of a rebuild's 2.3 ms in the repose fill (2100 granules,
+    258k cells: the grid spans the space the lifted cylinder sweeps).
     """
     ns = s_pos.shape[0]
     nx, ny, nz = ncell[0], ncell[1], ncell[2]
-    ncells = nx * ny * nz
     cell = np.empty(ns, dtype=np.int64)
     for i in range(ns):
         cx = _cell_of(s_pos[i, 0], lo[0], cell_size, nx)
         cy = _cell_of(s_pos[i, 1], lo[1], cell_size, ny)
         cz = _cell_of(s_pos[i, 2], lo[2], cell_size, nz)
         cell[i] = (cz * ny + cy) * nx + cx
-    # Counting sort of spheres by cell (stable: index order inside a cell).
-    cell_start = np.zeros(ncells + 1, dtype=np.int64)
-    for i in range(ns):
-        cell_start[cell[i] + 1] += 1
-    for c in range(ncells):
-        cell_start[c + 1] += cell_start[c]
-    fill = cell_start[:-1].copy()
-    items = np.empty(ns, dtype=np.int64)
-    for i in range(ns):
-        items[fill[cell[i]]] = i
-        fill[cell[i]] += 1
+    # Pushed in falling index order, each chain runs in rising index order.
+    chain = np.empty(ns, dtype=np.int64)
+    for i in range(ns - 1, -1, -1):
+        chain[i] = head[cell[i]]
+        head[cell[i]] = i
 
     counts = np.zeros(ns + 1, dtype=np.int64)
     for sweep in range(2):
@@ -77,21 +81,22 @@ def build_pairs(s_pos, s_radius, s_body, lo, cell_size, ncell, skin):
                         x = cx + dx
                         if x < 0 or x >= nx:
                             continue
-                        cc = (z * ny + y) * nx + x
-                        for q in range(cell_start[cc], cell_start[cc + 1]):
-                            j = items[q]
-                            if j <= i or s_body[j] == s_body[i]:
-                                continue
-                            cut = s_radius[i] + s_radius[j] + skin
-                            ddx = s_pos[i, 0] - s_pos[j, 0]
-                            ddy = s_pos[i, 1] - s_pos[j, 1]
-                            ddz = s_pos[i, 2] - s_pos[j, 2]
-                            if ddx * ddx + ddy * ddy + ddz * ddz < cut * cut:
-                                if sweep == 1:
-                                    pair_j[out + n_found] = j
-                                n_found += 1
+                        j = head[(z * ny + y) * nx + x]
+                        while j >= 0:
+                            if j > i and s_body[j] != s_body[i]:
+                                cut = s_radius[i] + s_radius[j] + skin
+                                ddx = s_pos[i, 0] - s_pos[j, 0]
+                                ddy = s_pos[i, 1] - s_pos[j, 1]
+                                ddz = s_pos[i, 2] - s_pos[j, 2]
+                                if ddx * ddx + ddy * ddy + ddz * ddz < cut * cut:
+                                    if sweep == 1:
+                                        pair_j[out + n_found] = j
+                                    n_found += 1
+                            j = chain[j]
             if sweep == 0:
                 counts[i + 1] = n_found
+    for i in range(ns):
+        head[cell[i]] = -1
     return counts, pair_j
 
 

@@ -15,7 +15,7 @@ from . import kernels
 from .bodies import Body
 from .materials import Interaction, InteractionTable, Material, rayleigh_time_step
 from .model import M_NORMAL, M_WIDTH, NORMAL_JKR, BodyForces, ContactLaw, assemble, jkr_separation_overlap
-from .neighbors import build_pairs, cell_grid, incidence, reduced_pairs, transfer_history
+from .neighbors import build_pairs, cell_grid, empty_cells, incidence, reduced_pairs, transfer_history
 from .walls import pack_walls, speed_bounds
 
 
@@ -152,6 +152,7 @@ class Simulation:
         self.reach = self._cohesive_reach()
         self.ncell, self.cell_size = cell_grid(self.lo, self.hi, 2.0 * float(self.s_radius.max()) + self.skin + self.reach)
         self.use_pairs = nb > 1
+        self.cell_heads = empty_cells(self.ncell if self.use_pairs else (0,))  # build_pairs' workspace
         parallel = self.config.parallel if self.config.parallel is not None else ns >= 200
         self._kernel = kernels.run_steps_parallel if parallel else kernels.run_steps_serial
         self.gravity = np.asarray(self.config.body_forces.gravity, dtype=np.float64)
@@ -164,8 +165,8 @@ class Simulation:
         self._entry = None  # the kernel's compiled entry point, after the first call
 
         if self.use_pairs:
-            self.row_start, self.pair_j = build_pairs(self.s_pos, self.s_radius, self.s_body, self.lo,
-                                                      self.cell_size, self.ncell, self.skin + self.reach)
+            self.row_start, self.pair_j = build_pairs(self.s_pos, self.s_radius, self.s_body, self.lo, self.cell_size,
+                                                      self.ncell, self.skin + self.reach, self.cell_heads)
         else:
             self.row_start, self.pair_j = np.zeros(ns + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)
         self.pair_hist = np.zeros((len(self.pair_j), width))
@@ -196,8 +197,8 @@ class Simulation:
 
     # -- running -------------------------------------------------------------------------
     def _rebuild(self):
-        new_start, new_j = build_pairs(self.s_pos, self.s_radius, self.s_body, self.lo,
-                                       self.cell_size, self.ncell, self.skin + self.reach)
+        new_start, new_j = build_pairs(self.s_pos, self.s_radius, self.s_body, self.lo, self.cell_size,
+                                       self.ncell, self.skin + self.reach, self.cell_heads)
         self.pair_hist = transfer_history(self.row_start, self.pair_j, self.pair_hist, new_start, new_j)
         self.row_start, self.pair_j = new_start, new_j
         self.pair_reduced = reduced_pairs(self.row_start, self.pair_j, self.s_radius, self.s_body, self.b_mass)
