@@ -6,7 +6,7 @@ import pytest
 
 from zbgym.benches import repose, silhouette
 from zbgym.dem import EngineConfig, Interaction, Plane, Simulation, SimulationError, make_sphere
-from zbgym.study import GRANULE, SILICONE
+from zbgym.study import GRANULE, SILICONE, STUDY_GRANULE
 from zbgym.dem.model import M_WIDTH
 
 R = 2.5635e-3
@@ -92,11 +92,24 @@ def test_removing_bodies_keeps_the_rest_running():
 def test_tiny_repose_run_accounts_for_every_granule():
     r = repose.run(fidelity="tiny", seed=2)
     d = r.details
-    assert d["granules"] + d["granules_fallen_off"] == r.conditions["n_granules"]
+    assert d["granules"] + d["granules_fallen_off"] + d["granules_struck_off"] == r.conditions["n_granules"]
     assert d["fill_still"] and d["pile_still"]
     assert 0.0 <= r.value < 45.0 and len(d["view_angles_deg"]) == 4
     assert d["lifted_mm"] < d["fill_height_mm"]  # the lift stopped once the rim cleared the pile
     assert repose.run(fidelity="tiny", seed=2).value == r.value
+
+
+def test_fill_to_the_brim_is_struck_off_at_the_rim():
+    """A fill given as the cylinder's height (the study's "filled to the top") settles above
+    the rim, the count being an estimate; what stands above it is struck off, as in the lab,
+    instead of failing the run."""
+    r = repose.run(fidelity="tiny", seed=1,
+                   conditions={"cylinder_diameter_mm": 20, "cylinder_height_mm": 60, "fill_height_mm": 60})
+    d = r.details
+    assert d["granules_struck_off"] > 0
+    assert d["granules"] + d["granules_fallen_off"] + d["granules_struck_off"] == r.conditions["n_granules"]
+    assert d["fill_height_mm"] <= 60 + 0.5 * STUDY_GRANULE.diameter * 1e3 + 1e-6  # centres at most at the rim
+    assert d["fill_still"] and d["lifted_mm"] < d["fill_height_mm"]
 
 
 def test_repose_rejects_overfilling():

@@ -54,7 +54,7 @@ FIDELITIES = {
 _RANGES = {"n_granules": (20, 20000, "", "granules filled into the cylinder"),
            "cylinder_diameter_mm": (15.0, 200.0, "mm", "inner diameter of the cylinder"),
            "cylinder_height_mm": (20.0, 500.0, "mm", "height of the cylinder"),
-           "fill_height_mm": (10.0, 500.0, "mm", "height of the fill; when given, sets n_granules (fill_count)"),
+           "fill_height_mm": (10.0, 500.0, "mm", "height of the fill; when given, sets n_granules (fill_count), struck off at the rim"),
            "sheet_side_mm": (40.0, 1000.0, "mm", "side of the square silicone sheet"),
            "lift_speed_mm_s": (0.1, 500.0, "mm/s", "vertical lift speed of the cylinder"),
            "stiffness_scale": (1e-4, 1.0, "", "factor on the granule's Young's modulus")}
@@ -179,6 +179,7 @@ class Setup:
     lift_speed: float  # m/s
     check_steps: int  # steps between checks of stillness and of the rim
     still_ke: float  # J per granule: "still" below it
+    levelled: bool = False  # a fill given by its height: struck off level with the rim
 
 
 def _physics(granule, config, effects):
@@ -244,7 +245,7 @@ def _prepare(parameters, conditions, seed, config, fidelity, granule) -> Setup:
     sim = Simulation(bodies, [tube, sheet], [material, SILICONE], interactions(p, granule.work_of_adhesion),
                      (lo, hi), config)
     return Setup(p, c, granule, sim, r, rc, tube_height, lift, max(1, int(round(CHECK_EVERY / sim.dt))),
-                 0.5 * float(np.median(sim.b_mass)) * STILL_SPEED**2)
+                 0.5 * float(np.median(sim.b_mass)) * STILL_SPEED**2, "fill_height_mm" in (conditions or {}))
 
 
 def _run_once(parameters, conditions, seed, config, fidelity, progress, granule) -> BenchResult:
@@ -275,8 +276,17 @@ def _run_once(parameters, conditions, seed, config, fidelity, progress, granule)
     phase = "filling"
     filled_still = settle()
     fill_top = float((sim.s_pos[:, 2] + sim.s_radius).max())
+    rim_height = c["cylinder_height_mm"] * 1e-3
+    struck = 0
+    if setup.levelled and fill_top > rim_height:
+        # A fill given by its height fills to the brim at most, as in the laboratory: the
+        # count is an estimate (fill_count), so what settles above the rim is struck off level
+        # with it (granules whose centres lie above), and the rest settles again.
+        struck = sim.remove_bodies(sim.b_pos[:, 2] > rim_height)
+        filled_still = settle() and filled_still
+        fill_top = float((sim.s_pos[:, 2] + sim.s_radius).max())
     # Filled to the brim, the ragged top may stand up to a granule proud of the rim.
-    if fill_top > c["cylinder_height_mm"] * 1e-3 + granule.diameter:
+    if fill_top > rim_height + granule.diameter:
         raise ValueError(f"{int(c['n_granules'])} granules fill the cylinder to {fill_top * 1e3:.0f} mm, above its "
                          f"height {c['cylinder_height_mm']:g} mm: use fewer granules or a lower fill")
     phase = "lifting"
@@ -306,7 +316,7 @@ def _run_once(parameters, conditions, seed, config, fidelity, progress, granule)
         # Where the fitted lines meet the sheet (None for a flat pile).
         "pile_radius_mm": _finite_or_none(np.mean([s.toe for v in views for s in v.sides]) * 1e3),
         "flat_pile": all(s.flat for v in views for s in v.sides),
-        "granules": int(sim.n_bodies), "granules_fallen_off": removed,
+        "granules": int(sim.n_bodies), "granules_fallen_off": removed, "granules_struck_off": struck,
         "fill_height_mm": fill_top * 1e3, "lifted_mm": lifted_mm,
         "fill_still": filled_still, "pile_still": pile_still,
         "simulated_time_s": sim.time, "steps": sim.steps, "time_step_s": sim.dt,

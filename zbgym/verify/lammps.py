@@ -411,8 +411,13 @@ write_dump all custom final.dump id x y z modify format float %.12g
 def repose_run(setup, ranks: int = 2) -> dict:
     """Run `repose_deck(setup)` in LAMMPS: wall seconds (the sum of its runs' loop times),
     steps, particle-steps, the height the cylinder was lifted, the granules left, and the
-    angle of repose of its final pile measured as zbgym measures its own (benches.silhouette)."""
+    angle of repose of its final pile measured as zbgym measures its own (benches.silhouette).
+    The deck has no strike-off: a fill given by its height (setup.levelled) is refused."""
     from ..benches import silhouette
+
+    if setup.levelled:
+        raise ValueError("the LAMMPS repose deck fills a counted n_granules; a fill given by fill_height_mm "
+                         "(struck off at the rim in zbgym) is not scripted")
 
     deck, files = repose_deck(setup)
     log, out = run_deck(deck, files, ranks=ranks, timeout=3600)
