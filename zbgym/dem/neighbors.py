@@ -12,6 +12,9 @@ import numpy as np
 from numba import njit, prange
 
 
+ROW_KEPT = 16  # partners per row kept by build_pairs' counting sweep (a settled bed has 3-7)
+
+
 @njit(cache=True)
 def _cell_of(x, lo, cell_size, ncell):
     c = int((x - lo) / cell_size)
@@ -54,50 +57,62 @@ def build_pairs(s_pos, s_radius, s_body, lo, cell_size, ncell, skin, head):
         chain[i] = head[cell[i]]
         head[cell[i]] = i
 
-    counts = np.zeros(ns + 1, dtype=np.int64)
+    # The first sweep counts each row and keeps its first ROW_KEPT partners; the second copies
+    # those and searches again only the rows that held more (half the search's time).
+    found = np.zeros(ns, dtype=np.int64)
+    starts = np.zeros(ns + 1, dtype=np.int64)
+    # Flat: with a 2-D (ns, ROW_KEPT) array, numba 0.68's parallel pass returned `starts` two
+    # entries short (found by the cell-list test).
+    kept = np.empty(ns * ROW_KEPT, dtype=np.int64)
     for sweep in range(2):
         if sweep == 1:
             for i in range(ns):
-                counts[i + 1] += counts[i]
-            pair_j = np.empty(counts[ns], dtype=np.int64)
+                starts[i + 1] = starts[i] + found[i]
+            pair_j = np.empty(starts[ns], dtype=np.int64)
         else:
             pair_j = np.empty(0, dtype=np.int64)
         for i in prange(ns):
-            c = cell[i]
-            cx = c % nx
-            cy = (c // nx) % ny
-            cz = c // (nx * ny)
-            n_found = 0
-            out = counts[i]
-            for dz in range(-1, 2):
-                z = cz + dz
-                if z < 0 or z >= nz:
-                    continue
-                for dy in range(-1, 2):
-                    y = cy + dy
-                    if y < 0 or y >= ny:
+            out = starts[i]
+            if sweep == 1 and found[i] <= ROW_KEPT:
+                for q in range(found[i]):
+                    pair_j[out + q] = kept[i * ROW_KEPT + q]
+            else:
+                c = cell[i]
+                cx = c % nx
+                cy = (c // nx) % ny
+                cz = c // (nx * ny)
+                n_found = 0
+                for dz in range(-1, 2):
+                    z = cz + dz
+                    if z < 0 or z >= nz:
                         continue
-                    for dx in range(-1, 2):
-                        x = cx + dx
-                        if x < 0 or x >= nx:
+                    for dy in range(-1, 2):
+                        y = cy + dy
+                        if y < 0 or y >= ny:
                             continue
-                        j = head[(z * ny + y) * nx + x]
-                        while j >= 0:
-                            if j > i and s_body[j] != s_body[i]:
-                                cut = s_radius[i] + s_radius[j] + skin
-                                ddx = s_pos[i, 0] - s_pos[j, 0]
-                                ddy = s_pos[i, 1] - s_pos[j, 1]
-                                ddz = s_pos[i, 2] - s_pos[j, 2]
-                                if ddx * ddx + ddy * ddy + ddz * ddz < cut * cut:
-                                    if sweep == 1:
-                                        pair_j[out + n_found] = j
-                                    n_found += 1
-                            j = chain[j]
-            if sweep == 0:
-                counts[i + 1] = n_found
+                        for dx in range(-1, 2):
+                            x = cx + dx
+                            if x < 0 or x >= nx:
+                                continue
+                            j = head[(z * ny + y) * nx + x]
+                            while j >= 0:
+                                if j > i and s_body[j] != s_body[i]:
+                                    cut = s_radius[i] + s_radius[j] + skin
+                                    ddx = s_pos[i, 0] - s_pos[j, 0]
+                                    ddy = s_pos[i, 1] - s_pos[j, 1]
+                                    ddz = s_pos[i, 2] - s_pos[j, 2]
+                                    if ddx * ddx + ddy * ddy + ddz * ddz < cut * cut:
+                                        if sweep == 1:
+                                            pair_j[out + n_found] = j
+                                        elif n_found < ROW_KEPT:
+                                            kept[i * ROW_KEPT + n_found] = j
+                                        n_found += 1
+                                j = chain[j]
+                if sweep == 0:
+                    found[i] = n_found
     for i in range(ns):
         head[cell[i]] = -1
-    return counts, pair_j
+    return starts, pair_j
 
 
 @njit(cache=True)
