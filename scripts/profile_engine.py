@@ -10,6 +10,12 @@ kernel (wall contacts included); wall tests = no-contact - no-walls (with the ne
 lists, spheres away from the walls test almost none).
 
     python scripts/profile_engine.py [--particles 4000] [--steps 20000] [--threads T] [--json]
+
+--repose times one `paper` angle-of-repose evaluation (benches.repose) the same way: the
+compiled kernel, the neighbour-list rebuilds (with the cell-list search on its own) and the
+rest (Python: the procedure's checks between kernel calls, the silhouette).
+
+    python scripts/profile_engine.py --repose [--seed 0] [--json]
 """
 from __future__ import annotations
 
@@ -62,18 +68,72 @@ def _spread(n, walls: bool):
     return sim
 
 
+def _repose(seed: int) -> dict:
+    from zbgym.benches import repose
+    from zbgym.dem import neighbors, simulation
+
+    repose.run(fidelity="tiny")  # compile or load the kernels outside the timing
+    repose.prepare(fidelity="paper", seed=seed).sim.run(1)  # the parallel variant too
+    spent = {"kernel": 0.0, "rebuild": 0.0, "search": 0.0, "calls": 0, "rebuilds": 0}
+    cls = simulation.Simulation
+    kernel, rebuild, search = cls._kernel_call, cls._rebuild, neighbors.build_pairs
+
+    def timed(fn, key, count=None):
+        def call(*args):
+            t = time.perf_counter()
+            try:
+                return fn(*args)
+            finally:
+                spent[key] += time.perf_counter() - t
+                if count:
+                    spent[count] += 1
+        return call
+
+    cls._kernel_call, cls._rebuild = timed(kernel, "kernel", "calls"), timed(rebuild, "rebuild", "rebuilds")
+    simulation.build_pairs = timed(search, "search")
+    try:
+        t0 = time.perf_counter()
+        r = repose.run(fidelity="paper", seed=seed)
+        total = time.perf_counter() - t0
+    finally:
+        cls._kernel_call, cls._rebuild, simulation.build_pairs = kernel, rebuild, search
+    steps, n = r.details["steps"], r.conditions["n_granules"]
+    rows = {"step kernel": spent["kernel"],
+            "neighbour-list rebuilds: cell-list search": spent["search"],
+            "neighbour-list rebuilds: history, pair tables": spent["rebuild"] - spent["search"],
+            "Python (procedure, silhouette)": total - spent["kernel"] - spent["rebuild"]}
+    return {"seed": seed, "seconds": total, "steps": steps, "granules": n, "angle_deg": r.value,
+            "kernel_calls": spent["calls"], "rebuilds": spent["rebuilds"], "breakdown_s": rows,
+            "kernel_ns_per_particle_step": spent["kernel"] / (steps * n) * 1e9,
+            "ms_per_rebuild": spent["rebuild"] / max(1, spent["rebuilds"]) * 1e3}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--particles", type=int, default=4000)
     ap.add_argument("--steps", type=int, default=20000)
     ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--repose", action="store_true", help="profile a paper repose evaluation instead")
+    ap.add_argument("--seed", type=int, default=0, help="--repose: the evaluation's seed")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
+    if a.threads:
+        numba.set_num_threads(a.threads)
+    if a.repose:
+        result = _repose(a.seed)
+        if a.json:
+            print(json.dumps(result))
+        else:
+            print(f"repose paper, seed {a.seed}: {result['seconds']:.1f} s, {result['steps']} steps, "
+                  f"{result['granules']:.0f} granules, {result['rebuilds']} rebuilds "
+                  f"({result['ms_per_rebuild']:.2f} ms each), kernel {result['kernel_ns_per_particle_step']:.1f} "
+                  f"ns per particle-step, angle {result['angle_deg']:.2f} deg")
+            for k, v in result["breakdown_s"].items():
+                print(f"  {k:48s} {v:7.2f} s  {100 * v / result['seconds']:5.1f} %")
+        return 0
     if a.particles < 8 or a.steps < 100:
         print("error: --particles must be >= 8 and --steps >= 100", file=sys.stderr)
         return 2
-    if a.threads:
-        numba.set_num_threads(a.threads)
     sim = bed_simulation(a.particles)
     sim.run_for(0.7)  # settle (as the speed benchmark does)
     spent = _timed(sim)
