@@ -217,6 +217,15 @@ def test_exported_material_card_reproduces_the_drop_in_lammps(tmp_path):
                                    config=EngineConfig(time_step=5e-6)).value) > 0.5
 
 
+def test_lammps_repose_refuses_a_fill_struck_off_at_the_rim():
+    # zbgym strikes off a fill given by its height; the deck has no strike-off, so it must not
+    # run a different procedure silently.
+    from zbgym.benches import repose
+
+    with pytest.raises(ValueError, match="struck off"):
+        lmp.repose_run(repose.prepare(fidelity="tiny", conditions={"fill_height_mm": 40}), ranks=1)
+
+
 def test_repose_procedure_runs_the_same_in_lammps():
     # The LAMMPS twin of the repose test (the speed race's deck): the same fill, time step and
     # laws, and the same procedure, so the cylinder stops at the same height, where the rim
