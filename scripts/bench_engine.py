@@ -28,7 +28,8 @@ defaults, compiled kernels cached (one warm-up run first): the median over --see
 --repose times the angle-of-repose evaluation at the `paper` fidelity (the study's geometry,
 converged lift, the study's calibrated parameters) for each seed, compiled kernels cached,
 and the same test in LAMMPS (zbgym.verify.lammps.repose_deck: the same granules at the same
-places, laws, time step, skin, stiffness and procedure) on the first --lammps-seeds seeds;
+places, laws, time step, skin, stiffness and procedure; newton on and off, the faster counting)
+on the first --lammps-seeds seeds;
 it prints seconds per evaluation (median), both engines' particle-steps per second and
 angles, and the ratio of the median times.
 """
@@ -166,13 +167,21 @@ def repose_race(seeds: int, lammps_seeds: int, ranks: list[int], log) -> dict:
             f"simulated), angle {r.value:.2f} deg")
         if seed < lammps_seeds:
             for n in ranks:
-                run = lmp.repose_run(repose.prepare(fidelity="paper", seed=seed), ranks=n)
+                # Both newton settings, the faster counts (as in the bed's race).
+                runs = {m: lmp.repose_run(repose.prepare(fidelity="paper", seed=seed), ranks=n, newton=m)
+                        for m in ("on", "off")}
+                for m, run in runs.items():
+                    row[f"lammps_{n}_newton_{m}_seconds"] = run["seconds"]
+                    log(f"        LAMMPS {n} rank(s), newton {m}: {run['seconds']:.1f} s")
+                newton = min(runs, key=lambda m: runs[m]["seconds"])
+                run = runs[newton]
+                row[f"lammps_{n}_newton"] = newton
                 row[f"lammps_{n}_seconds"] = run["seconds"]
                 row[f"lammps_{n}_steps"] = run["steps"]
                 row[f"lammps_{n}_angle_deg"] = run["angle_deg"]
                 row[f"lammps_{n}_particle_steps_per_s"] = run["particle_steps"] / run["seconds"]
                 row["lammps_version"] = run["version"]
-                log(f"        LAMMPS {n} rank(s) {run['seconds']:.1f} s, {run['steps']} steps, "
+                log(f"        LAMMPS {n} rank(s), newton {newton}: {run['seconds']:.1f} s, {run['steps']} steps, "
                     f"{run['particle_steps'] / run['seconds']:.3e} particle-steps/s, angle {run['angle_deg']:.2f} deg")
         rows.append(row)
     out = {"rows": rows, "zbgym_median_seconds": statistics.median(r["zbgym_seconds"] for r in rows)}

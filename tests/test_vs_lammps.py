@@ -237,6 +237,7 @@ def test_repose_procedure_runs_the_same_in_lammps():
     setup = repose.prepare(fidelity="tiny", seed=1)
     deck, _ = lmp.repose_deck(setup)
     assert f"timestep {setup.sim.dt:.12g}" in deck
+    assert "newton off" in deck and "newton on" in lmp.repose_deck(setup, newton="on")[0]
     run = lmp.repose_run(setup, ranks=1)
     assert run["lifted_mm"] == pytest.approx(z.details["lifted_mm"], abs=2.0)
     assert run["lifted_mm"] < setup.tube_height * 1e3 - 10

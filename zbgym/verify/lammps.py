@@ -330,7 +330,7 @@ def clump_drop_measurements(aspect_ratio: float = 1.5, spheres: int = 3, e: floa
                          repeats, np.random.default_rng([seed, 5]))
 
 
-def repose_deck(setup, ranks_side_by_side: bool = True) -> tuple[str, dict[str, str]]:
+def repose_deck(setup, ranks_side_by_side: bool = True, newton: str = "off") -> tuple[str, dict[str, str]]:
     """The repose test of `setup` (zbgym.benches.repose.prepare) as a LAMMPS deck and its data
     file: the same granules at the same places, the same laws (particle-particle and
     particle-silicone), time step, skin and stiffness; the same procedure: settle the fill
@@ -339,8 +339,12 @@ def repose_deck(setup, ranks_side_by_side: bool = True) -> tuple[str, dict[str, 
     again. The sheet and the cylinder are `wall/gran/region` walls (a block, a tube with open
     ends) with the particle-silicone law; rolling is `sds` (its saturation matches type A in
     steady rolling); "still" counts translational plus rotational energy, as zbgym does.
+    `newton` pair on or off (pair forces across ranks computed once, or on both sides).
     Returns (deck, {file name: text}); the deck writes `final.dump` (id x y z)."""
     from ..benches.repose import MAX_SETTLE_TIME, MIN_PHASE_TIME
+
+    if newton not in ("on", "off"):
+        raise ValueError(f"newton must be 'on' or 'off', got {newton!r}")
     from ..study import GRANULE_ID, SILICONE_ID
 
     sim = setup.sim
@@ -405,10 +409,10 @@ write_dump all custom final.dump id x y z modify format float %.12g
     deck = granular_deck(law_pp, sim.dt, sim.skin, body, data_file=data)
     if ranks_side_by_side:
         deck = deck.replace("read_data", "processors * * 1\nread_data", 1)
-    return deck, {data: text}
+    return deck.replace("newton off", f"newton {newton}", 1), {data: text}
 
 
-def repose_run(setup, ranks: int = 2) -> dict:
+def repose_run(setup, ranks: int = 2, newton: str = "off") -> dict:
     """Run `repose_deck(setup)` in LAMMPS: wall seconds (the sum of its runs' loop times),
     steps, particle-steps, the height the cylinder was lifted, the granules left, and the
     angle of repose of its final pile measured as zbgym measures its own (benches.silhouette).
@@ -419,7 +423,7 @@ def repose_run(setup, ranks: int = 2) -> dict:
         raise ValueError("the LAMMPS repose deck fills a counted n_granules; a fill given by fill_height_mm "
                          "(struck off at the rim in zbgym) is not scripted")
 
-    deck, files = repose_deck(setup)
+    deck, files = repose_deck(setup, newton=newton)
     log, out = run_deck(deck, files, ranks=ranks, timeout=3600)
     loops = re.findall(r"Loop time of ([0-9.eE+-]+) on \d+ procs for (\d+) steps with (\d+) atoms", log)
     rows = read_dump(out["final.dump"])
