@@ -155,7 +155,10 @@ def repose_race(seeds: int, lammps_seeds: int, ranks: list[int], log) -> dict:
     from zbgym.benches import repose
     from zbgym.verify import lammps as lmp
 
-    repose.run(fidelity="tiny")  # compile or load the kernels outside the timings
+    # Compile or load the kernels outside the timings: the serial ones (tiny's 150 granules)
+    # and the parallel ones (a paper fill, one step).
+    repose.run(fidelity="tiny")
+    repose.prepare(fidelity="paper", seed=0).sim.run(1)
     rows = []
     for seed in range(seeds):
         t0 = time.perf_counter()
