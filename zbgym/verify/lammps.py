@@ -342,10 +342,10 @@ def repose_deck(setup, ranks_side_by_side: bool = True, newton: str = "off") -> 
     `newton` pair on or off (pair forces across ranks computed once, or on both sides).
     Returns (deck, {file name: text}); the deck writes `final.dump` (id x y z)."""
     from ..benches.repose import MAX_SETTLE_TIME, MIN_PHASE_TIME
+    from ..study import GRANULE_ID, SILICONE_ID
 
     if newton not in ("on", "off"):
         raise ValueError(f"newton must be 'on' or 'off', got {newton!r}")
-    from ..study import GRANULE_ID, SILICONE_ID
 
     sim = setup.sim
     if not (np.all(sim.b_inv_i_sphere > 0) and np.ptp(sim.s_radius) == 0.0):
