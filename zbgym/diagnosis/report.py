@@ -70,9 +70,14 @@ def plot_fits(result, out_dir, sphere, sphere_fit, winner, data, plan) -> list[s
             mean, sd, _ = predictions(m, f, test)
             xs = sims[order]
             k = xs if ratio else 1.0
-            ax.plot(xs, mean[order] / k, "-", color=colour, label=label)
-            if sd[order].any():
-                ax.fill_between(xs, (mean - sd)[order] / k, (mean + sd)[order] / k, color=colour, alpha=0.15, lw=0)
+            if len(xs) > 1:
+                ax.plot(xs, mean[order] / k, "-", color=colour, label=label)
+                if sd[order].any():
+                    ax.fill_between(xs, (mean - sd)[order] / k, (mean + sd)[order] / k, color=colour, alpha=0.15,
+                                    lw=0)
+            else:
+                # One condition: a line through one point draws nothing; a marker and its scatter do.
+                ax.errorbar(xs, mean[order] / k, yerr=sd[order] / k, fmt="s", color=colour, capsize=3, label=label)
         if axis in ("drop_height_mm", "lift_speed_mm_s"):
             ax.set_xscale("log")
         ax.set_xlabel(axis)
