@@ -342,3 +342,52 @@ def test_vtk_of_every_bench_for_the_final_check_runs(tmp_path):
         text = Path(pvd).read_text()
         files = re.findall(r'file="([^"]+)"', text)
         assert len(files) >= 2 and all((Path(pvd).parent / f).exists() for f in files)
+
+
+_SLEEPER = '''
+import os, sys, time
+from pathlib import Path
+
+def sleep_task(folder):
+    Path(folder, str(os.getpid())).write_text("")
+    time.sleep(120)
+    return 0
+
+if __name__ == "__main__":
+    from zbgym.pool import exit_on_sigterm, run_tasks
+    exit_on_sigterm()
+    for _ in run_tasks(sleep_task, [sys.argv[1]] * 2, workers=2):
+        pass
+'''
+
+
+def test_a_terminated_caller_stops_its_pool_workers(tmp_path):
+    # `kill` reaches the command's process only; its pool must not leave workers running on.
+    (tmp_path / "sleeper.py").write_text(_SLEEPER)
+    pids = tmp_path / "pids"
+    pids.mkdir()
+    env = {**os.environ, "PYTHONPATH": f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    proc = subprocess.Popen([sys.executable, str(tmp_path / "sleeper.py"), str(pids)], env=env)
+    try:
+        deadline = time.time() + 60
+        while len(list(pids.iterdir())) < 2 and time.time() < deadline:
+            time.sleep(0.2)
+        workers = [int(p.name) for p in pids.iterdir()]
+        assert len(workers) == 2, "the workers did not start"
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=30) == 128 + signal.SIGTERM
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+    def alive(pid):
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        return True
+
+    deadline = time.time() + 10
+    while any(alive(p) for p in workers) and time.time() < deadline:
+        time.sleep(0.2)
+    assert not any(alive(p) for p in workers)

@@ -383,6 +383,10 @@ def main(argv=None) -> int:
 
         return compete(args[1:])
     parser = build_parser()
+    if argv is None:  # run as the command, not called: a `kill` stops the worker processes too
+        from .pool import exit_on_sigterm
+
+        exit_on_sigterm()
     try:
         a = parser.parse_args(args)
         if a.command is None:

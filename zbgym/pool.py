@@ -129,9 +129,16 @@ class WorkerPool:
             for f in futures:
                 f.cancel()
 
-    def close(self):
+    def close(self, abandon: bool = False):
+        """Shut the pool down; `abandon`: stop the running tasks too (their processes are
+        terminated), as when the caller is being interrupted."""
         if self._executor is not None:
-            self._executor.shutdown(wait=True, cancel_futures=True)
+            if abandon:
+                # ProcessPoolExecutor has no public way to stop a running task; without this
+                # a terminated caller leaves its workers running on, orphaned.
+                for process in list(getattr(self._executor, "_processes", {}).values()):
+                    process.terminate()
+            self._executor.shutdown(wait=not abandon, cancel_futures=True)
             self._executor = None
         if self._client is not None:
             self._client.close()
@@ -140,8 +147,17 @@ class WorkerPool:
     def __enter__(self):
         return self
 
-    def __exit__(self, *exc):
-        self.close()
+    def __exit__(self, exc_type, exc, tb):
+        self.close(abandon=exc_type is not None and issubclass(exc_type, (KeyboardInterrupt, SystemExit)))
+
+
+def exit_on_sigterm():
+    """Turn SIGTERM into SystemExit in this (main) process, so that `with WorkerPool(...)`
+    stops its workers and finished runs stay recorded (the command line calls it)."""
+    import signal
+    import sys
+
+    signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
 
 
 def run_tasks(fn, tasks: list, workers: int = 1, scheduler: str | None = None):
