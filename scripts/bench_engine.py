@@ -9,7 +9,8 @@ own users would: the same law, skin and time step, the box fitted to the bed (it
 diameters above the highest granule, not the engine domain's empty headroom) and
 `processors * * 1`, so that two ranks split the bed side by side and each gets half the
 granules (a split in z would give the upper rank an almost empty half), each with newton
-pair on (LAMMPS's default) and off. The best LAMMPS figure is the one compared; the LAMMPS version and the deck's key lines are printed.
+pair on (LAMMPS's default) and off. The best LAMMPS figure is the one compared; the LAMMPS
+version and the deck's key lines are printed.
 
     python scripts/bench_engine.py [--particles N] [--steps S] [--threads T] [--vs-lammps]
         [--ranks 1,2] [--json]
@@ -68,10 +69,10 @@ fix wy all wall/gran granular {law_w} yplane 0.0 {side}
 fix g all gravity 9.81 vector 0 0 -1
 thermo 1000
 run 500
-run {steps}""", data_file=data)
+run {steps}""", data_file=data, newton=newton)
     # ranks side by side: the processor grid is set before the box is read
     deck = deck.replace("read_data", "processors * * 1\nread_data", 1)
-    return deck.replace("newton off", f"newton {newton}", 1), data
+    return deck, data
 
 
 def fitted_box(sim):

@@ -50,12 +50,16 @@ def granular_law(E, e, nu, xt, mu, mu_roll=0.0, k_roll=0.0, gamma_roll=0.0) -> s
     return law
 
 
-def granular_deck(pair_law, dt, skin, body="", data_file="in.data", rigid=False, rigid_options="") -> str:
+def granular_deck(pair_law, dt, skin, body="", data_file="in.data", rigid=False, rigid_options="",
+                  newton="off") -> str:
     """An input deck for equal spheres read from `data_file`, with `pair_style granular`,
     velocity-Verlet (nve/sphere) and a checked neighbour list; `body` holds the walls,
     gravity, runs and outputs of the case. `rigid`: all spheres are one rigid body (fix rigid
     single with `rigid_options`, no pair forces inside it, thermo output reduced to the step:
-    a rigid body leaves the temperature compute no degrees of freedom)."""
+    a rigid body leaves the temperature compute no degrees of freedom). `newton` pair "on" or
+    "off": pair forces across ranks computed once or on both sides."""
+    if newton not in ("on", "off"):
+        raise ValueError(f"newton must be 'on' or 'off', got {newton!r}")
     motion = ("fix int all nve/sphere" if not rigid
               else f"fix body all rigid single {rigid_options}".rstrip() + "\nthermo_style custom step")
     exclude = " exclude type 1 1" if rigid else ""
@@ -63,7 +67,7 @@ def granular_deck(pair_law, dt, skin, body="", data_file="in.data", rigid=False,
 atom_style sphere
 atom_modify map array
 boundary f f f
-newton off
+newton {newton}
 comm_modify vel yes
 read_data {data_file}
 pair_style granular
@@ -339,13 +343,10 @@ def repose_deck(setup, ranks_side_by_side: bool = True, newton: str = "off") -> 
     again. The sheet and the cylinder are `wall/gran/region` walls (a block, a tube with open
     ends) with the particle-silicone law; rolling is `sds` (its saturation matches type A in
     steady rolling); "still" counts translational plus rotational energy, as zbgym does.
-    `newton` pair on or off (pair forces across ranks computed once, or on both sides).
-    Returns (deck, {file name: text}); the deck writes `final.dump` (id x y z)."""
+    `newton` as in granular_deck. Returns (deck, {file name: text}); the deck writes
+    `final.dump` (id x y z)."""
     from ..benches.repose import MAX_SETTLE_TIME, MIN_PHASE_TIME
     from ..study import GRANULE_ID, SILICONE_ID
-
-    if newton not in ("on", "off"):
-        raise ValueError(f"newton must be 'on' or 'off', got {newton!r}")
 
     sim = setup.sim
     if not (np.all(sim.b_inv_i_sphere > 0) and np.ptp(sim.s_radius) == 0.0):
@@ -406,10 +407,10 @@ variable dz equal $(v_dz)
 {settle}
 write_dump all custom final.dump id x y z modify format float %.12g
 """
-    deck = granular_deck(law_pp, sim.dt, sim.skin, body, data_file=data)
+    deck = granular_deck(law_pp, sim.dt, sim.skin, body, data_file=data, newton=newton)
     if ranks_side_by_side:
         deck = deck.replace("read_data", "processors * * 1\nread_data", 1)
-    return deck.replace("newton off", f"newton {newton}", 1), {data: text}
+    return deck, {data: text}
 
 
 def repose_run(setup, ranks: int = 2, newton: str = "off") -> dict:
