@@ -2,12 +2,14 @@
 strengths, written by zbgym synth, diagnosed without being told (zbgym.diagnosis.blind).
 
     python scripts/blind_diagnosis.py [--cases 40] [--seed 0] [--tests drop,roll] [--full]
-        [--workers 2] [--scratch DIR] [--json]
+        [--repose-diameters D1,D2,...] [--workers 2] [--scratch DIR] [--json]
 
 Prints the confusion matrix, the detection threshold in strength per effect, the share named
 right above it, the false-alarm rate on none cases and the median gap reduction where the
 effect was named right; with --json the last line is one JSON object. --scratch keeps the
-cases and runs (a rerun resumes); by default they go to a temporary folder.
+cases and runs (a rerun resumes); by default they go to a temporary folder. The files'
+conditions are synth's defaults, except the repose's cylinder diameters (--repose-diameters,
+with --tests ...,repose).
 """
 from __future__ import annotations
 
@@ -16,7 +18,7 @@ import json
 import sys
 import tempfile
 
-from zbgym.diagnosis.blind import blind_study
+from zbgym.diagnosis.blind import blind_study, study_conditions
 
 
 def main(argv=None):
@@ -25,6 +27,7 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--tests", default="drop,roll")
     ap.add_argument("--full", action="store_true", help="the diagnosis's full grids (default: --quick)")
+    ap.add_argument("--repose-diameters", default=None, metavar="D1,D2,...")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--scratch", default=None)
     ap.add_argument("--json", action="store_true")
@@ -32,10 +35,16 @@ def main(argv=None):
     if a.cases < 1:
         print("error: --cases must be >= 1", file=sys.stderr)
         return 2
+    tests = tuple(a.tests.split(","))
+    try:
+        conditions = study_conditions(tests, a.repose_diameters.split(",") if a.repose_diameters else None)
+    except ValueError as err:
+        print(f"error: --repose-diameters: {err}", file=sys.stderr)
+        return 2
     with tempfile.TemporaryDirectory(prefix="zbgym-blind-") as tmp:
-        results, summary = blind_study(a.cases, a.seed, tuple(a.tests.split(",")), quick=not a.full,
-                                       workers=a.workers, scratch=a.scratch or tmp, progress=True)
-    summary.update({"tests": a.tests, "seed": a.seed, "quick": not a.full})
+        results, summary = blind_study(a.cases, a.seed, tests, quick=not a.full, workers=a.workers,
+                                       scratch=a.scratch or tmp, progress=True, conditions=conditions)
+    summary.update({"tests": a.tests, "seed": a.seed, "quick": not a.full, "repose_diameters": a.repose_diameters})
     print(results[["case", "truth", "strength", "verdict", "right", "strength_found", "gap_reduction"]]
           .to_string(index=False, float_format=lambda x: f"{x:.2f}"))
     print("\nconfusion (rows: truth, columns: verdict):")

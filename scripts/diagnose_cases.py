@@ -19,8 +19,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from zbgym.diagnosis.blind import listed_study
-from zbgym.synth import DEFAULT_CONDITIONS
+from zbgym.diagnosis.blind import listed_study, study_conditions
 
 
 def main(argv=None):
@@ -44,11 +43,11 @@ def main(argv=None):
             print(f"error: --case {text!r}: expected EFFECT=S or none", file=sys.stderr)
             return 2
     tests = a.tests.split(",")
-    conditions = [(t, c) for t in tests if t != "repose" for c in DEFAULT_CONDITIONS[t]]
-    if "repose" in tests:
-        diameters = ([float(d) for d in a.repose_diameters.split(",")] if a.repose_diameters
-                     else [c["cylinder_diameter_mm"] for c in DEFAULT_CONDITIONS["repose"]])
-        conditions += [("repose", {"cylinder_diameter_mm": d}) for d in diameters]
+    try:
+        conditions = study_conditions(tests, a.repose_diameters.split(",") if a.repose_diameters else None)
+    except ValueError as err:
+        print(f"error: --repose-diameters: {err}", file=sys.stderr)
+        return 2
     with tempfile.TemporaryDirectory(prefix="zbgym-cases-") as tmp:
         runs = Path(a.scratch or tmp, "runs")
         try:

@@ -358,3 +358,25 @@ def test_named_cases_are_judged_before_any_run(cases, message, monkeypatch):
     monkeypatch.setattr(blind, "synthesize", lambda *a, **k: pytest.fail("ran before judging every case"))
     with pytest.raises(ValueError, match=message.replace("[", r"\[").replace("]", r"\]")):
         blind.listed_study(cases, ("drop",))
+
+
+def test_the_studies_conditions_are_synths_unless_the_repose_cylinders_are_given(monkeypatch, tmp_path):
+    from zbgym.diagnosis import blind
+    from zbgym.synth import DEFAULT_CONDITIONS
+
+    tests = ("drop", "roll", "repose")
+    assert blind.study_conditions(tests) == [(t, c) for t in tests for c in DEFAULT_CONDITIONS[t]]
+    chosen = blind.study_conditions(tests, ["40", "50"])
+    assert [c for t, c in chosen if t == "repose"] == [{"cylinder_diameter_mm": 40.0}, {"cylinder_diameter_mm": 50.0}]
+    assert [c for t, c in chosen if t != "repose"] == [c for t in ("drop", "roll") for c in DEFAULT_CONDITIONS[t]]
+    assert blind.study_conditions(("drop",), ["40"]) == [("drop", c) for c in DEFAULT_CONDITIONS["drop"]]
+    with pytest.raises(ValueError, match="must be positive"):
+        blind.study_conditions(tests, ["40", "-5"])
+    # blind_study hands them to every case's file.
+    seen = []
+    monkeypatch.setattr(blind, "run_case", lambda case, *a, conditions=None, **k: seen.append(conditions) or {
+        **case, "verdict": "none", "right": case["truth"] == "none", "statistic": 0.0, "threshold": 1.0,
+        "named_statistic": None, "truth_statistic": None, "strength_found": 0.0, "strength_interval": None,
+        "gap_reduction": 0.0, "seconds": 0.0, "tests": "drop,roll,repose"})
+    blind.blind_study(3, 0, tests, scratch=tmp_path, progress=False, conditions=chosen)
+    assert seen == [chosen] * 3

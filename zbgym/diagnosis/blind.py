@@ -17,12 +17,26 @@ import numpy as np
 import pandas as pd
 
 from ..effects import EFFECTS
-from ..synth import synthesize
+from ..synth import DEFAULT_CONDITIONS, synthesize
 from . import diagnose
 
 NONE_SHARE = 0.25
 STRENGTH_LOW = 0.05
 TARGET = 0.90  # share named right above the detection threshold
+
+
+def study_conditions(tests, repose_diameters=None) -> list[tuple[str, dict]]:
+    """The conditions of every case's file: synth's defaults, except the repose's cylinder
+    diameters when given (each filled to synth's default height). A repose surface is built at
+    each diameter, so fewer diameters cost fewer runs."""
+    conditions = [(t, c) for t in tests if t != "repose" for c in DEFAULT_CONDITIONS[t]]
+    if "repose" in tests:
+        diameters = ([c["cylinder_diameter_mm"] for c in DEFAULT_CONDITIONS["repose"]] if repose_diameters is None
+                     else [float(d) for d in repose_diameters])
+        if not diameters or min(diameters) <= 0:
+            raise ValueError(f"repose cylinder diameters must be positive, got {list(repose_diameters)}")
+        conditions += [("repose", {"cylinder_diameter_mm": d}) for d in diameters]
+    return conditions
 
 
 def draw_cases(n: int, seed: int, effects=tuple(EFFECTS)) -> list[dict]:
@@ -127,9 +141,10 @@ def summarise(results: pd.DataFrame) -> dict:
 
 
 def blind_study(cases: int, seed: int = 0, tests=("drop", "roll"), quick: bool = True, workers: int = 1,
-                scratch=None, progress: bool = True) -> tuple[pd.DataFrame, dict]:
+                scratch=None, progress: bool = True, conditions=None) -> tuple[pd.DataFrame, dict]:
     """Run the blind check; with `scratch`, every finished case is kept in scratch/cases.csv
-    (a rerun resumes) and the runs in scratch/runs."""
+    (a rerun resumes) and the runs in scratch/runs. `conditions` (study_conditions) are the
+    files' conditions, synth's defaults when None."""
     plan = draw_cases(cases, seed)
     done = {}
     out = None
@@ -149,7 +164,8 @@ def blind_study(cases: int, seed: int = 0, tests=("drop", "roll"), quick: bool =
         if case["case"] in done and done[case["case"]]["truth"] == case["truth"]:
             rows.append(done[case["case"]])
             continue
-        row = run_case(case, tests, quick, workers, None if scratch is None else Path(scratch, "runs"), seed)
+        row = run_case(case, tests, quick, workers, None if scratch is None else Path(scratch, "runs"), seed,
+                       conditions=conditions)
         rows.append(row)
         if out is not None:
             pd.DataFrame([row]).to_csv(out, mode="a", header=not out.exists(), index=False)
