@@ -121,6 +121,25 @@ def test_jkr_force_overlap_curve_and_pull_off():
     assert -min(forces) == pytest.approx(jkr_pull_off_force(gamma, r_eff), rel=1e-4)
 
 
+def test_jkr_solve_from_the_previous_root_finds_the_cold_starts_root():
+    # The kernel starts each step's JKR solve from the contact's previous root (history):
+    # from a root at a smaller or larger overlap, near the break included, it must land on
+    # the same stable root as a cold start.
+    from zbgym.dem.contact import jkr_normal
+
+    gamma, r_eff, e_star = 0.05, R / 2, 8.0e6
+    d_break = jkr_separation_overlap(gamma, r_eff, e_star)
+    overlaps = np.concatenate([np.linspace(0.999 * d_break, 0, 9), np.geomspace(1e-9, 1e-4, 9)])
+    for new in overlaps:
+        cold = jkr_normal(e_star, r_eff, new, gamma)
+        assert cold[3] ** 2 == pytest.approx(cold[2], rel=1e-15)
+        for old in overlaps:
+            x_prev = jkr_normal(e_star, r_eff, old, gamma)[3]
+            warm = jkr_normal(e_star, r_eff, new, gamma, x_prev)
+            assert warm[2] == pytest.approx(cold[2], rel=1e-12), (old, new)
+            assert warm[0] == pytest.approx(cold[0], rel=1e-9, abs=1e-15 * abs(jkr_pull_off_force(gamma, r_eff)))
+
+
 def test_jkr_pair_holds_together_past_zero_overlap_and_breaks_at_its_separation():
     # Two granules pulled apart slowly (no gravity, no damping): the engine's force follows
     # the JKR curve, and the contact ends at the breaking overlap, not at zero.

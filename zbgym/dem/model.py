@@ -212,7 +212,7 @@ def jkr_force_from_overlap(work_of_adhesion: float, r_eff: float, e_star: float,
     kernel's own solver, called from Python (the tests check it against the curve)."""
     from .contact import jkr_normal
 
-    f, _, a = jkr_normal.py_func(e_star, r_eff, delta, work_of_adhesion)
+    f, _, a, _ = jkr_normal.py_func(e_star, r_eff, delta, work_of_adhesion)
     return a, f
 
 
