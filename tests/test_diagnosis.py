@@ -380,3 +380,36 @@ def test_the_studies_conditions_are_synths_unless_the_repose_cylinders_are_given
         "gap_reduction": 0.0, "seconds": 0.0, "tests": "drop,roll,repose"})
     blind.blind_study(3, 0, tests, scratch=tmp_path, progress=False, conditions=chosen)
     assert seen == [chosen] * 3
+
+
+def test_a_case_whose_file_fails_is_kept_out_of_the_scores_and_tried_again(monkeypatch, tmp_path):
+    import pandas as pd
+
+    from zbgym.diagnosis import blind
+
+    plan = blind.draw_cases(4, 0)
+    bad = plan[2]["case"]
+    tried = []
+
+    def synthesize(effects, tests, seed, **kw):
+        tried.append(seed)
+        if seed == bad:
+            raise RuntimeError("synth: 1 repose runs failed, e.g. at seed 7: overlap of 96% ...")
+        return seed
+
+    monkeypatch.setattr(blind, "synthesize", synthesize)
+    monkeypatch.setattr(blind, "score", lambda case, table, tests, *a: {
+        **case, "verdict": case["truth"], "right": True, "statistic": 9.0, "threshold": 3.0, "named_statistic": 9.0,
+        "truth_statistic": 9.0, "strength_found": case["strength"], "strength_interval": None, "gap_reduction": 0.8,
+        "seconds": 1.0, "tests": ",".join(tests)})
+    results, summary = blind.blind_study(4, 0, ("drop",), scratch=tmp_path, progress=False)
+    assert summary["cases"] == 3 and [f["case"] for f in summary["failed_cases"]] == [bad]
+    assert "overlap of 96%" in summary["failed_cases"][0]["error"]
+    assert sum(summary["confusion"][t][v] for t in summary["confusion"] for v in summary["confusion"][t]) == 3
+    kept = pd.read_csv(tmp_path / "cases.csv")
+    assert list(kept.columns) == list(blind.CASE_COLUMNS) and len(kept) == 4
+    assert kept.loc[kept["case"] == bad, "verdict"].item() == blind.FAILED
+    # A rerun resumes the finished cases and tries the failed one again.
+    tried.clear()
+    blind.blind_study(4, 0, ("drop",), scratch=tmp_path, progress=False)
+    assert tried == [bad]

@@ -220,3 +220,33 @@ def test_scatter_script_runs_the_bench(capsys):
     (row,) = out["sizes"]
     assert row["n_granules"] == 300 and row["seeds"] == 2 and 0 < row["angle_mean_deg"] < 45
     assert row["angle_sd_deg"] > 0 and row["seconds_median"] > 0 and out["fit"] is None
+
+
+def test_a_large_granule_presses_a_small_one_deep_into_the_silicone_at_any_step():
+    """A size spread puts small granules under large ones on the soft silicone sheet. A
+    granule of 5.8 mm radius falling 13 mm onto one of 1.6 mm (the extremes of a fill at size
+    spread 0.98) presses it 84 % of its radius into the sheet at stiffness x 0.1: the
+    same at 20 % and 5 % of the Rayleigh step, so it is physics, not the step, and the bench's
+    overlap guard must let it pass (the engine's default 50 % stops it)."""
+    from dataclasses import replace
+
+    from zbgym.dem import Rectangle
+    from zbgym.study import GRANULE_ID, STUDY_CALIBRATED, interactions
+
+    granule, cfg = repose._physics(STUDY_GRANULE, None, None)
+    material = replace(granule.material, youngs_modulus=granule.material.youngs_modulus * 0.1)
+    rs, rb = 1.6e-3, 5.8e-3
+    deepest = {}
+    for fraction in (0.2, 0.05):
+        bodies = [make_sphere((0, 0, rs), rs, GRANULE_ID, material.density),
+                  make_sphere((0, 0, 2 * rs + rb + 0.013), rb, GRANULE_ID, material.density)]
+        sheet = Rectangle((0, 0, 0), (1, 0, 0), (0, 1, 0), 0.05, 0.05, 1)
+        sim = Simulation(bodies, [sheet], [material, SILICONE], interactions(dict(STUDY_CALIBRATED), 0.0),
+                         ((-0.06, -0.06, -0.05), (0.06, 0.06, 0.1)), replace(cfg, time_step_fraction=fraction))
+        deepest[fraction] = 0.0
+        for _ in range(int(0.08 / sim.dt / 5)):
+            sim.run(5)
+            deepest[fraction] = max(deepest[fraction], (rs - sim.s_pos[0, 2]) / rs)
+    assert deepest[0.2] == pytest.approx(deepest[0.05], abs=0.005), deepest
+    # Deeper than the former guard (80 %, where a synth fill stopped), within the bench's.
+    assert 0.8 < deepest[0.05] < repose.SILICONE_OVERLAP_LIMIT

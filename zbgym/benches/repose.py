@@ -63,7 +63,7 @@ CHECK_EVERY = 0.01  # s
 MIN_PHASE_TIME = 0.1  # s
 MAX_SETTLE_TIME = 5.0  # s per settling phase
 MAX_STEP_HALVINGS = 2  # reruns of an unstable run at half the time-step fraction
-SILICONE_OVERLAP_LIMIT = 0.8
+SILICONE_OVERLAP_LIMIT = 0.95  # as the drop bench's (see _physics)
 
 
 # Solid fraction of the settled fill below its top, and the top's roughness in diameters:
@@ -187,8 +187,12 @@ def _physics(granule, config, effects):
     silicone's overlap guard. The silicone (sheet and lining) is 250 times softer than the
     granule and keeps its stiffness when the granule's is scaled down: the fill presses its
     largest granules (size spread) past half their radius into the sheet and the lining, where
-    the engine's default guard against a bad impact stops at 50 %. As in the drop bench, the
-    guard moves up."""
+    the engine's default guard against a bad impact stops at 50 %. With a wide size spread a
+    small granule under a large one goes deeper: a granule of 5.8 mm radius falling 13 mm
+    onto one of 1.6 mm presses it 84 % of its radius into the sheet at stiffness x 0.1, the
+    same at 20 % and 5 % of the Rayleigh step, so it is the soft sheet's physics, not the
+    step's (tests/test_repose.py); at 80 % a synth fill at size spread 0.98 stopped. As in
+    the drop bench, the guard sits at 95 %."""
     granule, cfg = resolve_physics(granule, config, effects)
     return granule, engine_config(cfg, max_overlap_fraction=max(cfg.max_overlap_fraction, SILICONE_OVERLAP_LIMIT))
 

@@ -23,6 +23,11 @@ from . import diagnose
 NONE_SHARE = 0.25
 STRENGTH_LOW = 0.05
 TARGET = 0.90  # share named right above the detection threshold
+# The verdict of a case whose file could not be written (a synth run failed): left out of
+# the scores, counted and its reason kept; a rerun of the study tries it again.
+FAILED = "failed"
+CASE_COLUMNS = ("case", "truth", "strength", "verdict", "right", "statistic", "threshold", "named_statistic",
+                "truth_statistic", "strength_found", "strength_interval", "gap_reduction", "seconds", "tests", "error")
 
 
 def study_conditions(tests, repose_diameters=None) -> list[tuple[str, dict]]:
@@ -57,8 +62,11 @@ def run_case(case: dict, tests, quick: bool, workers: int, cache_dir, seed: int,
     and diagnose it without telling; `synth_seed` defaults to 1000 seed + case."""
     effects = {} if case["truth"] == "none" else {case["truth"]: case["strength"]}
     synth_seed = 1000 * seed + case["case"] if synth_seed is None else synth_seed
-    table = synthesize(effects, tests, conditions=conditions, repeats=5, seed=synth_seed, workers=workers,
-                       progress=False)
+    try:
+        table = synthesize(effects, tests, conditions=conditions, repeats=5, seed=synth_seed, workers=workers,
+                           progress=False)
+    except RuntimeError as err:  # a bench run of the file failed (synth says which and why)
+        return {**case, "verdict": FAILED, "right": False, "error": str(err), "tests": ",".join(tests)}
     return score(case, table, tests, quick, workers, cache_dir)
 
 
@@ -112,7 +120,10 @@ def detection_threshold(results: pd.DataFrame, effect: str) -> float | None:
 
 def summarise(results: pd.DataFrame) -> dict:
     """Detection threshold per effect; share named right above it (over all effects); false
-    alarms on none cases; median gap reduction where named right; the confusion matrix."""
+    alarms on none cases; median gap reduction where named right; the confusion matrix; the
+    cases whose file could not be written, left out of all of these."""
+    failed = results[results["verdict"] == FAILED]
+    results = results[results["verdict"] != FAILED]
     effects = sorted(set(results["truth"]) - {"none"})
     thresholds = {e: detection_threshold(results, e) for e in effects}
     undetectable = [e for e, t in thresholds.items() if t is None]
@@ -137,6 +148,8 @@ def summarise(results: pd.DataFrame) -> dict:
         "median_gap_reduction": float(right["gap_reduction"].median()) if len(right) else None,
         "confusion": confusion,
         "seconds_per_case_median": float(results["seconds"].median()),
+        "failed_cases": [{"case": int(r["case"]), "truth": r["truth"], "strength": float(r["strength"]),
+                          "error": r["error"]} for r in failed.to_dict("records")],
     }
 
 
@@ -153,7 +166,7 @@ def blind_study(cases: int, seed: int = 0, tests=("drop", "roll"), quick: bool =
         out = Path(scratch, "cases.csv")
         if out.exists():
             prev = pd.read_csv(out)
-            done = {int(r["case"]): r for r in prev.to_dict("records")}
+            done = {int(r["case"]): r for r in prev.to_dict("records") if r["verdict"] != FAILED}
     bar = None
     if progress:
         from tqdm import tqdm
@@ -168,7 +181,10 @@ def blind_study(cases: int, seed: int = 0, tests=("drop", "roll"), quick: bool =
                        conditions=conditions)
         rows.append(row)
         if out is not None:
-            pd.DataFrame([row]).to_csv(out, mode="a", header=not out.exists(), index=False)
+            # In the file's own columns (a failed case's row has fewer; an error column is
+            # written only by a file that has one).
+            columns = list(pd.read_csv(out, nrows=0).columns) if out.exists() else list(CASE_COLUMNS)
+            pd.DataFrame([row]).reindex(columns=columns).to_csv(out, mode="a", header=not out.exists(), index=False)
         if bar is not None:
             bar.update(1)
     if bar is not None:
