@@ -20,6 +20,14 @@ version and the deck's key lines are printed.
 step against N (log-log slope: 1 is linear); memory per granule is the simulation's arrays
 (state, pair list, contact history) over N.
 
+    python scripts/bench_engine.py --storage-order 4000,64000 [--settle 0.5] [--steps 2000]
+
+--storage-order asks what the order the granules are stored in costs: each bed size settled
+as --scaling's, then rebuilt from the settled positions and velocities (no contact history)
+three times, its granules stored in lattice order (as built), in Morton order of their
+positions (a spatial sort) and in random order (as a mixed flow leaves them), each timed over
+--steps steps (best of 2).
+
     python scripts/bench_engine.py --benches [--seeds 5]
     python scripts/bench_engine.py --repose [--seeds 3] [--lammps-seeds 1] [--ranks 2]
 
@@ -38,6 +46,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import re
 import sys
 import tempfile
@@ -131,6 +140,45 @@ def scaling(sizes, settle, steps, log) -> dict:
     return {"scaling": rows, "exponent": exponent, "settle_s": settle, "steps": steps}
 
 
+def morton_order(pos, cell):
+    """Indices sorting positions along a Morton (Z-order) curve through cells of size `cell`."""
+    import numpy as np
+
+    c = np.floor((pos - pos.min(axis=0)) / cell).astype(np.int64)
+    key = np.zeros(len(pos), dtype=np.int64)
+    for bit in range(20):
+        for axis in range(3):
+            key |= ((c[:, axis] >> bit) & 1) << (3 * bit + axis)
+    return np.argsort(key, kind="stable")
+
+
+def storage_order(sizes, settle, steps, log) -> dict:
+    import numpy as np
+
+    from zbgym.dem import Simulation, make_sphere
+
+    rows = []
+    for n in sizes:
+        bed = bed_simulation(n, per_side=max(1, int(round((n / 10) ** 0.5))))
+        bed.run_for(settle)
+        orders = {"lattice": np.arange(n), "morton": morton_order(bed.b_pos, BED_DIAMETER),
+                  "random": np.random.default_rng(0).permutation(n)}
+        for name, order in orders.items():
+            best = math.inf
+            for _ in range(2):
+                sim = Simulation([make_sphere(p, BED_DIAMETER / 2, 0, BED_MATERIAL.density) for p in bed.b_pos[order]],
+                                 bed.walls, [BED_MATERIAL], {(0, 0): BED_INTERACTION}, (bed.lo, bed.hi))
+                sim.set_body_velocity(slice(None), bed.b_vel[order])
+                sim.run(100)
+                t0 = time.perf_counter()
+                sim.run(steps)
+                best = min(best, time.perf_counter() - t0)
+            rows.append({"particles": n, "order": name, "particle_steps_per_s": n * steps / best,
+                         "mean_contacts": sim.mean_contacts()})
+            log(f"{n:6d} granules, {name:7s} order: {rows[-1]['particle_steps_per_s']:.3e} particle-steps/s")
+    return {"storage_order": rows, "settle_s": settle, "steps": steps}
+
+
 def bench_times(seeds: int, log) -> dict:
     import statistics
 
@@ -214,7 +262,8 @@ def main(argv=None) -> int:
     ap.add_argument("--vs-lammps", action="store_true")
     ap.add_argument("--ranks", default="1,2", help="MPI ranks of the LAMMPS runs (default %(default)s)")
     ap.add_argument("--scaling", metavar="N,N,...", help="time these bed sizes instead (cost against N)")
-    ap.add_argument("--settle", type=float, default=0.5, help="--scaling: settling time (s) before timing")
+    ap.add_argument("--storage-order", metavar="N,N,...", help="time these bed sizes stored in three orders")
+    ap.add_argument("--settle", type=float, default=0.5, help="--scaling, --storage-order: settling time (s)")
     ap.add_argument("--benches", action="store_true", help="time the single-granule benches")
     ap.add_argument("--repose", action="store_true", help="time the paper repose evaluation (and LAMMPS's)")
     ap.add_argument("--seeds", type=int, default=None, help="--benches, --repose: seeds timed (default 5, 3)")
@@ -242,13 +291,15 @@ def main(argv=None) -> int:
         if a.json:
             print(json.dumps(result))
         return 0
-    if a.scaling:
+    if a.scaling or a.storage_order:
+        option, text = ("--scaling", a.scaling) if a.scaling else ("--storage-order", a.storage_order)
         try:
-            sizes = [int(v) for v in a.scaling.split(",")]
+            sizes = [int(v) for v in text.split(",")]
         except ValueError:
-            print(f"error: --scaling expects comma-separated whole numbers, got {a.scaling!r}", file=sys.stderr)
+            print(f"error: {option} expects comma-separated whole numbers, got {text!r}", file=sys.stderr)
             return 2
-        result = {"threads": numba.get_num_threads(), **scaling(sizes, a.settle, a.steps, log)}
+        study = scaling if a.scaling else storage_order
+        result = {"threads": numba.get_num_threads(), **study(sizes, a.settle, a.steps, log)}
         if a.json:
             print(json.dumps(result))
         return 0

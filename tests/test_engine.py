@@ -280,3 +280,28 @@ def test_a_moving_wall_reaches_a_sphere_listed_far_from_it():
     sim.run_for(0.2)
     assert sim.b_pos[0, 0] > 0.1 + R  # ahead of the wall, which has reached x = 0.1
     assert sim.b_vel[0, 0] > 0.5
+
+
+def test_velocities_set_for_many_bodies_at_once_equal_one_body_at_a_time():
+    # Spheres apart, without walls: no contact history, which each call's force update could
+    # otherwise change (a spring capped at the friction limit is reset to the new velocities).
+    from zbgym.dem import BodyForces, make_sphere
+
+    rng = np.random.default_rng(3)
+    v, w = rng.normal(0, 0.1, (27, 3)), rng.normal(0, 5.0, (27, 3))
+    sims = []
+    for _ in range(2):
+        grid = [(0.02 * i, 0.02 * j, 0.02 * k) for i in range(3) for j in range(3) for k in range(3)]
+        sims.append(Simulation([make_sphere(p, R, 0, GRANULE.density) for p in grid], [], [GRANULE],
+                               {(0, 0): Interaction(0.5, 0.5)}, ((-0.05,) * 3, (0.1,) * 3),
+                               EngineConfig(body_forces=BodyForces(gravity=(0.0, 0.0, 0.0)))))
+    one, many = sims
+    for b in range(27):
+        one.set_body_velocity(b, v[b], w[b])
+    many.set_body_velocity(slice(None), v, w)
+    assert np.array_equal(one.b_vel, v) and np.array_equal(one.b_angmom, many.b_angmom)
+    for sim in sims:
+        sim.run(50)
+    assert np.array_equal(one.b_pos, many.b_pos) and np.array_equal(one.b_omega, many.b_omega)
+    many.set_body_velocity([3, 5], (0.0, 0.0, 1.0))
+    assert np.array_equal(many.b_vel[[3, 5]], [[0, 0, 1.0]] * 2) and not np.allclose(many.b_vel[4], (0, 0, 1.0))

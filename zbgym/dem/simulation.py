@@ -275,14 +275,19 @@ class Simulation:
                 f"{self.config.max_overlap_fraction:.0%}: the time step is too large, the impact too fast for "
                 f"this stiffness, or spheres were generated overlapping")
 
-    def set_body_velocity(self, b: int, velocity, angular_velocity=None):
-        """Give body b a new velocity (and angular velocity), e.g. to launch a settled granule."""
-        self.b_vel[b] = np.asarray(velocity, dtype=np.float64)
+    def set_body_velocity(self, b, velocity, angular_velocity=None):
+        """Give body b a new velocity (and angular velocity), e.g. to launch a settled granule.
+        b may also be an index array or a slice, with one row of velocity per body (or one
+        row for all): the forces are then recomputed once, not once per body."""
+        idx = np.atleast_1d(np.arange(self.n_bodies)[b])
+        self.b_vel[idx] = np.broadcast_to(np.asarray(velocity, dtype=np.float64), (len(idx), 3))
         if angular_velocity is not None:
-            R = _quat_matrix(self.b_quat[b])
-            inertia = np.linalg.inv(self.b_inv_inertia[b])
-            self.b_angmom[b] = R @ inertia @ R.T @ np.asarray(angular_velocity, dtype=np.float64)
-            self.b_omega[b] = np.asarray(angular_velocity, dtype=np.float64)
+            spins = np.broadcast_to(np.asarray(angular_velocity, dtype=np.float64), (len(idx), 3))
+            for body, w in zip(idx, spins):
+                R = _quat_matrix(self.b_quat[body])
+                inertia = np.linalg.inv(self.b_inv_inertia[body])
+                self.b_angmom[body] = R @ inertia @ R.T @ w
+                self.b_omega[body] = w
         self._call(0, kernels.PRIME)  # forces (damping, friction) follow the new velocities
 
     def remove_bodies(self, remove) -> int:
