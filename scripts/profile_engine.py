@@ -11,11 +11,14 @@ lists, spheres away from the walls test almost none).
 
     python scripts/profile_engine.py [--particles 4000] [--steps 20000] [--threads T] [--json]
 
---repose times one `paper` angle-of-repose evaluation (benches.repose) the same way: the
-compiled kernel, the neighbour-list rebuilds (with the cell-list search on its own) and the
-rest (Python: the procedure's checks between kernel calls, the silhouette).
+--repose times one angle-of-repose evaluation (benches.repose; `paper` unless --fidelity)
+the same way: the compiled kernel, the neighbour-list rebuilds (with the cell-list search on
+its own) and the rest (Python: the procedure's checks between kernel calls, the silhouette).
+--effect and --condition run it as the diagnosis does (an effect on, a measurement's
+conditions).
 
-    python scripts/profile_engine.py --repose [--seed 0] [--json]
+    python scripts/profile_engine.py --repose [--seed 0] [--fidelity paper|fast|tiny]
+        [--effect NAME=S ...] [--condition NAME=VALUE ...] [--threads T] [--json]
 """
 from __future__ import annotations
 
@@ -68,12 +71,12 @@ def _spread(n, walls: bool):
     return sim
 
 
-def _repose(seed: int) -> dict:
+def _repose(seed: int, fidelity: str = "paper", effects: dict | None = None, conditions: dict | None = None) -> dict:
     from zbgym.benches import repose
     from zbgym.dem import neighbors, simulation
 
-    repose.run(fidelity="tiny")  # compile or load the kernels outside the timing
-    repose.prepare(fidelity="paper", seed=seed).sim.run(1)  # the parallel variant too
+    repose.run(fidelity="tiny", effects=effects)  # compile or load the kernels outside the timing
+    repose.prepare(fidelity=fidelity, seed=seed, effects=effects, conditions=conditions).sim.run(1)  # parallel too
     spent = {"kernel": 0.0, "rebuild": 0.0, "search": 0.0, "calls": 0, "rebuilds": 0}
     cls = simulation.Simulation
     kernel, rebuild, search = cls._kernel_call, cls._rebuild, neighbors.build_pairs
@@ -93,19 +96,31 @@ def _repose(seed: int) -> dict:
     simulation.build_pairs = timed(search, "search")
     try:
         t0 = time.perf_counter()
-        r = repose.run(fidelity="paper", seed=seed)
+        r = repose.run(fidelity=fidelity, seed=seed, effects=effects, conditions=conditions)
         total = time.perf_counter() - t0
     finally:
         cls._kernel_call, cls._rebuild, simulation.build_pairs = kernel, rebuild, search
-    steps, n = r.details["steps"], r.conditions["n_granules"]
+    steps, n, spheres = r.details["steps"], r.conditions["n_granules"], len(r.extra["radii"])
     rows = {"step kernel": spent["kernel"],
             "neighbour-list rebuilds: cell-list search": spent["search"],
             "neighbour-list rebuilds: history, pair tables": spent["rebuild"] - spent["search"],
             "Python (procedure, silhouette)": total - spent["kernel"] - spent["rebuild"]}
-    return {"seed": seed, "seconds": total, "steps": steps, "granules": n, "angle_deg": r.value,
+    return {"seed": seed, "fidelity": fidelity, "effects": effects or {}, "conditions": conditions or {},
+            "seconds": total, "spheres": spheres, "kernel_ns_per_sphere_step": spent["kernel"] / (steps * spheres) * 1e9, "steps": steps, "granules": n, "angle_deg": r.value,
             "kernel_calls": spent["calls"], "rebuilds": spent["rebuilds"], "breakdown_s": rows,
             "kernel_ns_per_particle_step": spent["kernel"] / (steps * n) * 1e9,
             "ms_per_rebuild": spent["rebuild"] / max(1, spent["rebuilds"]) * 1e3}
+
+
+def _pairs(items, option) -> dict:
+    out = {}
+    for text in items:
+        name, sep, value = text.partition("=")
+        try:
+            out[name] = float(value)
+        except ValueError:
+            raise ValueError(f"{option} {text!r}: expected NAME=NUMBER") from None
+    return out
 
 
 def main(argv=None) -> int:
@@ -115,19 +130,28 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--repose", action="store_true", help="profile a paper repose evaluation instead")
     ap.add_argument("--seed", type=int, default=0, help="--repose: the evaluation's seed")
+    ap.add_argument("--fidelity", default="paper", help="--repose: the fidelity preset (default %(default)s)")
+    ap.add_argument("--effect", action="append", default=[], metavar="NAME=S", help="--repose: an effect on")
+    ap.add_argument("--condition", action="append", default=[], metavar="NAME=VALUE", help="--repose: a condition")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     if a.threads:
         numba.set_num_threads(a.threads)
     if a.repose:
-        result = _repose(a.seed)
+        try:
+            effects, conditions = (_pairs(a.effect, "--effect"), _pairs(a.condition, "--condition"))
+            result = _repose(a.seed, a.fidelity, effects, conditions)
+        except ValueError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
         if a.json:
             print(json.dumps(result))
         else:
-            print(f"repose paper, seed {a.seed}: {result['seconds']:.1f} s, {result['steps']} steps, "
-                  f"{result['granules']:.0f} granules, {result['rebuilds']} rebuilds "
+            print(f"repose {a.fidelity}, seed {a.seed}: {result['seconds']:.1f} s, {result['steps']} steps, "
+                  f"{result['granules']:.0f} granules ({result['spheres']} spheres), {result['rebuilds']} rebuilds "
                   f"({result['ms_per_rebuild']:.2f} ms each), kernel {result['kernel_ns_per_particle_step']:.1f} "
-                  f"ns per particle-step, angle {result['angle_deg']:.2f} deg")
+                  f"ns per particle-step ({result['kernel_ns_per_sphere_step']:.1f} per sphere-step), "
+                  f"angle {result['angle_deg']:.2f} deg")
             for k, v in result["breakdown_s"].items():
                 print(f"  {k:48s} {v:7.2f} s  {100 * v / result['seconds']:5.1f} %")
         return 0
