@@ -44,9 +44,9 @@ def jkr_normal(e_star, r_eff, delta, gamma, x_prev=0.0):
     converges onto its largest root from any point right of the quartic's minimum: from
     x_prev, the root of the contact's previous step (the quartic's slope there does not depend
     on delta, so it stays positive), the first step lands right of the new root and the rest
-    descend onto it (3 iterations from step to step instead of 7 from a cold start; measured:
-    the solve was 70 of a contact's 80 ns). A new contact (x_prev 0) starts where the quartic
-    is positive. One division per iteration: 1 / R* is formed once.
+    descend onto it: 3 iterations from step to step instead of 7 from a cold start, with one
+    division each (1 / R* formed once), 34 against 66 ns per solve (docs/engine.md). A new
+    contact (x_prev 0) starts where the quartic is positive.
     """
     c = math.sqrt(2.0 * math.pi * gamma / e_star)
     inv_r = 1.0 / r_eff
