@@ -413,3 +413,26 @@ def test_a_case_whose_file_fails_is_kept_out_of_the_scores_and_tried_again(monke
     tried.clear()
     blind.blind_study(4, 0, ("drop",), scratch=tmp_path, progress=False)
     assert tried == [bad]
+
+
+def test_the_strength_interval_is_resolved_below_the_grids_step():
+    # A profile pinned far more tightly than the grid's step: the interval's ends lie where
+    # the profile crosses the cut between grid points, not on the grid (which gave a width of 0).
+    from zbgym.diagnosis.stats import profile_interval
+
+    grid = np.linspace(0, 1, 41)
+    s0, width = 0.3123, 0.004  # the exact 95 % half-width of the parabola below
+    ll = lambda s: -0.5 * st.chi2.ppf(0.95, 1) * ((s - s0) / width) ** 2  # noqa: E731
+    cut = -0.5 * st.chi2.ppf(0.95, 1)
+    lo, hi = profile_interval(grid, ll(grid), s0, 0.0, cut)
+    # Interpolated in the root deviance, a quadratic profile's ends come out exact.
+    assert (lo, hi) == (pytest.approx(s0 - width, abs=1e-12), pytest.approx(s0 + width, abs=1e-12))
+    # A broad profile, and one whose peak is not quadratic (|s - s0|^3): ends between grid points.
+    lo, hi = profile_interval(grid, ll(grid) / 400, s0, 0.0, cut)
+    assert (lo, hi) == (pytest.approx(s0 - 20 * width, abs=1e-12), pytest.approx(s0 + 20 * width, abs=1e-12))
+    cubic = lambda s: cut * (abs(s - s0) / 0.1) ** 3  # noqa: E731
+    lo, hi = profile_interval(grid, cubic(grid), s0, 0.0, cut)
+    assert (lo, hi) == (pytest.approx(s0 - 0.1, abs=0.002), pytest.approx(s0 + 0.1, abs=0.002))
+    # At the grid's ends the interval stops there.
+    lo, hi = profile_interval(grid, ll(grid) / 1e6, s0, 0.0, -0.5 * st.chi2.ppf(0.95, 1))
+    assert (lo, hi) == (0.0, 1.0)

@@ -207,13 +207,37 @@ def _fit_from(model: Model, total, best) -> Fit:
     return Fit(float(peak), strength, theta, (strength, strength))
 
 
+def profile_interval(strengths, total, strength: float, loglik: float, cut: float) -> tuple:
+    """The strengths whose profile log-likelihood is at least `cut`, from the lowest to the
+    highest, each end interpolated to where the profile crosses the cut between the last grid
+    point inside and the first outside (the refined maximum counts as a point). Taking only
+    the grid points inside left a sharply peaked profile (a strength pinned to better than the
+    grid's step) an interval of zero width. The interpolation is linear in the root deviance
+    sqrt(loglik - profile), which is exact for a quadratic profile (a chord of the profile
+    itself would cut into its concave peak)."""
+    s = np.append(strengths, strength)
+    ll = np.append(total, loglik)
+    order = np.argsort(s, kind="stable")
+    s, ll = s[order], ll[order]
+    root = np.sqrt(np.maximum(loglik - ll, 0.0))
+    root_cut = math.sqrt(loglik - cut)
+    inside = np.flatnonzero(root <= root_cut)
+    lo_i, hi_i = int(inside[0]), int(inside[-1])
+
+    def crossing(a, b):  # a inside, b outside
+        return float(s[a] + (root_cut - root[a]) / (root[b] - root[a]) * (s[b] - s[a]))
+
+    lo = crossing(lo_i, lo_i - 1) if lo_i > 0 else float(s[0])
+    hi = crossing(hi_i, hi_i + 1) if hi_i < len(s) - 1 else float(s[-1])
+    return lo, hi
+
+
 def fit(model: Model) -> Fit:
     total, best = profile(model.terms)
     f = _fit_from(model, total, best)
-    cut = f.loglik - 0.5 * st.chi2.ppf(LEVEL, 1)
-    inside = model.strengths[total >= cut]
-    if len(inside):
-        f.interval = (float(min(inside.min(), f.strength)), float(max(inside.max(), f.strength)))
+    if len(model.strengths) > 1:
+        cut = f.loglik - 0.5 * st.chi2.ppf(LEVEL, 1)
+        f.interval = profile_interval(model.strengths, total, f.strength, f.loglik, cut)
     return f
 
 
