@@ -54,6 +54,8 @@ def main(argv=None):
     print(f"named right above it: {summary['accuracy_above_threshold']} ({summary['cases_above_threshold']} cases); "
           f"false alarms on none: {summary['false_alarm_rate']} ({summary['none_cases']} cases); "
           f"median gap reduction: {summary['median_gap_reduction']}")
+    print(f"strength intervals holding the truth where named right: {summary['interval_coverage']} "
+          f"(per effect, held of named: {summary['interval_coverage_per_effect']})")
     for f in summary["failed_cases"]:
         print(f"case {f['case']} ({f['truth']} {f['strength']:.2f}) left out: its file could not be written: {f['error']}")
     if a.json:

@@ -400,9 +400,12 @@ def test_a_case_whose_file_fails_is_kept_out_of_the_scores_and_tried_again(monke
     monkeypatch.setattr(blind, "synthesize", synthesize)
     monkeypatch.setattr(blind, "score", lambda case, table, tests, *a: {
         **case, "verdict": case["truth"], "right": True, "statistic": 9.0, "threshold": 3.0, "named_statistic": 9.0,
-        "truth_statistic": 9.0, "strength_found": case["strength"], "strength_interval": None, "gap_reduction": 0.8,
-        "seconds": 1.0, "tests": ",".join(tests)})
+        "truth_statistic": 9.0, "strength_found": case["strength"], "gap_reduction": 0.8, "seconds": 1.0,
+        "strength_interval": [case["strength"] + d for d in ((-0.05, 0.05) if case["case"] % 2 else (0.05, 0.1))],
+        "tests": ",".join(tests)})
     results, summary = blind.blind_study(4, 0, ("drop",), scratch=tmp_path, progress=False)
+    named = [c for c in plan if c["case"] != bad and c["truth"] != "none"]
+    assert named and summary["interval_coverage"] == np.mean([c["case"] % 2 == 1 for c in named])
     assert summary["cases"] == 3 and [f["case"] for f in summary["failed_cases"]] == [bad]
     assert "overlap of 96%" in summary["failed_cases"][0]["error"]
     assert sum(summary["confusion"][t][v] for t in summary["confusion"] for v in summary["confusion"][t]) == 3
@@ -411,8 +414,9 @@ def test_a_case_whose_file_fails_is_kept_out_of_the_scores_and_tried_again(monke
     assert kept.loc[kept["case"] == bad, "verdict"].item() == blind.FAILED
     # A rerun resumes the finished cases and tries the failed one again.
     tried.clear()
-    blind.blind_study(4, 0, ("drop",), scratch=tmp_path, progress=False)
+    _, again = blind.blind_study(4, 0, ("drop",), scratch=tmp_path, progress=False)
     assert tried == [bad]
+    assert again["interval_coverage"] == summary["interval_coverage"]  # the kept rows' intervals read back
 
 
 def test_the_strength_interval_is_resolved_below_the_grids_step():

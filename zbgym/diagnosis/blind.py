@@ -11,6 +11,7 @@ so all cases share one cache of them. `listed_study` runs named cases instead
 """
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -118,10 +119,17 @@ def detection_threshold(results: pd.DataFrame, effect: str) -> float | None:
     return None
 
 
+def _holds(interval, strength: float) -> bool:
+    """Whether an interval (a list, or its text as cases.csv keeps it) holds `strength`."""
+    lo, hi = json.loads(interval) if isinstance(interval, str) else interval
+    return bool(lo <= strength <= hi)
+
+
 def summarise(results: pd.DataFrame) -> dict:
     """Detection threshold per effect; share named right above it (over all effects); false
-    alarms on none cases; median gap reduction where named right; the confusion matrix; the
-    cases whose file could not be written, left out of all of these."""
+    alarms on none cases; median gap reduction and the strength intervals' coverage where named
+    right; the confusion matrix; the cases whose file could not be written, left out of all of
+    these."""
     failed = results[results["verdict"] == FAILED]
     results = results[results["verdict"] != FAILED]
     effects = sorted(set(results["truth"]) - {"none"})
@@ -131,6 +139,7 @@ def summarise(results: pd.DataFrame) -> dict:
                      for t, s in zip(results["truth"], results["strength"])]]
     none = results[results["truth"] == "none"]
     right = results[(results["truth"] != "none") & results["right"]]
+    held = [_holds(interval, truth) for interval, truth in zip(right["strength_interval"], right["strength"])]
     labels = ["none", *effects]
     verdicts = sorted(set(results["verdict"]) | set(labels))
     confusion = {t: {v: int(((results["truth"] == t) & (results["verdict"] == v)).sum()) for v in verdicts}
@@ -146,6 +155,10 @@ def summarise(results: pd.DataFrame) -> dict:
         "false_alarm_rate": float((none["verdict"] != "none").mean()) if len(none) else None,
         "none_cases": int(len(none)),
         "median_gap_reduction": float(right["gap_reduction"].median()) if len(right) else None,
+        # Where named right: the share whose 95 % strength interval holds the true strength.
+        "interval_coverage": float(np.mean(held)) if len(held) else None,
+        "interval_coverage_per_effect": {e: [int(sum(h for h, t in zip(held, right["truth"]) if t == e)),
+                                             int(sum(1 for t in right["truth"] if t == e))] for e in effects},
         "confusion": confusion,
         "seconds_per_case_median": float(results["seconds"].median()),
         "failed_cases": [{"case": int(r["case"]), "truth": r["truth"], "strength": float(r["strength"]),
