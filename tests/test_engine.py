@@ -305,3 +305,40 @@ def test_velocities_set_for_many_bodies_at_once_equal_one_body_at_a_time():
     assert np.array_equal(one.b_pos, many.b_pos) and np.array_equal(one.b_omega, many.b_omega)
     many.set_body_velocity([3, 5], (0.0, 0.0, 1.0))
     assert np.array_equal(many.b_vel[[3, 5]], [[0, 0, 1.0]] * 2) and not np.allclose(many.b_vel[4], (0, 0, 1.0))
+
+
+@pytest.mark.parametrize("parallel", [True, False], ids=["parallel", "serial"])
+def test_a_watched_flight_stops_where_one_look_per_step_does(parallel):
+    # A spinning clump bounces off a plane; Simulation.run_until_apex watches it inside one
+    # call. Looking after every step from Python (one call per step) must give the same
+    # highest lowest point, the same stopping step and the same bits: the watch reads each
+    # step's end state, which the kernel's fused kick and drift would otherwise advance.
+    def start():
+        clump = make_clump([(0, 0, 0), (1.6 * R, 0, 0), (0, 1.2 * R, 0)], [R, R, 0.8 * R], 0, RHO,
+                           position=(0.0, 0.0, 0.012), velocity=(0.0, 0.0, 1.2),  # in flight, rising
+                           angular_velocity=(40.0, 90.0, 15.0))
+        return Simulation([clump], [Plane((0, 0, 0), (0, 0, 1), 0)], [GRANULE], {(0, 0): Interaction(0.5, 0.5)},
+                          ((-1,) * 3, (1,) * 3), engine_config(parallel=parallel))
+
+    def lowest(sim):
+        return float(np.min(sim.s_pos[:, 2] - sim.s_radius))
+
+    reach = 3 * R
+    looked = start()
+    best, apex = lowest(looked), float(looked.b_pos[0, 2])
+    while True:
+        looked.run(1)
+        z = lowest(looked)
+        if z < 0.0:
+            break
+        best, apex = max(best, z), max(apex, float(looked.b_pos[0, 2]))
+        if looked.b_vel[0, 2] < 0.0 and looked.b_pos[0, 2] < apex - reach:
+            break
+    watched = start()
+    assert watched.run_until_apex(0, reach, 10**6) == best and watched.steps == looked.steps
+    again = start()  # a call's limit reached first, then the same watch resumed
+    assert again.run_until_apex(0, reach, looked.steps - 1) is None and again.steps == looked.steps - 1
+    assert again.run_until_apex(0, reach, 10**6, resume=True) == best and again.steps == looked.steps
+    assert best > 0.05 and looked.b_vel[0, 2] < 0.0  # a real flight, ended by the fall
+    for name in ("b_pos", "b_vel", "b_angmom", "b_quat", "s_pos"):
+        np.testing.assert_array_equal(getattr(watched, name), getattr(looked, name), err_msg=name)

@@ -27,6 +27,7 @@ CONDITIONS = {
     "drop_height_mm": Condition(40.0, 5.0, 500.0, "mm", "release height of the lowest point above the sheet"),
 }
 _CHUNK = 20  # steps between looks at the state
+_APEX_CALL_STEPS = 100_000  # steps per compiled call while the flight is watched
 # The time-step fraction at which a rebound is converged to 0.1 % (tests/test_diagnosis.py);
 # the default 20 % of Rayleigh leaves it 0.4-1.3 % low. Synthetic data and the diagnosis use it.
 CONVERGED_TIME_STEP_FRACTION = 0.05
@@ -73,7 +74,7 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
             if ballistic:
                 rebound = z + vz * vz / (2 * g)
             else:
-                rebound = _apex_by_stepping(sim, lowest, reach)
+                rebound = _apex_by_stepping(sim, reach)
             if ballistic:  # the speeds and contact time follow from the ballistic flights
                 details.update({"impact_speed_m_s": float(np.sqrt(2 * g * h0)),
                                 "rebound_speed_m_s": float(np.sqrt(2 * g * rebound)),
@@ -88,22 +89,14 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
     raise RuntimeError("drop bench: the granule neither hit nor left the sheet in the time allowed")
 
 
-def _apex_by_stepping(sim, lowest, reach):
-    """Greatest height of the lowest point in flight, stepping one step at a time (drag, or a
-    turning clump). The lowest point never lies above the centre of mass, and at the centre's
-    apex it lies at most `reach` below it, so once the centre has fallen `reach` below its apex
-    nothing higher can follow."""
-    best = lowest()
-    apex = float(sim.b_pos[0, 2])
-    while True:
-        sim.run(1)
-        z = lowest()
-        if z < 0.0:
-            return best
-        best = max(best, z)
-        apex = max(apex, float(sim.b_pos[0, 2]))
-        if sim.b_vel[0, 2] < 0.0 and sim.b_pos[0, 2] < apex - reach:
-            return best
+def _apex_by_stepping(sim, reach):
+    """Greatest height of the lowest point in flight, looked at after every step (drag, or a
+    turning clump): Simulation.run_until_apex, which stops once the granule is back on the
+    sheet or its centre has fallen `reach` below its apex (nothing higher can follow)."""
+    best = sim.run_until_apex(0, reach, _APEX_CALL_STEPS)
+    while best is None:
+        best = sim.run_until_apex(0, reach, _APEX_CALL_STEPS, resume=True)
+    return best
 
 
 def _contact_time_estimate(sim, h0, rebound):

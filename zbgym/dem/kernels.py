@@ -28,6 +28,7 @@ NON_FINITE = 1
 LEFT_DOMAIN = 2
 OVERLAP = 3
 REBUILD = 4  # not an error: the pair list must be rebuilt before this step's forces
+WATCHED = 5  # not an error: the watched body met its stop condition (WATCH_* below)
 
 PRIME = 1  # mode: compute forces at the current state, no motion
 RESUME = 2  # mode: continue a step whose drift was done before a rebuild
@@ -36,6 +37,13 @@ PAIR_OUT_WIDTH = 10  # F on i (3), torque on i (3), torque on j (3), overlap / m
 # pair_out[k, 9] of a pair out of contact whose zero row and cleared history are written: the
 # next steps out of contact skip rewriting them (measured: 3 % of the bed's step).
 NO_CONTACT = -math.inf
+
+# The watch (a float array) of one body followed step by step inside a call: the call stops
+# after the first step at which the body's lowest point lies below WATCH_FLOOR, or its centre
+# moves down and lies WATCH_FALL below the highest it reached; until then WATCH_LOWEST and
+# WATCH_CENTRE hold the highest the lowest point and the centre reached (at step ends).
+WATCH_FLOOR, WATCH_FALL, WATCH_LOWEST, WATCH_CENTRE = 0, 1, 2, 3
+WATCH_LENGTH = 4
 
 
 @njit(cache=True, inline="always")
@@ -148,6 +156,19 @@ def store_history(hist, k, columns, h):
         hist[k, hn] = h[6]
 
 
+@njit(cache=True)
+def watched(b, watch, b_pos, b_vel, b_sph_start, s_pos, s_radius):
+    """Update body b's watch at a step's end; True when its stop condition holds."""
+    low = math.inf
+    for s in range(b_sph_start[b], b_sph_start[b + 1]):
+        low = min(low, s_pos[s, 2] - s_radius[s])
+    if low < watch[WATCH_FLOOR]:
+        return True
+    watch[WATCH_LOWEST] = max(watch[WATCH_LOWEST], low)
+    watch[WATCH_CENTRE] = max(watch[WATCH_CENTRE], b_pos[b, 2])
+    return b_vel[b, 2] < 0.0 and b_pos[b, 2] < watch[WATCH_CENTRE] - watch[WATCH_FALL]
+
+
 def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                b_pos, b_vel, b_quat, b_angmom, b_omega, b_mass, b_inv_mass, b_inv_inertia, b_i_scalar,
                b_inv_i_scalar, b_inv_i_sphere, b_sph_start, b_force, b_torque, b_status, b_bad_value,
@@ -157,7 +178,7 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                w_type, w_geom0, w_motion, w_mparam, w_material, w_now, w_hist,
                w_speed, w_tau_build, sw_count, sw_wall,
                model, coef,
-               lo, hi, ncell, cell_size, skin, reach, use_pairs, max_overlap):
+               lo, hi, ncell, cell_size, skin, reach, use_pairs, max_overlap, watch_body, watch):
     """Advance up to n_steps; mode PRIME only computes the forces at the current state.
 
     `model` and `coef` are the contact law's tables (model.assemble); `gravity` and `b_drag`
@@ -177,6 +198,10 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
     the fastest wall's (w_speed: m/s bound) since then could exceed the skin: a wall left out
     cannot have reached the sphere. A wall out of the list would only have had its (zero)
     history cleared, so the lists change no result.
+
+    With watch_body >= 0 the call follows that body after every step (`watch`, WATCH_*) and
+    returns WATCHED once its stop condition holds: a bench that needs the highest point of a
+    flight (a clump turning, a granule under drag) gets it from one call, not one call per step.
     """
     nb = b_pos.shape[0]
     ns = s_pos.shape[0]
@@ -204,7 +229,8 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
         # The next step's first half kick and drift join this step's second half kick (5.),
         # one pass over the bodies instead of two; not on a call's last step, so that a call
         # returns full-step velocities. The same operations in the same order: the same bits.
-        fuse = not prime and it + 1 < n_iter
+        # Not while watching: the watch reads each step's end state, which fusing would advance.
+        fuse = not prime and it + 1 < n_iter and watch_body < 0
         # 1. First half kick and drift of each body; place its spheres. Done already at the end
         # of the previous step (5.) within a call.
         for b in prange(0 if resuming or drifted else nb):
@@ -517,6 +543,8 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
         if not prime:
             done += 1
         drifted = fuse
+        if watch_body >= 0 and not prime and watched(watch_body, watch, b_pos, b_vel, b_sph_start, s_pos, s_radius):
+            return WATCHED, done, watch_body, 0.0, t
     return OK, done, -1, 0.0, t
 
 

@@ -163,6 +163,8 @@ class Simulation:
         self.n_rebuilds = 0
         self._failed: str | None = None
         self._entry = None  # the kernel's compiled entry point, after the first call
+        self._no_watch = np.zeros(kernels.WATCH_LENGTH)  # the watch argument when none is kept
+        self._watch, self._watch_body = None, -1  # run_until_apex's, for a resumed watch
 
         if self.use_pairs:
             self.row_start, self.pair_j = build_pairs(self.s_pos, self.s_radius, self.s_body, self.lo, self.cell_size,
@@ -207,21 +209,25 @@ class Simulation:
         self.s_pos_build[:] = self.s_pos
         self.n_rebuilds += 1
 
-    def _call(self, n_steps: int, mode: int = 0):
+    def _call(self, n_steps: int, mode: int = 0, watch_body: int = -1, watch=None) -> bool:
+        """Run; True when a watch stopped the call (kernels.WATCHED)."""
         if self._failed:
             raise SimulationError(f"this simulation already failed: {self._failed}")
         while True:
-            status, done, bad_body, bad_value = self._kernel_call(n_steps, mode)
+            status, done, bad_body, bad_value = self._kernel_call(n_steps, mode, watch_body, watch)
             n_steps -= done
             if status != kernels.REBUILD:
                 break
             self._rebuild()
             mode = kernels.RESUME
+        if status == kernels.WATCHED:
+            return True
         if status != kernels.OK:
             self._failed = self._explain(status, bad_body, bad_value)
             raise SimulationError(self._failed)
+        return False
 
-    def _kernel_call(self, n_steps, mode):
+    def _kernel_call(self, n_steps, mode, watch_body=-1, watch=None):
         args = (
             n_steps, mode, self.time, self.dt, self.gravity, self.b_drag,
             self.b_pos, self.b_vel, self.b_quat, self.b_angmom, self.b_omega, self.b_mass, self.b_inv_mass,
@@ -234,7 +240,7 @@ class Simulation:
             self.w_speed, self.w_tau_build, self.sw_count, self.sw_wall,
             self.model, self.coef,
             self.lo, self.hi, self.ncell, self.cell_size, self.skin, self.reach, self.use_pairs,
-            float(self.config.max_overlap_fraction))
+            float(self.config.max_overlap_fraction), watch_body, self._no_watch if watch is None else watch)
         if self._entry is None:
             status, done, bad_body, bad_value, self.time = self._kernel(*args)
             # From now on the compiled entry point of exactly these argument types: it skips
@@ -257,6 +263,30 @@ class Simulation:
             if _OBSERVERS:
                 for observer in _OBSERVERS:
                     observer(self)
+
+    def run_until_apex(self, body: int, fall: float, max_steps: int, resume: bool = False) -> float | None:
+        """Step on, at most max_steps, until body's lowest point dips below zero height (the
+        floor) or its centre, moving down, has fallen `fall` below the highest it reached; one
+        compiled call, the state looked at after every step (kernels.WATCH_*). Returns the
+        highest the lowest point reached at a step's end since the watch began, or None if
+        the limit came first (then `resume=True` goes on with the same watch). With `fall`
+        the body's bounding radius nothing higher can follow once it stops: its lowest point
+        never lies above its centre, and at the centre's apex at most that radius below it.
+        The same steps, bit for bit, as one call per step."""
+        watch = self._watch
+        if not resume or watch is None or self._watch_body != body:
+            lo, hi = self.b_sph_start[body], self.b_sph_start[body + 1]
+            watch = np.zeros(kernels.WATCH_LENGTH)
+            watch[kernels.WATCH_FLOOR] = 0.0
+            watch[kernels.WATCH_FALL] = fall
+            watch[kernels.WATCH_LOWEST] = float(np.min(self.s_pos[lo:hi, 2] - self.s_radius[lo:hi]))
+            watch[kernels.WATCH_CENTRE] = float(self.b_pos[body, 2])
+            self._watch, self._watch_body = watch, body
+        stopped = self._call(int(max_steps), watch_body=int(body), watch=watch)
+        if _OBSERVERS:
+            for observer in _OBSERVERS:
+                observer(self)
+        return float(watch[kernels.WATCH_LOWEST]) if stopped else None
 
     def run_for(self, seconds: float):
         self.run(int(round(seconds / self.dt)))
