@@ -440,3 +440,27 @@ def test_the_strength_interval_is_resolved_below_the_grids_step():
     # At the grid's ends the interval stops there.
     lo, hi = profile_interval(grid, ll(grid) / 1e6, s0, 0.0, -0.5 * st.chi2.ppf(0.95, 1))
     assert (lo, hi) == (0.0, 1.0)
+
+
+def test_the_winners_strength_is_refined_off_the_quick_grid(tmp_path, monkeypatch):
+    # Air drag at 0.067 on drop and roll pins its strength to +-0.003, far finer than the
+    # quick grid's strength nodes (0, 0.5, 1): interpolated between them the surfaces read
+    # 0.115 with an interval that misses the truth. With nodes added at the estimate and
+    # the interval's ends the interval holds it, and the verdict and statistic stay.
+    import zbgym.diagnosis as dg
+
+    truth = 0.0667
+    table = synthesize({"air_drag": truth}, ("drop", "roll"), repeats=5, seed=3023)
+    run = lambda: diagnose(table, effects=["air_drag"], quick=True, cache_dir=tmp_path, progress=False)  # noqa: E731
+    monkeypatch.setattr(dg, "REFINE_ROUNDS", 0)
+    grid = run()["ranking"][0]
+    monkeypatch.undo()
+    refined = run()
+    top = refined["ranking"][0]
+    lo, hi = grid["strength_interval"]
+    assert grid["strength_nodes_added"] == [] and not lo <= truth <= hi and lo > truth + 0.03
+    lo, hi = top["strength_interval"]
+    assert refined["verdict"] == "air_drag" and top["statistic"] == grid["statistic"]
+    assert lo <= truth <= hi and hi - lo < 0.01
+    assert top["strength_nodes_added"] and min(abs(s - truth) for s in top["strength_nodes_added"]) < 0.01
+    assert top["statistic_refined"] > top["statistic"] - 1.0  # the refined surfaces fit no worse

@@ -17,7 +17,8 @@ lies, which unmodelled effect closes it, and by how much (docs/diagnosis.md).
    conditions better than the sphere. Ties (likelihood ratio below 20) are named with the
    condition that would separate them.
 3. How far: lack of fit and held-out error before and after, the strength with its
-   profile-likelihood interval.
+   profile-likelihood interval, both read from the winner's surfaces refined with strength
+   nodes at the estimate and the interval's ends.
 """
 from __future__ import annotations
 
@@ -26,6 +27,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from ..benches.repose import FIDELITIES
 from ..effects import EFFECTS
@@ -37,6 +39,10 @@ from .surface import CALIBRATION, DEFAULT_TESTS, SUPPORTED_TESTS, Plan, Surface,
 
 BOOTSTRAP_DRAWS = 400
 QUICK_BOOTSTRAP_DRAWS = 200
+# The winner's strength refinement (_refine_strength): at most this many rounds of new
+# strength nodes, on this grid (no two nodes closer).
+REFINE_ROUNDS = 3
+REFINE_STEP = 0.01
 
 
 def check_inputs(table, effects=None, noise_sd=None, budget=None, quick=False, tests=None,
@@ -143,19 +149,20 @@ def diagnose(table, effects=None, quick: bool = False, workers: int = 1, out_dir
     ranking = []
     for k, (m, f) in enumerate(zip(models, fits)):
         lr = 2 * (f.loglik - sphere_fit.loglik)
-        ho = heldout(m, data)
-        gap = _rms([z for *_, z, _ in ho]) if ho else None
-        after = _assess(m, f, data, fitted=2)
-        ref_before, ref_after = (gap0, gap) if gap is not None else (before["gap"], after["gap"])
-        ranking.append({
-            "effect": m.effect, "statistic": lr, "p_value": float((boot[k] >= lr).mean()),
-            "heldout_gap": gap, "heldout_better": None if gap is None else bool(gap < gap0),
-            "gap_reduction": 1 - ref_after / ref_before if ref_before else 0.0,
-            "strength": f.strength, "strength_interval": list(f.interval),
-            "physical": {EFFECTS[m.effect].parameter: EFFECTS[m.effect].physical(f.strength)},
-            "nested": EFFECTS[m.effect].nested, "after": after, "_model": m, "_fit": f})
+        ranking.append({"effect": m.effect, "statistic": lr, "p_value": float((boot[k] >= lr).mean()),
+                        **_scored(m, f, data, before, gap0)})
     ranking.sort(key=lambda r: -r["statistic"])
     winner = next((r for r in ranking if r["statistic"] > threshold and r["heldout_better"] is not False), None)
+    refinement_runs = 0
+    if winner is not None:
+        m, f, added, refinement_runs = _refine_strength(winner["_model"], winner["_fit"], plan, runs, data,
+                                                        numerical, workers, cache, progress)
+        if added:
+            # The verdict and its statistic stay the screening's (the threshold's bootstrap
+            # ran on the grid); the strength, its interval and how far the gap closes are
+            # read from the refined surfaces.
+            winner.update(_scored(m, f, data, before, gap0), statistic_refined=2 * (f.loglik - sphere_fit.loglik))
+        winner["strength_nodes_added"] = added
     ties = _ties(winner, ranking, threshold, sphere, sphere_fit, data, plan) if winner else []
     after = winner["after"] if winner else before
     result = {
@@ -171,7 +178,7 @@ def diagnose(table, effects=None, quick: bool = False, workers: int = 1, out_dir
         "where": before,
         "after": after,
         "tests": tests, "skipped_tests": skipped, "effects": list(effects), "notes": notes,
-        "noise_sd": noise, "quick": quick, "runs": plan.runs(), "fidelity": fidelity,
+        "noise_sd": noise, "quick": quick, "runs": plan.runs() + refinement_runs, "fidelity": fidelity,
         "calibrated": {t: CALIBRATION[t].parameter for t in tests},
     }
     result["seconds"] = time.perf_counter() - t0
@@ -180,6 +187,60 @@ def diagnose(table, effects=None, quick: bool = False, workers: int = 1, out_dir
 
         write_report(result, out_dir, sphere, sphere_fit, winner, data, plan)
     return result
+
+
+def _scored(m: Model, f, data: dict, before: dict, gap0) -> dict:
+    """A fitted candidate's ranking entry beyond its statistic: held-out gap, gap reduction,
+    strength with its interval."""
+    ho = heldout(m, data)
+    gap = _rms([z for *_, z, _ in ho]) if ho else None
+    after = _assess(m, f, data, fitted=2)
+    ref_before, ref_after = (gap0, gap) if gap is not None else (before["gap"], after["gap"])
+    return {"heldout_gap": gap, "heldout_better": None if gap is None else bool(gap < gap0),
+            "gap_reduction": 1 - ref_after / ref_before if ref_before else 0.0,
+            "strength": f.strength, "strength_interval": list(f.interval),
+            "physical": {EFFECTS[m.effect].parameter: EFFECTS[m.effect].physical(f.strength)},
+            "nested": EFFECTS[m.effect].nested, "after": after, "_model": m, "_fit": f}
+
+
+def _refine_strength(m: Model, f, plan: Plan, runs: dict, data: dict, numerical: dict, workers: int, cache,
+                     progress):
+    """The winner's surfaces given strength nodes at its estimate and its interval's ends
+    (rounded to REFINE_STEP, each more than REFINE_STEP from every node it has), then refitted,
+    until no node is wanted or REFINE_ROUNDS are done; in the tests whose runs are cheap.
+    Between the grid's strength nodes (0, 0.5 and 1 in a quick run) the interpolated surface
+    errs by more than the noise where the data pin the strength tightly, and that error would
+    bias the estimate and leave its interval without the truth (air drag at 0.30 read 0.34,
+    interval 0.335-0.348; docs/diagnosis.md). Returns (model, fit, strengths added, runs added)."""
+    cheap = [t for t in data if not CALIBRATION[t].costly]
+    if m.effect == "none" or not cheap:
+        return m, f, [], 0
+    lo, hi = float(m.strengths[0]), float(m.strengths[-1])
+    runs = dict(runs)
+    added: list[float] = []
+    n_runs = 0
+    for _ in range(REFINE_ROUNDS):
+        have = set(m.surfaces[cheap[0]].s_nodes.tolist())
+        want = []
+        for s in (f.strength, *f.interval):
+            s = round(min(max(s, lo), hi) / REFINE_STEP) * REFINE_STEP
+            if all(abs(s - k) > REFINE_STEP * 1.001 for k in have | set(want)):
+                want.append(round(s, 6))
+        if not want:
+            break
+        calls = list(plan.refinement_calls(m.effect, want))
+        n_runs += sum(len(p) * len(e) * len(k) * len(plan.tests[t]) for t, p, e, k in calls)
+        new = run_plan(plan, workers, cache, progress, calls=calls)
+        for t, df in new.items():
+            runs[t] = pd.concat([runs[t], df], ignore_index=True)
+        added += want
+        surfaces = {t: (Surface(t, m.effect, runs[t], plan.bench_conditions(t), plan.quick, extra_strengths=added)
+                        if t in cheap else m.surfaces[t]) for t in data}
+        if not all(s.usable for s in surfaces.values()):
+            break  # a refinement run failed: keep the last usable surfaces
+        m = Model.build(m.effect, surfaces, data, numerical)
+        f = fit(m)
+    return m, f, sorted(added), n_runs
 
 
 def _rms(z):

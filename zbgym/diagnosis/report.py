@@ -9,7 +9,7 @@ import numpy as np
 
 from ..measurements import experiment_conditions
 from .stats import predictions
-from .surface import observable_unit
+from .surface import CALIBRATION, observable_unit
 
 CLAIM = "input.json"  # which file and options this folder's runs belong to
 
@@ -144,6 +144,13 @@ def markdown(result, figures) -> str:
         lines.append(f"| {r['effect']}{'' if r['nested'] else ' (not nested)'} | {r['statistic']:.1f} | "
                      f"{r['p_value']:.3f} | {_f(r['heldout_gap'])} | {r['gap_reduction']:.0%} | "
                      f"{r['strength']:.2f} [{r['strength_interval'][0]:.2f}, {r['strength_interval'][1]:.2f}] |")
+    won = next((r for r in result["ranking"] if r["effect"] == result["verdict"]), None)
+    if won and won.get("strength_nodes_added"):
+        lines += ["", f"{won['effect']}'s strength and interval are read from its surfaces with strength nodes "
+                      f"added at {', '.join(f'{s:g}' for s in won['strength_nodes_added'])} in "
+                      f"{', '.join(t for t in result['tests'] if not CALIBRATION[t].costly)} (between the grid's "
+                      f"nodes the interpolation would bias them); its statistic there: "
+                      f"{won['statistic_refined']:.1f}."]
     for tie in result["ties"]:
         s = tie["separating_condition"]
         lines += ["", f"Tie: {tie['effects'][0]} and {tie['effects'][1]} explain the data about equally well "

@@ -179,16 +179,26 @@ class Plan:
             for k, sets in groups.items():
                 yield test, params, sets, [SEED_BASE + i for i in range(k)]
 
+    def refinement_calls(self, effect: str, strengths):
+        """The sweep calls that add `strengths` to an effect's grid in the tests whose runs
+        are cheap (Surface's `extra_strengths`; a costly test keeps its grid)."""
+        for test in self.tests:
+            cal = CALIBRATION[test]
+            if not cal.costly:
+                yield (test, [{cal.parameter: float(v)} for v in cal.grid(self.quick)],
+                       [{effect: float(s)} for s in strengths], self.seeds(effect, test))
+
     def runs(self) -> int:
         return sum(len(p) * len(e) * len(s) * len(self.tests[t]) for t, p, e, s in self.calls())
 
 
-def run_plan(plan: Plan, workers: int = 1, cache_dir=None, progress: bool | None = None):
-    """Every run of the plan (resumable from `cache_dir`), as {test: DataFrame}."""
+def run_plan(plan: Plan, workers: int = 1, cache_dir=None, progress: bool | None = None, calls=None):
+    """Every run of the plan (or of `calls`, as Plan.calls yields them), resumable from
+    `cache_dir`, as {test: DataFrame}."""
     import pandas as pd
 
     out = {}
-    for test, params, effect_sets, seeds in plan.calls():
+    for test, params, effect_sets, seeds in (plan.calls() if calls is None else calls):
         path = None if cache_dir is None else f"{cache_dir}/{test}.csv"
         df = sweep(test, plan.bench_conditions(test), seeds, parameters=params, effects=effect_sets,
                    fidelity=plan.fidelity if test == "repose" else None,
@@ -221,14 +231,16 @@ class Surface:
     """Mean and scatter of one test's observable at its simulated conditions, against the
     calibrated parameter (on its axis) and one effect's strength."""
 
-    def __init__(self, test: str, effect: str, runs, conditions: list[dict], quick: bool):
-        """`conditions`: the bench conditions simulated (Plan.bench_conditions)."""
+    def __init__(self, test: str, effect: str, runs, conditions: list[dict], quick: bool, extra_strengths=()):
+        """`conditions`: the bench conditions simulated (Plan.bench_conditions);
+        `extra_strengths`: strength nodes beyond the grid's (Plan.refinement_calls)."""
         cal = CALIBRATION[test]
         self.test, self.effect, self.cal = test, effect, cal
         self.keys = [condition_key(test, c) for c in conditions]
         self.theta_nodes = cal.to_axis(cal.grid(quick))
         nested = effect == "none" or EFFECTS[effect].nested
-        self.s_nodes = np.array(([0.0] if nested else []) + list(strength_nodes(effect, quick, test)))
+        grid = ([0.0] if nested else []) + list(strength_nodes(effect, quick, test))
+        self.s_nodes = np.array(sorted(set(grid) | {float(s) for s in extra_strengths}))
         self.nested = nested
         shape = (len(self.keys), len(self.theta_nodes), len(self.s_nodes))
         mean, sd, count = np.full(shape, np.nan), np.zeros(shape), np.zeros(shape, dtype=int)
