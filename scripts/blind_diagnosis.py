@@ -2,12 +2,13 @@
 strengths, written by zbgym synth, diagnosed without being told (zbgym.diagnosis.blind).
 
     python scripts/blind_diagnosis.py [--cases 40] [--seed 0] [--tests drop,roll] [--full]
-        [--repose-diameters D1,D2,...] [--workers 2] [--scratch DIR] [--json]
+        [--repose-diameters D1,D2,...] [--workers 2] [--scratch DIR] [--rescore] [--json]
 
 Prints the confusion matrix, the detection threshold in strength per effect, the share named
 right above it, the false-alarm rate on none cases and the median gap reduction where the
 effect was named right; with --json the last line is one JSON object. --scratch keeps the
-cases and runs (a rerun resumes); by default they go to a temporary folder. The files'
+cases, their files and the runs (a rerun resumes; --rescore diagnoses the kept files again);
+by default they go to a temporary folder. The files'
 conditions are synth's defaults, except the repose's cylinder diameters (--repose-diameters,
 with --tests ...,repose).
 """
@@ -30,6 +31,8 @@ def main(argv=None):
     ap.add_argument("--repose-diameters", default=None, metavar="D1,D2,...")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--scratch", default=None)
+    ap.add_argument("--rescore", action="store_true",
+                    help="diagnose every case again (from the files kept in --scratch), instead of resuming")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     if a.cases < 1:
@@ -43,7 +46,8 @@ def main(argv=None):
         return 2
     with tempfile.TemporaryDirectory(prefix="zbgym-blind-") as tmp:
         results, summary = blind_study(a.cases, a.seed, tests, quick=not a.full, workers=a.workers,
-                                       scratch=a.scratch or tmp, progress=True, conditions=conditions)
+                                       scratch=a.scratch or tmp, progress=True, conditions=conditions,
+                                       rescore=a.rescore)
     summary.update({"tests": a.tests, "seed": a.seed, "quick": not a.full, "repose_diameters": a.repose_diameters})
     print(results[["case", "truth", "strength", "verdict", "right", "strength_found", "gap_reduction"]]
           .to_string(index=False, float_format=lambda x: f"{x:.2f}"))

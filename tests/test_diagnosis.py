@@ -395,7 +395,8 @@ def test_a_case_whose_file_fails_is_kept_out_of_the_scores_and_tried_again(monke
         tried.append(seed)
         if seed == bad:
             raise RuntimeError("synth: 1 repose runs failed, e.g. at seed 7: overlap of 96% ...")
-        return seed
+        return read_measurements(["test,drop_height_mm,observable,value,repeat",
+                                  f"drop,160,rebound_height_mm,{30 + seed},1"])
 
     monkeypatch.setattr(blind, "synthesize", synthesize)
     monkeypatch.setattr(blind, "score", lambda case, table, tests, *a: {
@@ -417,6 +418,35 @@ def test_a_case_whose_file_fails_is_kept_out_of_the_scores_and_tried_again(monke
     _, again = blind.blind_study(4, 0, ("drop",), scratch=tmp_path, progress=False)
     assert tried == [bad]
     assert again["interval_coverage"] == summary["interval_coverage"]  # the kept rows' intervals read back
+
+
+def test_a_rescore_diagnoses_each_cases_kept_file_again(monkeypatch, tmp_path):
+    # The blind check keeps every case's file; --rescore diagnoses the kept files again (a
+    # repose file takes minutes to write) and must see exactly the tables first diagnosed.
+    from zbgym.diagnosis import blind
+
+    seen = []
+
+    def score(case, table, tests, *a):
+        seen.append((case["case"], table["value"].tolist(), table["drop_height_mm"].tolist()))
+        return {**case, "verdict": "none", "right": case["truth"] == "none", "statistic": 1.0, "threshold": 3.0,
+                "named_statistic": None, "truth_statistic": None, "strength_found": 0.0, "strength_interval": None,
+                "gap_reduction": 0.0, "seconds": 1.0, "tests": ",".join(tests)}
+
+    monkeypatch.setattr(blind, "score", score)
+    first, _ = blind.blind_study(3, 5, ("drop",), scratch=tmp_path, progress=False)
+    made = sorted(p.name for p in (tmp_path / "files").iterdir())
+    assert len(made) == 3 and all(p.startswith(f"case{k:03d}_") for k, p in enumerate(made))
+    written, seen[:] = list(seen), []
+    monkeypatch.setattr(blind, "synthesize", lambda *a, **k: pytest.fail("a kept file was written again"))
+    again, _ = blind.blind_study(3, 5, ("drop",), scratch=tmp_path, progress=False, rescore=True)
+    assert seen == written and len(written[0][1]) == 30  # synth's 6 heights x 5 repeats, to the bit
+    assert again.equals(first)
+    # A file is reused only for the same case: another seed's cases are new files.
+    monkeypatch.undo()
+    monkeypatch.setattr(blind, "score", score)
+    blind.blind_study(1, 6, ("drop",), scratch=tmp_path / "other", progress=False)
+    assert blind.case_file(tmp_path, blind.draw_cases(1, 6)[0], ("drop",), 6000) != tmp_path / "files" / made[0]
 
 
 def test_the_strength_interval_is_resolved_below_the_grids_step():

@@ -11,6 +11,7 @@ so all cases share one cache of them. `listed_study` runs named cases instead
 """
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 
@@ -18,6 +19,7 @@ import numpy as np
 import pandas as pd
 
 from ..effects import EFFECTS
+from ..measurements import load_measurements, write_measurements
 from ..synth import DEFAULT_CONDITIONS, synthesize
 from . import diagnose
 
@@ -57,17 +59,34 @@ def draw_cases(n: int, seed: int, effects=tuple(EFFECTS)) -> list[dict]:
     return cases
 
 
+def case_file(folder, case: dict, tests, seed: int, conditions=None) -> Path:
+    """Where a case's measurement file is kept: its name carries a digest of everything that
+    made it (truth, strength, tests, conditions, synth seed), so a file is reused only for
+    the same case."""
+    made = json.dumps([case["truth"], float(case["strength"]), list(tests), conditions, seed], sort_keys=True)
+    return Path(folder, f"case{case['case']:03d}_{hashlib.sha256(made.encode()).hexdigest()[:12]}.csv")
+
+
 def run_case(case: dict, tests, quick: bool, workers: int, cache_dir, seed: int, conditions=None,
-             synth_seed: int | None = None) -> dict:
+             synth_seed: int | None = None, files=None) -> dict:
     """Write the case's file with zbgym synth (`conditions`: synth's, default its defaults)
-    and diagnose it without telling; `synth_seed` defaults to 1000 seed + case."""
+    and diagnose it without telling; `synth_seed` defaults to 1000 seed + case. With
+    `files` (a folder) the file is kept there and read back on a rerun instead of written
+    again (a repose file takes minutes), so that the cases can be scored again cheaply."""
     effects = {} if case["truth"] == "none" else {case["truth"]: case["strength"]}
     synth_seed = 1000 * seed + case["case"] if synth_seed is None else synth_seed
+    path = None if files is None else case_file(files, case, tests, synth_seed, conditions)
+    if path is not None and path.exists():
+        return score(case, load_measurements(path), tests, quick, workers, cache_dir)
     try:
         table = synthesize(effects, tests, conditions=conditions, repeats=5, seed=synth_seed, workers=workers,
                            progress=False)
     except RuntimeError as err:  # a bench run of the file failed (synth says which and why)
         return {**case, "verdict": FAILED, "right": False, "error": str(err), "tests": ",".join(tests)}
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_measurements(table, path)
+        table = load_measurements(path)  # diagnosed as read back, as a rerun will
     return score(case, table, tests, quick, workers, cache_dir)
 
 
@@ -167,16 +186,19 @@ def summarise(results: pd.DataFrame) -> dict:
 
 
 def blind_study(cases: int, seed: int = 0, tests=("drop", "roll"), quick: bool = True, workers: int = 1,
-                scratch=None, progress: bool = True, conditions=None) -> tuple[pd.DataFrame, dict]:
+                scratch=None, progress: bool = True, conditions=None, rescore: bool = False) -> tuple[pd.DataFrame, dict]:
     """Run the blind check; with `scratch`, every finished case is kept in scratch/cases.csv
-    (a rerun resumes) and the runs in scratch/runs. `conditions` (study_conditions) are the
-    files' conditions, synth's defaults when None."""
+    (a rerun resumes), its file in scratch/files and the runs in scratch/runs. `rescore`
+    diagnoses every case again (from its kept file, where there is one) instead of resuming.
+    `conditions` (study_conditions) are the files' conditions, synth's defaults when None."""
     plan = draw_cases(cases, seed)
     done = {}
     out = None
     if scratch is not None:
         Path(scratch, "runs").mkdir(parents=True, exist_ok=True)
         out = Path(scratch, "cases.csv")
+        if out.exists() and rescore:
+            out.unlink()
         if out.exists():
             prev = pd.read_csv(out)
             done = {int(r["case"]): r for r in prev.to_dict("records") if r["verdict"] != FAILED}
@@ -191,7 +213,7 @@ def blind_study(cases: int, seed: int = 0, tests=("drop", "roll"), quick: bool =
             rows.append(done[case["case"]])
             continue
         row = run_case(case, tests, quick, workers, None if scratch is None else Path(scratch, "runs"), seed,
-                       conditions=conditions)
+                       conditions=conditions, files=None if scratch is None else Path(scratch, "files"))
         rows.append(row)
         if out is not None:
             # In the file's own columns (a failed case's row has fewer; an error column is
