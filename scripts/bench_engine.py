@@ -32,7 +32,9 @@ positions (a spatial sort) and in random order (as a mixed flow leaves them), ea
     python scripts/bench_engine.py --repose [--seeds 3] [--lammps-seeds 1] [--ranks 2]
 
 --benches times one evaluation of each single-granule bench (drop, slip, roll) at its
-defaults, compiled kernels cached (one warm-up run first): the median over --seeds seeds.
+defaults, and the drop as the diagnosis runs it (5 % of the Rayleigh step) for a clump (shape
+0.5) and under air drag (0.5), compiled kernels cached (one warm-up run first): the median
+over --seeds seeds.
 
 --repose times the angle-of-repose evaluation at the `paper` fidelity (the study's geometry,
 converged lift, the study's calibrated parameters) for each seed, compiled kernels cached,
@@ -184,14 +186,23 @@ def bench_times(seeds: int, log) -> dict:
 
     from zbgym.benches import BENCHES
 
+    from zbgym.benches.drop import CONVERGED_TIME_STEP_FRACTION
+    from zbgym.dem import EngineConfig
+
+    # The drops the diagnosis runs too: at its converged step, a clump and a granule under
+    # drag, whose flights are watched step by step to their apex (Simulation.run_until_apex).
+    converged = EngineConfig(time_step_fraction=CONVERGED_TIME_STEP_FRACTION)
+    cases = {"drop": ("drop", {}), "slip": ("slip", {}), "roll": ("roll", {}),
+             "drop_shape": ("drop", {"effects": {"shape": 0.5}, "config": converged}),
+             "drop_air_drag": ("drop", {"effects": {"air_drag": 0.5}, "config": converged})}
     out = {}
-    for name in ("drop", "slip", "roll"):
-        bench = BENCHES[name]
-        bench.run()  # compile or load the kernels outside the timings
+    for name, (test, kw) in cases.items():
+        bench = BENCHES[test]
+        bench.run(**kw)  # compile or load the kernels outside the timings
         times = []
         for seed in range(seeds):
             t0 = time.perf_counter()
-            bench.run(seed=seed)
+            bench.run(seed=seed, **kw)
             times.append(time.perf_counter() - t0)
         out[name] = {"seconds_median": statistics.median(times), "seconds": times}
         log(f"{name}: {out[name]['seconds_median']:.3f} s per evaluation (median of {seeds})")
