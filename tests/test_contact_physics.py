@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from zbgym.dem import (EngineConfig, Interaction, Simulation, effective_youngs_modulus,
+from zbgym.dem import (Interaction, Simulation, effective_youngs_modulus,
                        hertz_contact_time, make_sphere)
 from zbgym.study import GRANULE, SILICONE
 

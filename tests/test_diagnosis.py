@@ -91,6 +91,26 @@ def test_heavy_tailed_scatter_gives_the_spread_satterthwaites_degrees_of_freedom
 
 
 @pytest.mark.parametrize("kurt", [0.0, 10.0])
+def test_the_bootstraps_summed_likelihood_is_the_sum_over_conditions(kurt):
+    # Four conditions (one a summary without a spread, one a single repeat), a probe beyond
+    # them, draws near and far from the model: the matrix-product form adds up the same terms.
+    rng = np.random.default_rng(7)
+    conds = [{"drop_height_mm": h} for h in (10.0, 40.0, 80.0, 160.0)]
+    d = stats.TestData("drop", conds, np.array([2.0, 5.0, 9.0, 17.0]), np.array([0.05, np.nan, 0.3, 0.5]),
+                       np.array([5.0, 5.0, 1.0, 4.0]), 0.2)
+    mean = d.ybar[:, None, None] * (1 + 0.1 * rng.standard_normal((4, 30, 7)))
+    mean = np.concatenate([mean, np.full((1, 30, 7), 40.0)])  # a probe condition, not measured
+    sd = 0.3 * rng.random((5, 30, 7))
+    mean_var = sd**2 / 12
+    ybar = d.ybar + rng.standard_normal((9, 4)) * np.array([0.1, 0.1, 3.0, 0.1])
+    s2 = np.where(d.has_s, rng.chisquare(4, (9, 4)) * 0.1, np.nan)
+    whole = stats.condition_terms(d, mean, sd, mean_var, ybar=ybar, s2=s2, kurtosis=kurt).sum(axis=1)
+    summed = stats.summed_terms(d, mean, sd, mean_var, ybar, s2, kurt)
+    assert summed.shape == (9, 30, 7)
+    assert np.allclose(summed, whole, rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.parametrize("kurt", [0.0, 10.0])
 def test_spread_deviance_is_twice_the_spread_likelihood_below_its_best(kurt):
     """The gap scores a spread with the degrees of freedom the likelihood gives it: the
     deviance is 2 (max over v - value at v) of the spread term with d held, so a heavy-tailed
@@ -342,6 +362,7 @@ def test_diagnose_command_rejects_bad_input_before_any_run(tmp_path, capsys):
         ([str(good), "--out", str(busy)], "is not empty and holds no diagnosis"),
         ([str(good), "--budget", "10"], "more than --budget 10"),
         ([str(good), "--noise-sd", "drop=0"], "noise sd of drop must be a number > 0"),
+        ([str(good), "--scheduler", "tcp://127.0.0.1:9"], "cannot reach the Dask scheduler at tcp://127.0.0.1:9"),
     ]:
         out = argv if "--out" in argv else argv + ["--out", str(tmp_path / "fresh")]
         assert main(["diagnose", *out]) == 2
@@ -494,3 +515,46 @@ def test_the_winners_strength_is_refined_off_the_quick_grid(tmp_path, monkeypatc
     assert lo <= truth <= hi and hi - lo < 0.01
     assert top["strength_nodes_added"] and min(abs(s - truth) for s in top["strength_nodes_added"]) < 0.01
     assert top["statistic_refined"] > top["statistic"] - 1.0  # the refined surfaces fit no worse
+
+
+def _runs(folder):
+    import pandas as pd
+
+    return {f.stem: pd.read_csv(f).sort_values("key").reset_index(drop=True) for f in sorted(folder.glob("*.csv"))}
+
+
+def test_a_diagnosis_spawns_its_workers_once_and_gives_the_in_process_numbers(tmp_path, monkeypatch):
+    # Drop and roll are two sweeps (and a winner's refinement more): each used to spawn its
+    # own processes. One pool serves them all now; the runs, so the numbers, are those of one
+    # process.
+    import zbgym.pool as zp
+
+    spawned = []
+    real = zp.ProcessPoolExecutor
+    monkeypatch.setattr(zp, "ProcessPoolExecutor", lambda *a, **k: spawned.append(1) or real(*a, **k))
+    table = synthesize({}, ("drop", "roll"), repeats=5, seed=4)
+    kw = dict(effects=["air_drag"], quick=True, progress=False)
+    pooled = diagnose(table, workers=2, cache_dir=tmp_path / "two", **kw)
+    assert len(spawned) == 1
+    alone = diagnose(table, workers=1, cache_dir=tmp_path / "one", **kw)
+    assert len(spawned) == 1
+    two, one = _runs(tmp_path / "two"), _runs(tmp_path / "one")
+    assert set(two) == {"drop", "roll"} and all(len(two[t]) > 100 for t in two)
+    for t in two:
+        assert two[t]["key"].tolist() == one[t]["key"].tolist()
+        assert np.array_equal(two[t]["value"].to_numpy(), one[t]["value"].to_numpy())
+    assert pooled["ranking"][0]["statistic"] == alone["ranking"][0]["statistic"]
+    assert pooled["threshold"] == alone["threshold"]
+
+
+def test_a_diagnosis_on_a_dask_cluster_gives_the_local_result(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    table = synthesize({"air_drag": 0.8}, ("drop",), repeats=5, seed=5)
+    kw = dict(effects=["air_drag"], quick=True, progress=False)
+    local = diagnose(table, workers=1, cache_dir=tmp_path / "local", **kw)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        remote = diagnose(table, scheduler=cluster.scheduler_address, cache_dir=tmp_path / "dask", **kw)
+    assert local["verdict"] == remote["verdict"] == "air_drag"
+    for key in ("statistic", "strength", "strength_interval", "strength_nodes_added"):
+        assert remote["ranking"][0][key] == local["ranking"][0][key]

@@ -7,7 +7,7 @@
           [--conditions FILE] [--repeats 5] [--noise-sd TEST=SD ...] [--seed N]
           [--fidelity fast] [--workers N] --out FILE [--json]
     zbgym diagnose FILE [--effects all|LIST] [--tests LIST] [--fidelity F] [--budget N] [--workers N]
-                   [--out DIR] [--quick]
+                   [--scheduler ADDRESS] [--out DIR] [--quick]
           [--noise-sd TEST=SD ...] [--seed N] [--json]
     zbgym calibrate [--data FILE] [--calibrator gpbo|rsm|grid|random] [--budget N]
           [--repose-budget FAST,PAPER] [--workers N] [--scheduler ADDRESS] [--out DIR] [--resume]
@@ -109,6 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--effects", default="all", help=f"candidate effects, comma-separated, or all ({', '.join(EFFECTS)})")
     d.add_argument("--budget", default=None, help="most bench runs allowed (default: no limit)")
     d.add_argument("--workers", default="1", help="runs at once, in processes (default 1)")
+    d.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (tcp://HOST:PORT): run the simulations there")
     d.add_argument("--out", default="diagnosis", metavar="DIR", help="folder of the report and runs (default %(default)s)")
     d.add_argument("--quick", action="store_true", help="coarser grids, fewer seeds and bootstrap draws")
     d.add_argument("--tests", default=None, metavar="LIST",
@@ -293,7 +294,8 @@ def cmd_diagnose(a) -> int:
     tests = None if a.tests is None else [t.strip() for t in a.tests.split(",") if t.strip()]
     try:
         result = diagnose(table, effects=effects, quick=a.quick, workers=workers, out_dir=a.out, noise_sd=noise,
-                          budget=budget, seed=seed, progress=None, name=a.file, tests=tests, fidelity=a.fidelity)
+                          budget=budget, seed=seed, progress=None, name=a.file, tests=tests, fidelity=a.fidelity,
+                          scheduler=a.scheduler)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if a.json:

@@ -10,6 +10,13 @@ distributed cluster when given its scheduler's address.
             ...
     with WorkerPool(scheduler="tcp://10.0.0.5:8786") as pool:   # the same work on a cluster
         ...
+    with pool_for(workers) as pool:   # `workers`: a count, or a pool the caller keeps open
+        ...
+
+A function that runs simulations takes `workers` as a count of local processes or as a
+WorkerPool: a caller with many batches (a diagnosis, the blind check) passes its pool, so that
+the processes are spawned once (each spawn imports numba and loads the compiled kernels,
+1-1.5 s) rather than once per batch.
 
 `fn` must be a module-level function (it is pickled into spawned processes or sent to Dask
 workers). Results come back as they finish, with the index of their task; a task's exception
@@ -19,6 +26,7 @@ the failure). A worker process that dies (killed, out of memory) raises `WorkerL
 from __future__ import annotations
 
 import os
+from contextlib import nullcontext
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
@@ -160,7 +168,19 @@ def exit_on_sigterm():
     signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
 
 
-def run_tasks(fn, tasks: list, workers: int = 1, scheduler: str | None = None):
-    """Yield (index, fn(task)) for every task, in the order they finish (a pool for one batch)."""
-    with WorkerPool(workers, scheduler) as pool:
+def pool_for(workers, scheduler: str | None = None):
+    """A context giving a WorkerPool: `workers` itself when it is one (left open for its
+    owner), else a new pool of that many local processes (or on the Dask `scheduler`), closed
+    on leaving."""
+    if isinstance(workers, WorkerPool):
+        if scheduler is not None:
+            raise ValueError("give either a WorkerPool or a scheduler address, not both")
+        return nullcontext(workers)
+    return WorkerPool(workers, scheduler)
+
+
+def run_tasks(fn, tasks: list, workers=1, scheduler: str | None = None):
+    """Yield (index, fn(task)) for every task, in the order they finish; `workers`: a count
+    (a pool for this batch) or a WorkerPool."""
+    with pool_for(workers, scheduler) as pool:
         yield from pool.map(fn, tasks)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import pandas as pd
 
-from .benches import BENCHES
 from .effects import EFFECTS
 from .sweep import sweep
 from .synth import DEFAULT_CONDITIONS, REPOSE_FIDELITY, simulation_conditions

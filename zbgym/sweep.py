@@ -157,11 +157,12 @@ def _cell(v):
 
 
 def sweep(test: str, conditions=None, seeds=1, *, parameters: dict | None = None, effects: dict | None = None,
-          fidelity: str | None = None, config=None, workers: int = 1, out=None,
+          fidelity: str | None = None, config=None, workers=1, out=None,
           progress: bool | None = None) -> pd.DataFrame:
     """Run `test` at every condition set (a list of dicts; None: the defaults) for every seed
     (a count or a list), for every parameter set and effect set (a dict each, or lists of
-    them), in `workers` processes, and return one row per run in plan order."""
+    them), in `workers` processes (a count, or a zbgym.pool.WorkerPool kept open across
+    sweeps), and return one row per run in plan order."""
     tasks = plan(test, conditions, seeds, parameters, effects, fidelity, config)
     cols = columns(test)
     rows: dict[str, dict] = {}
@@ -171,9 +172,9 @@ def sweep(test: str, conditions=None, seeds=1, *, parameters: dict | None = None
             raise ValueError(f"{out}: its folder does not exist")
         if out.exists() and out.stat().st_size > 0:
             wanted = {t["key"] for t in tasks}
-            for r in _read(out, cols).to_dict("records"):
-                if r["key"] in wanted:
-                    rows[r["key"]] = r
+            done = _read(out, cols)
+            for r in done[done["key"].isin(wanted)].to_dict("records"):  # rows of other sweeps left unread
+                rows[r["key"]] = r
         else:
             with out.open("w", newline="", encoding="utf-8") as fh:
                 csv.writer(fh, lineterminator="\n").writerow(cols)

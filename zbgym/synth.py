@@ -68,7 +68,7 @@ def simulation_conditions(test: str, given: dict, fidelity: str) -> dict:
 
 def synthesize(effects: dict | None, tests=DEFAULT_TESTS, conditions: list[tuple[str, dict]] | None = None,
                repeats: int = 5, noise_sd: dict | None = None, seed: int = 0, parameters: dict | None = None,
-               fidelity: str = REPOSE_FIDELITY, workers: int = 1, progress: bool | None = None) -> pd.DataFrame:
+               fidelity: str = REPOSE_FIDELITY, workers=1, progress: bool | None = None) -> pd.DataFrame:
     """A measurement table (kind "repeat") of `tests` at `conditions` ([(test, {name: value})];
     default DEFAULT_CONDITIONS), `repeats` per condition, with the named effects switched on."""
     tests = tuple(tests)

@@ -31,6 +31,7 @@ import pandas as pd
 
 from ..benches.repose import FIDELITIES
 from ..effects import EFFECTS
+from ..pool import pool_for
 from ..study import STUDY_SWEEP_RANGES
 from ..synth import NOISE_SD, REPOSE_FIDELITY
 from . import stats
@@ -93,100 +94,105 @@ def check_inputs(table, effects=None, noise_sd=None, budget=None, quick=False, t
     return tests, skipped, effects, noise, data, plan
 
 
-def diagnose(table, effects=None, quick: bool = False, workers: int = 1, out_dir=None, noise_sd=None,
+def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, noise_sd=None,
              budget: int | None = None, seed: int = 0, progress: bool | None = None,
-             name: str = "the measurements", cache_dir=None, tests=None, fidelity: str = REPOSE_FIDELITY) -> dict:
+             name: str = "the measurements", cache_dir=None, tests=None, fidelity: str = REPOSE_FIDELITY,
+             scheduler: str | None = None) -> dict:
     """Diagnose a measurement table (zbgym.measurements); returns the result as a dict (and,
     with out_dir, writes report.md, figures and diagnosis.json there, its runs under
     out_dir/runs). `cache_dir` keeps the runs elsewhere: they depend only on the conditions,
     not on the measured values, so diagnoses of files at the same conditions share them.
     `tests`: the tests to diagnose (default: the file's except repose, which is costly);
-    `fidelity`: the repose bench's preset for its numerics (surface.bench_conditions)."""
+    `fidelity`: the repose bench's preset for its numerics (surface.bench_conditions);
+    `workers`: local processes (a count) or a zbgym.pool.WorkerPool to run in; `scheduler`: a
+    Dask scheduler's address (tcp://HOST:PORT), to run the simulations on its cluster."""
     t0 = time.perf_counter()
     tests, skipped, effects, noise, data, plan = check_inputs(table, effects, noise_sd, budget, quick, tests, fidelity)
-    cache = cache_dir
-    if out_dir is not None:
-        import hashlib
+    # One pool for every batch of runs (spawned once; a scheduler is reached before any work).
+    with pool_for(workers, scheduler) as pool:
+        cache = cache_dir
+        if out_dir is not None:
+            import hashlib
 
-        from .report import claim
+            from .report import claim
 
-        digest = hashlib.sha256(table.drop(columns=["line", "note"], errors="ignore").to_csv(index=False).encode())
-        claim(out_dir, {"file": name, "sha256": digest.hexdigest(),
-                        "options": {"effects": list(effects), "quick": quick, "noise_sd": noise, "seed": seed,
-                                    "tests": list(tests), "fidelity": fidelity}})
-        if cache is None:
-            cache = Path(out_dir) / "runs"
-    if cache is not None:
-        Path(cache).mkdir(parents=True, exist_ok=True)
-    runs = run_plan(plan, workers, cache, progress)
-    surfaces = {e: {t: Surface(t, e, runs[t], plan.bench_conditions(t), quick) for t in tests}
-                for e in ("none", *effects)}
-    notes = []
-    if not all(s.usable for s in surfaces["none"].values()):
-        bad = [t for t, s in surfaces["none"].items() if not s.usable]
-        raise RuntimeError(f"the sphere model's runs failed at some nodes of {', '.join(bad)} "
-                           f"(see {cache or 'the runs'}); the diagnosis cannot start")
-    usable = []
-    for e in effects:
-        broken = [t for t, s in surfaces[e].items() if not s.usable]
-        if broken:
-            notes.append(f"{e}: left out, {sum(surfaces[e][t].missing for t in broken)} grid nodes of "
-                         f"{', '.join(broken)} failed to simulate")
-        else:
-            usable.append(e)
-    sphere = Model.build("none", surfaces["none"], data)
-    sphere_fit = fit(sphere)
-    numerical = sphere.numerical  # every candidate carries the sphere's interpolation error
-    models = [Model.build(e, surfaces[e], data, numerical) for e in usable]
-    fits = [fit(m) for m in models]
-    rng = np.random.default_rng([seed, 3])
-    draws = QUICK_BOOTSTRAP_DRAWS if quick else BOOTSTRAP_DRAWS
-    threshold, boot = stats.bootstrap_threshold(sphere, sphere_fit, models, data, draws, rng)
+            digest = hashlib.sha256(table.drop(columns=["line", "note"], errors="ignore").to_csv(index=False).encode())
+            claim(out_dir, {"file": name, "sha256": digest.hexdigest(),
+                            "options": {"effects": list(effects), "quick": quick, "noise_sd": noise, "seed": seed,
+                                        "tests": list(tests), "fidelity": fidelity}})
+            if cache is None:
+                cache = Path(out_dir) / "runs"
+        if cache is not None:
+            Path(cache).mkdir(parents=True, exist_ok=True)
+        runs = run_plan(plan, pool, cache, progress)
+        surfaces = {e: {t: Surface(t, e, runs[t], plan.bench_conditions(t), quick) for t in tests}
+                    for e in ("none", *effects)}
+        notes = []
+        if not all(s.usable for s in surfaces["none"].values()):
+            bad = [t for t, s in surfaces["none"].items() if not s.usable]
+            raise RuntimeError(f"the sphere model's runs failed at some nodes of {', '.join(bad)} "
+                               f"(see {cache or 'the runs'}); the diagnosis cannot start")
+        usable = []
+        for e in effects:
+            broken = [t for t, s in surfaces[e].items() if not s.usable]
+            if broken:
+                notes.append(f"{e}: left out, {sum(surfaces[e][t].missing for t in broken)} grid nodes of "
+                             f"{', '.join(broken)} failed to simulate")
+            else:
+                usable.append(e)
+        sphere = Model.build("none", surfaces["none"], data)
+        sphere_fit = fit(sphere)
+        numerical = sphere.numerical  # every candidate carries the sphere's interpolation error
+        models = [Model.build(e, surfaces[e], data, numerical) for e in usable]
+        fits = [fit(m) for m in models]
+        rng = np.random.default_rng([seed, 3])
+        draws = QUICK_BOOTSTRAP_DRAWS if quick else BOOTSTRAP_DRAWS
+        threshold, boot = stats.bootstrap_threshold(sphere, sphere_fit, models, data, draws, rng)
 
-    before = _assess(sphere, sphere_fit, data, fitted=1)
-    sphere_heldout = heldout(sphere, data)
-    gap0 = _rms([z for *_, z, _ in sphere_heldout]) if sphere_heldout else None
-    ranking = []
-    for k, (m, f) in enumerate(zip(models, fits)):
-        lr = 2 * (f.loglik - sphere_fit.loglik)
-        ranking.append({"effect": m.effect, "statistic": lr, "p_value": float((boot[k] >= lr).mean()),
-                        **_scored(m, f, data, before, gap0)})
-    ranking.sort(key=lambda r: -r["statistic"])
-    winner = next((r for r in ranking if r["statistic"] > threshold and r["heldout_better"] is not False), None)
-    refinement_runs = 0
-    if winner is not None:
-        m, f, added, refinement_runs = _refine_strength(winner["_model"], winner["_fit"], plan, runs, data,
-                                                        numerical, workers, cache, progress)
-        if added:
-            # The verdict and its statistic stay the screening's (the threshold's bootstrap
-            # ran on the grid); the strength, its interval and how far the gap closes are
-            # read from the refined surfaces.
-            winner.update(_scored(m, f, data, before, gap0), statistic_refined=2 * (f.loglik - sphere_fit.loglik))
-        winner["strength_nodes_added"] = added
-    ties = _ties(winner, ranking, threshold, sphere, sphere_fit, data, plan) if winner else []
-    after = winner["after"] if winner else before
-    result = {
-        "file": name,
-        "verdict": winner["effect"] if winner else "none",
-        "threshold": threshold, "level": LEVEL, "bootstrap_draws": draws,
-        "ranking": [{k: v for k, v in r.items() if not k.startswith("_") and k != "after"} for r in ranking],
-        "located": before["located"],
-        "gap_before": _gap_summary(before, gap0, sphere_heldout, data),
-        "gap_after": _gap_summary(after, winner["heldout_gap"] if winner else gap0,
-                                  heldout(winner["_model"], data) if winner else sphere_heldout, data),
-        "ties": ties,
-        "where": before,
-        "after": after,
-        "tests": tests, "skipped_tests": skipped, "effects": list(effects), "notes": notes,
-        "noise_sd": noise, "quick": quick, "runs": plan.runs() + refinement_runs, "fidelity": fidelity,
-        "calibrated": {t: CALIBRATION[t].parameter for t in tests},
-    }
-    result["seconds"] = time.perf_counter() - t0
-    if out_dir is not None:
-        from .report import write_report
+        before = _assess(sphere, sphere_fit, data, fitted=1)
+        sphere_heldout = heldout(sphere, data)
+        gap0 = _rms([z for *_, z, _ in sphere_heldout]) if sphere_heldout else None
+        ranking = []
+        for k, (m, f) in enumerate(zip(models, fits)):
+            lr = 2 * (f.loglik - sphere_fit.loglik)
+            ranking.append({"effect": m.effect, "statistic": lr, "p_value": float((boot[k] >= lr).mean()),
+                            **_scored(m, f, data, before, gap0)})
+        ranking.sort(key=lambda r: -r["statistic"])
+        winner = next((r for r in ranking if r["statistic"] > threshold and r["heldout_better"] is not False), None)
+        refinement_runs = 0
+        if winner is not None:
+            m, f, added, refinement_runs = _refine_strength(winner["_model"], winner["_fit"], plan, runs, data,
+                                                            numerical, pool, cache, progress)
+            if added:
+                # The verdict and its statistic stay the screening's (the threshold's bootstrap
+                # ran on the grid); the strength, its interval and how far the gap closes are
+                # read from the refined surfaces.
+                winner.update(_scored(m, f, data, before, gap0), statistic_refined=2 * (f.loglik - sphere_fit.loglik))
+            winner["strength_nodes_added"] = added
+        ties = _ties(winner, ranking, threshold, sphere, sphere_fit, data, plan) if winner else []
+        after = winner["after"] if winner else before
+        result = {
+            "file": name,
+            "verdict": winner["effect"] if winner else "none",
+            "threshold": threshold, "level": LEVEL, "bootstrap_draws": draws,
+            "ranking": [{k: v for k, v in r.items() if not k.startswith("_") and k != "after"} for r in ranking],
+            "located": before["located"],
+            "gap_before": _gap_summary(before, gap0, sphere_heldout, data),
+            "gap_after": _gap_summary(after, winner["heldout_gap"] if winner else gap0,
+                                      heldout(winner["_model"], data) if winner else sphere_heldout, data),
+            "ties": ties,
+            "where": before,
+            "after": after,
+            "tests": tests, "skipped_tests": skipped, "effects": list(effects), "notes": notes,
+            "noise_sd": noise, "quick": quick, "runs": plan.runs() + refinement_runs, "fidelity": fidelity,
+            "calibrated": {t: CALIBRATION[t].parameter for t in tests},
+        }
+        result["seconds"] = time.perf_counter() - t0
+        if out_dir is not None:
+            from .report import write_report
 
-        write_report(result, out_dir, sphere, sphere_fit, winner, data, plan)
-    return result
+            write_report(result, out_dir, sphere, sphere_fit, winner, data, plan)
+        return result
 
 
 def _scored(m: Model, f, data: dict, before: dict, gap0) -> dict:
@@ -203,7 +209,7 @@ def _scored(m: Model, f, data: dict, before: dict, gap0) -> dict:
             "nested": EFFECTS[m.effect].nested, "after": after, "_model": m, "_fit": f}
 
 
-def _refine_strength(m: Model, f, plan: Plan, runs: dict, data: dict, numerical: dict, workers: int, cache,
+def _refine_strength(m: Model, f, plan: Plan, runs: dict, data: dict, numerical: dict, workers, cache,
                      progress):
     """The winner's surfaces given strength nodes at its estimate and its interval's ends
     (rounded to REFINE_STEP, each more than REFINE_STEP from every node it has), then refitted,

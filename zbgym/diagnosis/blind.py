@@ -20,6 +20,7 @@ import pandas as pd
 
 from ..effects import EFFECTS
 from ..measurements import load_measurements, write_measurements
+from ..pool import pool_for
 from ..synth import DEFAULT_CONDITIONS, synthesize
 from . import diagnose
 
@@ -67,7 +68,7 @@ def case_file(folder, case: dict, tests, seed: int, conditions=None) -> Path:
     return Path(folder, f"case{case['case']:03d}_{hashlib.sha256(made.encode()).hexdigest()[:12]}.csv")
 
 
-def run_case(case: dict, tests, quick: bool, workers: int, cache_dir, seed: int, conditions=None,
+def run_case(case: dict, tests, quick: bool, workers, cache_dir, seed: int, conditions=None,
              synth_seed: int | None = None, files=None) -> dict:
     """Write the case's file with zbgym synth (`conditions`: synth's, default its defaults)
     and diagnose it without telling; `synth_seed` defaults to 1000 seed + case. With
@@ -90,7 +91,7 @@ def run_case(case: dict, tests, quick: bool, workers: int, cache_dir, seed: int,
     return score(case, table, tests, quick, workers, cache_dir)
 
 
-def score(case: dict, table, tests, quick: bool, workers: int, cache_dir) -> dict:
+def score(case: dict, table, tests, quick: bool, workers, cache_dir) -> dict:
     """Diagnose a case's table on `tests` and score the verdict against the truth."""
     r = diagnose(table, quick=quick, workers=workers, cache_dir=cache_dir, seed=case["case"], progress=False,
                  tests=list(tests))
@@ -106,7 +107,7 @@ def score(case: dict, table, tests, quick: bool, workers: int, cache_dir) -> dic
 
 
 def listed_study(effects: list[tuple[str, float]], tests, compare_tests=None, conditions=None, quick: bool = True,
-                 workers: int = 1, cache_dir=None, seed_base: int = 0) -> pd.DataFrame:
+                 workers=1, cache_dir=None, seed_base: int = 0) -> pd.DataFrame:
     """Named cases instead of drawn ones: case k is effect k (or "none") at its strength, its
     file synth's with seed seed_base + k at `conditions`, diagnosed on `tests` and, when
     given, again on `compare_tests` (what the extra tests add). One row per diagnosis."""
@@ -116,13 +117,14 @@ def listed_study(effects: list[tuple[str, float]], tests, compare_tests=None, co
         if effect != "none" and not 0.0 <= strength <= 1.0:
             raise ValueError(f"strength of {effect} must be in [0, 1], got {strength:g}")
     rows = []
-    for k, (effect, strength) in enumerate(effects):
-        case = {"case": k, "truth": effect, "strength": float(strength)}
-        truth = {} if effect == "none" else {effect: float(strength)}
-        table = synthesize(truth, tests, conditions=conditions, repeats=5, seed=seed_base + k, workers=workers,
-                           progress=False)
-        for test_set in [tests] + ([compare_tests] if compare_tests else []):
-            rows.append(score(case, table, test_set, quick, workers, cache_dir))
+    with pool_for(workers) as pool:
+        for k, (effect, strength) in enumerate(effects):
+            case = {"case": k, "truth": effect, "strength": float(strength)}
+            truth = {} if effect == "none" else {effect: float(strength)}
+            table = synthesize(truth, tests, conditions=conditions, repeats=5, seed=seed_base + k, workers=pool,
+                               progress=False)
+            for test_set in [tests] + ([compare_tests] if compare_tests else []):
+                rows.append(score(case, table, test_set, quick, pool, cache_dir))
     return pd.DataFrame(rows)
 
 
@@ -185,7 +187,7 @@ def summarise(results: pd.DataFrame) -> dict:
     }
 
 
-def blind_study(cases: int, seed: int = 0, tests=("drop", "roll"), quick: bool = True, workers: int = 1,
+def blind_study(cases: int, seed: int = 0, tests=("drop", "roll"), quick: bool = True, workers=1,
                 scratch=None, progress: bool = True, conditions=None, rescore: bool = False) -> tuple[pd.DataFrame, dict]:
     """Run the blind check; with `scratch`, every finished case is kept in scratch/cases.csv
     (a rerun resumes), its file in scratch/files and the runs in scratch/runs. `rescore`
@@ -208,20 +210,21 @@ def blind_study(cases: int, seed: int = 0, tests=("drop", "roll"), quick: bool =
 
         bar = tqdm(total=len(plan), initial=len(done), desc="blind cases", unit=" cases")
     rows = []
-    for case in plan:
-        if case["case"] in done and done[case["case"]]["truth"] == case["truth"]:
-            rows.append(done[case["case"]])
-            continue
-        row = run_case(case, tests, quick, workers, None if scratch is None else Path(scratch, "runs"), seed,
-                       conditions=conditions, files=None if scratch is None else Path(scratch, "files"))
-        rows.append(row)
-        if out is not None:
-            # In the file's own columns (a failed case's row has fewer; an error column is
-            # written only by a file that has one).
-            columns = list(pd.read_csv(out, nrows=0).columns) if out.exists() else list(CASE_COLUMNS)
-            pd.DataFrame([row]).reindex(columns=columns).to_csv(out, mode="a", header=not out.exists(), index=False)
-        if bar is not None:
-            bar.update(1)
+    with pool_for(workers) as pool:  # one pool for every case's synth and diagnosis
+        for case in plan:
+            if case["case"] in done and done[case["case"]]["truth"] == case["truth"]:
+                rows.append(done[case["case"]])
+                continue
+            row = run_case(case, tests, quick, pool, None if scratch is None else Path(scratch, "runs"), seed,
+                           conditions=conditions, files=None if scratch is None else Path(scratch, "files"))
+            rows.append(row)
+            if out is not None:
+                # In the file's own columns (a failed case's row has fewer; an error column is
+                # written only by a file that has one).
+                columns = list(pd.read_csv(out, nrows=0).columns) if out.exists() else list(CASE_COLUMNS)
+                pd.DataFrame([row]).reindex(columns=columns).to_csv(out, mode="a", header=not out.exists(), index=False)
+            if bar is not None:
+                bar.update(1)
     if bar is not None:
         bar.close()
     results = pd.DataFrame(rows)

@@ -33,7 +33,7 @@ from .surface import condition_key
 # three overshot by up to 3 log units, alternating with the strength (a false alarm's worth);
 # at 481 the profile agrees with one at 1921 to 0.05.
 THETA_POINTS = 481
-BOOTSTRAP_CHUNK = 20  # draws evaluated at once (memory: chunk x conditions x theta x strength)
+BOOTSTRAP_CHUNK = 50  # draws evaluated at once (memory: chunk x theta x strength)
 STRENGTH_POINTS = 41
 LEVEL = 0.95  # of the bootstrap threshold, the strength interval and the tests
 TIE_MARGIN = 2 * math.log(20)  # likelihood ratio below 20: the data cannot tell two effects apart
@@ -116,6 +116,37 @@ def condition_terms(data: TestData, mean, sd, mean_var, ybar=None, s2=None, kurt
         x = d * s / v
         spread = np.log(d / v) + (0.5 * d - 1) * np.log(x) - 0.5 * x - 0.5 * d * math.log(2.0) - gammaln(0.5 * d)
         out = out + np.where(has[:, None, None], spread, 0.0)
+    return out
+
+
+def summed_terms(data: TestData, mean, sd, mean_var, ybar, s2, kurtosis: float = 0.0):
+    """condition_terms(...) summed over the conditions, for bootstrap data ybar, s2 of shape
+    (B, conditions): (B, theta, strength). Each condition's log-likelihood is a model-only
+    term plus data terms linear in (y - c), (y - c)^2, log s^2 and s^2 (c: the measured
+    mean), so the sum over conditions is four matrix products instead of the logarithms
+    and log-gammas of every draw at every grid point (the bootstrap's cost: 7.6 of a cached
+    diagnosis's 16 s before). Equal to the sum to rounding (tests/test_diagnosis.py)."""
+    m = data.m
+    mean, sd, mean_var = mean[:m], sd[:m], mean_var[:m]
+    n = data.n[:, None, None]
+    v = data.noise_sd**2 + sd**2
+    var_mean = v / n + mean_var
+    grid = mean.shape[1:]
+    centre = data.ybar[:, None, None]  # (y - mu) = (y - c) - (mu - c): no cancellation near the fit
+    off = mean - centre
+    const = (-0.5 * np.log(2 * np.pi * var_mean) - off**2 / (2 * var_mean)).sum(axis=0)
+    dy = ybar - data.ybar  # (B, m)
+    flat = lambda a: a.reshape(m, -1)  # noqa: E731
+    out = (dy @ flat(off / var_mean) + (dy * dy) @ flat(-0.5 / var_mean)).reshape((-1, *grid)) + const
+    has = data.has_s
+    if has.any():
+        h = has[:, None, None]
+        d = np.maximum(spread_dof(n, sd, v, kurtosis), 1e-9)
+        model_part = np.log(d / v) + (0.5 * d - 1) * (np.log(d) - np.log(v)) - 0.5 * d * math.log(2.0) - gammaln(0.5 * d)
+        s = np.maximum(np.where(has, np.nan_to_num(s2), 1.0), 1e-300)  # (B, m), as condition_terms has it
+        out = out + (np.where(h, model_part, 0.0).sum(axis=0)
+                     + (np.log(s) @ flat(np.where(h, 0.5 * d - 1, 0.0))
+                        + s @ flat(np.where(h, -0.5 * d / v, 0.0))).reshape((-1, *grid)))
     return out
 
 
@@ -276,9 +307,10 @@ def bootstrap_threshold(sphere: Model, sphere_fit: Fit, models: list[Model], dat
         out = []
         for a in range(0, draws, BOOTSTRAP_CHUNK):
             part = slice(a, min(draws, a + BOOTSTRAP_CHUNK))
-            terms = {t: condition_terms(data[t], *model.pred[t], ybar=ybar[t][part], s2=s2[t][part],
-                                        kurtosis=model.kurtosis.get(t, 0.0)) for t in data}
-            tot, _ = profile(terms)
+            tot = 0.0
+            for t in data:  # profile(), with each test's conditions summed as matrix products
+                ll = summed_terms(data[t], *model.pred[t], ybar[t][part], s2[t][part], model.kurtosis.get(t, 0.0))
+                tot = tot + refine(ll, axis=-2)[0]
             out.append(refine(tot, axis=-1)[0])
         return np.concatenate(out)
 

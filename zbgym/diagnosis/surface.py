@@ -192,7 +192,7 @@ class Plan:
         return sum(len(p) * len(e) * len(s) * len(self.tests[t]) for t, p, e, s in self.calls())
 
 
-def run_plan(plan: Plan, workers: int = 1, cache_dir=None, progress: bool | None = None, calls=None):
+def run_plan(plan: Plan, workers=1, cache_dir=None, progress: bool | None = None, calls=None):
     """Every run of the plan (or of `calls`, as Plan.calls yields them), resumable from
     `cache_dir`, as {test: DataFrame}."""
     import pandas as pd
@@ -249,21 +249,25 @@ class Surface:
         ok = runs[runs["status"] == "ok"]
         where_c = {k: i for i, k in enumerate(self.keys)}
         where_s = {0.0 if s == 0.0 else float(s): m for m, s in enumerate(self.s_nodes)}
-        groups: dict = {}
-        for rec, params, effects in zip(ok.to_dict("records"), ok["parameters"].map(json.loads),
-                                        ok["effects"].map(json.loads)):
-            i = where_c.get(condition_key(test, rec))
-            t = float(cal.to_axis(params[cal.parameter]))
+        # A run's strength and parameter nodes, read once per distinct JSON text (a few
+        # dozen), not per run (tens of thousands).
+        node_s, node_t = {}, {}
+        for text in ok["effects"].unique():
+            effects = json.loads(text)
+            node_s[text] = (where_s.get(0.0) if not effects else
+                            where_s.get(float(effects[effect])) if set(effects) == {effect} else None)
+        for text in ok["parameters"].unique():
+            t = float(cal.to_axis(json.loads(text)[cal.parameter]))
             j = int(np.argmin(np.abs(self.theta_nodes - t)))
-            if not effects:
-                m = where_s.get(0.0)
-            elif set(effects) == {effect}:
-                m = where_s.get(float(effects[effect]))
-            else:
-                m = None
-            if i is None or m is None or abs(self.theta_nodes[j] - t) > 1e-9:
+            node_t[text] = j if abs(self.theta_nodes[j] - t) <= 1e-9 else None
+        conditions_of = zip(*(ok[k].to_numpy(dtype=float).tolist() for k in experiment_conditions(test)))
+        groups: dict = {}
+        for key, params, effects, value in zip(conditions_of, ok["parameters"], ok["effects"],
+                                               ok["value"].to_numpy().tolist()):
+            i, j, m = where_c.get(key), node_t[params], node_s[effects]
+            if i is None or j is None or m is None:
                 continue
-            groups.setdefault((i, j, m), []).append(rec["value"])
+            groups.setdefault((i, j, m), []).append(value)
         self.kurtosis = pooled_excess_kurtosis(groups.values())
         for (i, j, m), values in groups.items():
             v = np.asarray(values)
