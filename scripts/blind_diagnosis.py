@@ -2,7 +2,7 @@
 strengths, written by zbgym synth, diagnosed without being told (zbgym.diagnosis.blind).
 
     python scripts/blind_diagnosis.py [--cases 40] [--seed 0] [--tests drop,roll] [--full]
-        [--repose-diameters D1,D2,...] [--workers 2] [--scratch DIR] [--rescore] [--json]
+        [--repose-diameters D1,D2,...] [--workers 2 | --scheduler ADDRESS] [--scratch DIR] [--rescore] [--json]
 
 Prints the confusion matrix, the detection threshold in strength per effect, the share named
 right above it, the false-alarm rate on none cases and the median gap reduction where the
@@ -20,6 +20,7 @@ import sys
 import tempfile
 
 from zbgym.diagnosis.blind import blind_study, study_conditions
+from zbgym.pool import WorkerPool
 
 
 def main(argv=None):
@@ -30,6 +31,8 @@ def main(argv=None):
     ap.add_argument("--full", action="store_true", help="the diagnosis's full grids (default: --quick)")
     ap.add_argument("--repose-diameters", default=None, metavar="D1,D2,...")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="a Dask scheduler (tcp://HOST:PORT): every case's runs on its cluster")
     ap.add_argument("--scratch", default=None)
     ap.add_argument("--rescore", action="store_true",
                     help="diagnose every case again (from the files kept in --scratch), instead of resuming")
@@ -44,8 +47,13 @@ def main(argv=None):
     except ValueError as err:
         print(f"error: --repose-diameters: {err}", file=sys.stderr)
         return 2
-    with tempfile.TemporaryDirectory(prefix="zbgym-blind-") as tmp:
-        results, summary = blind_study(a.cases, a.seed, tests, quick=not a.full, workers=a.workers,
+    try:
+        pool = WorkerPool(a.workers, a.scheduler)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    with pool, tempfile.TemporaryDirectory(prefix="zbgym-blind-") as tmp:
+        results, summary = blind_study(a.cases, a.seed, tests, quick=not a.full, workers=pool,
                                        scratch=a.scratch or tmp, progress=True, conditions=conditions,
                                        rescore=a.rescore)
     summary.update({"tests": a.tests, "seed": a.seed, "quick": not a.full, "repose_diameters": a.repose_diameters})
