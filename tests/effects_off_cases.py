@@ -6,7 +6,9 @@ float.hex strings. The beds of spheres run with `sphere_orientation=True`, the f
 arithmetic; the default fast path for lone spheres rounds omega differently (a test shows it
 agrees to rounding). The slip entry was recorded again when the slip bench's procedure changed
 (an interpolated onset, sampled in time, at its own converged step: 37.29964 -> 37.29596 deg);
-the engine under it is unchanged. Regenerate only on purpose:
+the engine under it is unchanged. It runs at that step, half the Rayleigh step, given
+explicitly: the bench's own step is now the whole Rayleigh step (37.29595 deg). Regenerate only
+on purpose:
 
     python -m tests.effects_off_cases > tests/data/effects_off_reference.json
 """
@@ -36,7 +38,7 @@ def compute() -> dict:
     for h in (10.0, 40.0, 100.0):
         r = drop.run({"e_pw": 0.437}, {"drop_height_mm": h})
         out[f"drop_{h:g}"] = r.value.hex()
-    out["slip"] = slip.run().value.hex()
+    out["slip"] = slip.run(config=EngineConfig(time_step_fraction=0.5)).value.hex()
     out["roll_A"] = roll.run().value.hex()
     out["roll_C"] = roll.run(config=EngineConfig(law=ContactLaw(rolling="C"))).value.hex()
     r = repose.run(seed=1, fidelity="tiny", config=former)

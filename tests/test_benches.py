@@ -72,12 +72,18 @@ def test_bench_is_deterministic(name):
     assert a.value == b.value and a.details == b.details
 
 
-def test_slip_angle_is_converged_in_the_time_step():
+# A cohesive board's onset wanders by up to 0.012 deg between steps of 5 % and 200 % of
+# Rayleigh, without a trend (74.105, 74.105, 74.094, 74.101, 74.101, 74.102 deg at 5, 10, 20,
+# 50, 100, 200 %; mu_s_pw = 1.2, JKR at full strength): still a tenth of the criterion's lag.
+@pytest.mark.parametrize("effects, tol", [({}, 0.002), ({"shape": 1.0}, 0.002), ({"cohesion": 1.0}, 0.02)],
+                         ids=["sphere", "clump", "cohesive"])
+def test_slip_angle_is_converged_in_the_time_step(effects, tol):
     # The bench's own step (slip.STEP_FRACTION of Rayleigh) against the engine's default 20 %:
-    # the interpolated onset must agree far inside the criterion's 0.14 deg lag. Without the
-    # interpolation the 100-step sampling alone moved it by 0.004-0.01 deg.
-    own = slip.run({"mu_s_pw": 0.5})
+    # the interpolated onset must agree far inside the criterion's 0.14 deg lag and the
+    # noise of a measured slip angle (0.3 deg). Without the interpolation the 100-step
+    # sampling alone moved it by 0.004-0.01 deg.
+    own = slip.run({"mu_s_pw": 1.2}, seed=3, effects=effects)
     rayleigh = own.details["time_step_s"] / slip.STEP_FRACTION
-    fine = slip.run({"mu_s_pw": 0.5}, config=EngineConfig(time_step=0.2 * rayleigh))
-    assert own.details["time_step_s"] > 2 * fine.details["time_step_s"]
-    assert own.value == pytest.approx(fine.value, abs=0.002)
+    fine = slip.run({"mu_s_pw": 1.2}, seed=3, effects=effects, config=EngineConfig(time_step=0.2 * rayleigh))
+    assert own.details["time_step_s"] >= 5 * fine.details["time_step_s"] * 0.999
+    assert own.value == pytest.approx(fine.value, abs=tol)

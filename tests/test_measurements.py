@@ -128,6 +128,25 @@ def test_sweep_resumes_from_its_file_and_runs_only_what_is_missing(tmp_path, mon
     assert len(calls) == 1
 
 
+def test_a_benchs_revision_keeps_its_former_runs_from_being_reused(tmp_path, monkeypatch):
+    # The slip bench's step changed (REVISION 2): a cached run of the former numerics must be
+    # run again, while the other benches keep their keys.
+    from zbgym.benches import slip
+
+    out = tmp_path / "s.csv"
+    sweep("slip", None, seeds=1, out=out)
+    drop_key = sweep_module.plan("drop", None, 1, None, None, None, None)[0]["key"]
+    calls = []
+    real = sweep_module.run_task
+    monkeypatch.setattr(sweep_module, "run_task", lambda task: calls.append(task) or real(task))
+    sweep("slip", None, seeds=1, out=out)
+    assert calls == []
+    monkeypatch.setattr(slip, "REVISION", slip.REVISION + 1)
+    sweep("slip", None, seeds=1, out=out)
+    assert len(calls) == 1 and len(pd.read_csv(out)) == 2
+    assert sweep_module.plan("drop", None, 1, None, None, None, None)[0]["key"] == drop_key
+
+
 def test_sweep_records_a_failed_run_and_keeps_the_rest(monkeypatch):
     real = drop.run
 

@@ -1,7 +1,8 @@
 """The bench tests of the calibration, one module each: geometry, procedure, measurement.
 
 Each module has NAME, OBSERVABLE, VARIED, DEFAULT_PARAMETERS, CONDITIONS and
-run(parameters, conditions, seed, config) -> BenchResult.
+run(parameters, conditions, seed, config) -> BenchResult. A module may also have REVISION,
+raised when its numerics change, which is part of every sweep run's cache key.
 """
 from . import drop, repose, roll, slip
 from .base import BenchResult, Condition

@@ -15,8 +15,11 @@ plate angle, at the defaults. `details["criterion_lag_deg"]` gives it for each r
 The criterion is checked every SAMPLE_EVERY of simulated time and the crossing interpolated
 linearly between the last two checks, so the angle does not depend on the time step. The
 bench runs at STEP_FRACTION of the Rayleigh step: its only contacts are granule on silicone
-(250 times softer than the granule), each resolved by more than 50 steps there, and the angle
-at 20 % and at 50 % of the Rayleigh step agrees within 0.002 deg (tests/test_benches.py). A
+(250 times softer than the granule), each resolved by more than 25 steps there, and the angle
+at 20 % and at 100 % of the Rayleigh step agrees within 0.002 deg, a clump board's included
+(tests/test_benches.py; from mu_s_pw 0.3 to 1.6, for every effect, 50 % and 100 % agree within
+0.0003 deg; a cohesive board's onset wanders by up to 0.012 deg between steps, without a
+trend). A
 config that sets `time_step`, or a `time_step_fraction` other than the engine's default,
 is used as given.
 """
@@ -47,7 +50,9 @@ SLIDE_SPEED = 1e-3  # m/s, the onset criterion
 SETTLE_TIME = 0.2  # s on the level plate before lifting
 MAX_ANGLE_DEG = 89.0
 SAMPLE_EVERY = 0.01  # s of simulated time between checks of the criterion
-STEP_FRACTION = 0.5  # of the Rayleigh step (module docstring)
+STEP_FRACTION = 1.0  # of the Rayleigh step (module docstring; 0.5 before: twice the steps)
+# Part of every sweep run's key (zbgym.sweep): runs cached at the former step are run again.
+REVISION = 2
 
 
 def board_centres(side: int = BOARD_SIDE, d: float = GRANULE_DIAMETER) -> np.ndarray:
