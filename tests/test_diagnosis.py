@@ -105,7 +105,7 @@ def test_the_bootstraps_summed_likelihood_is_the_sum_over_conditions(kurt):
     ybar = d.ybar + rng.standard_normal((9, 4)) * np.array([0.1, 0.1, 3.0, 0.1])
     s2 = np.where(d.has_s, rng.chisquare(4, (9, 4)) * 0.1, np.nan)
     whole = stats.condition_terms(d, mean, sd, mean_var, ybar=ybar, s2=s2, kurtosis=kurt).sum(axis=1)
-    summed = stats.summed_terms(d, mean, sd, mean_var, ybar, s2, kurt)
+    summed = stats.SummedTerms(d, mean, sd, mean_var, kurt)(ybar, s2)
     assert summed.shape == (9, 30, 7)
     assert np.allclose(summed, whole, rtol=1e-12, atol=1e-9)
 

@@ -61,8 +61,8 @@ def columns(test: str) -> list[str]:
 
 
 def _key(task: dict) -> str:
-    # A bench whose numerics changed since its runs were cached says so with a REVISION (the
-    # slip bench's step, 2); benches without one keep the keys they always had.
+    # A bench whose numerics changed says so with a REVISION, so runs cached before are not
+    # reused; benches without one keep the keys they always had.
     revision = getattr(BENCHES[task["test"]], "REVISION", None)
     text = json.dumps({k: task[k] for k in ("test", "conditions", "seed", "parameters", "effects", "fidelity")}
                       | {"config": repr(task["config"])} | ({} if revision is None else {"revision": revision}),

@@ -119,35 +119,43 @@ def condition_terms(data: TestData, mean, sd, mean_var, ybar=None, s2=None, kurt
     return out
 
 
-def summed_terms(data: TestData, mean, sd, mean_var, ybar, s2, kurtosis: float = 0.0):
-    """condition_terms(...) summed over the conditions, for bootstrap data ybar, s2 of shape
-    (B, conditions): (B, theta, strength). Each condition's log-likelihood is a model-only
-    term plus data terms linear in (y - c), (y - c)^2, log s^2 and s^2 (c: the measured
-    mean), so the sum over conditions is four matrix products instead of the logarithms
-    and log-gammas of every draw at every grid point (the bootstrap's cost: 7.6 of a cached
-    diagnosis's 16 s before). Equal to the sum to rounding (tests/test_diagnosis.py)."""
-    m = data.m
-    mean, sd, mean_var = mean[:m], sd[:m], mean_var[:m]
-    n = data.n[:, None, None]
-    v = data.noise_sd**2 + sd**2
-    var_mean = v / n + mean_var
-    grid = mean.shape[1:]
-    centre = data.ybar[:, None, None]  # (y - mu) = (y - c) - (mu - c): no cancellation near the fit
-    off = mean - centre
-    const = (-0.5 * np.log(2 * np.pi * var_mean) - off**2 / (2 * var_mean)).sum(axis=0)
-    dy = ybar - data.ybar  # (B, m)
-    flat = lambda a: a.reshape(m, -1)  # noqa: E731
-    out = (dy @ flat(off / var_mean) + (dy * dy) @ flat(-0.5 / var_mean)).reshape((-1, *grid)) + const
-    has = data.has_s
-    if has.any():
-        h = has[:, None, None]
-        d = np.maximum(spread_dof(n, sd, v, kurtosis), 1e-9)
-        model_part = np.log(d / v) + (0.5 * d - 1) * (np.log(d) - np.log(v)) - 0.5 * d * math.log(2.0) - gammaln(0.5 * d)
-        s = np.maximum(np.where(has, np.nan_to_num(s2), 1.0), 1e-300)  # (B, m), as condition_terms has it
-        out = out + (np.where(h, model_part, 0.0).sum(axis=0)
-                     + (np.log(s) @ flat(np.where(h, 0.5 * d - 1, 0.0))
-                        + s @ flat(np.where(h, -0.5 * d / v, 0.0))).reshape((-1, *grid)))
-    return out
+class SummedTerms:
+    """condition_terms(...) summed over the conditions, for bootstrap data: calling it with
+    ybar, s2 of shape (B, conditions) gives (B, theta, strength). Each condition's
+    log-likelihood is a model-only term plus data terms linear in (y - c), (y - c)^2, log s^2
+    and s^2 (c: the measured mean), so the model's coefficients are computed once and every
+    batch of draws is four matrix products, not the logarithms and log-gammas of every draw at
+    every grid point. Equal to the sum to rounding (tests/test_diagnosis.py)."""
+
+    def __init__(self, data: TestData, mean, sd, mean_var, kurtosis: float = 0.0):
+        m = data.m
+        mean, sd, mean_var = mean[:m], sd[:m], mean_var[:m]
+        n = data.n[:, None, None]
+        v = data.noise_sd**2 + sd**2
+        var_mean = v / n + mean_var
+        self.data, self.grid = data, mean.shape[1:]
+        off = mean - data.ybar[:, None, None]  # (y - mu) = (y - c) - (mu - c): no cancellation near the fit
+        const = (-0.5 * np.log(2 * np.pi * var_mean) - off**2 / (2 * var_mean)).sum(axis=0)
+        flat = lambda a: a.reshape(m, -1)  # noqa: E731
+        self.linear, self.square = flat(off / var_mean), flat(-0.5 / var_mean)
+        self.log_s = self.s = None
+        if data.has_s.any():
+            h = data.has_s[:, None, None]
+            d = np.maximum(spread_dof(n, sd, v, kurtosis), 1e-9)
+            model_part = (np.log(d / v) + (0.5 * d - 1) * (np.log(d) - np.log(v)) - 0.5 * d * math.log(2.0)
+                          - gammaln(0.5 * d))
+            const = const + np.where(h, model_part, 0.0).sum(axis=0)
+            self.log_s, self.s = flat(np.where(h, 0.5 * d - 1, 0.0)), flat(np.where(h, -0.5 * d / v, 0.0))
+        self.const = const
+
+    def __call__(self, ybar, s2):
+        d = self.data
+        dy = ybar - d.ybar  # (B, m)
+        out = dy @ self.linear + (dy * dy) @ self.square
+        if self.s is not None:
+            s = np.maximum(np.where(d.has_s, np.nan_to_num(s2), 1.0), 1e-300)  # as condition_terms has it
+            out = out + np.log(s) @ self.log_s + s @ self.s
+        return out.reshape((-1, *self.grid)) + self.const
 
 
 @dataclass
@@ -304,13 +312,12 @@ def bootstrap_threshold(sphere: Model, sphere_fit: Fit, models: list[Model], dat
         s2[test] = np.where(d.has_s, v * rng.chisquare(dof, size=(draws, d.m)) / dof, np.nan)
 
     def total(model):
+        summed = {t: SummedTerms(data[t], *model.pred[t], model.kurtosis.get(t, 0.0)) for t in data}
         out = []
         for a in range(0, draws, BOOTSTRAP_CHUNK):
             part = slice(a, min(draws, a + BOOTSTRAP_CHUNK))
-            tot = 0.0
-            for t in data:  # profile(), with each test's conditions summed as matrix products
-                ll = summed_terms(data[t], *model.pred[t], ybar[t][part], s2[t][part], model.kurtosis.get(t, 0.0))
-                tot = tot + refine(ll, axis=-2)[0]
+            # profile(), with each test's conditions summed as matrix products
+            tot = sum(refine(summed[t](ybar[t][part], s2[t][part]), axis=-2)[0] for t in data)
             out.append(refine(tot, axis=-1)[0])
         return np.concatenate(out)
 
