@@ -238,6 +238,28 @@ def test_a_costly_tests_strength_grid_spans_the_same_range(effect, quick):
     assert len(costly) <= len(cheap) and (not quick or len(costly) <= 2)  # coarser: a quick grid's ends only
 
 
+def test_each_condition_draws_its_own_granules_the_same_in_every_file():
+    """A node's runs at two conditions must be other granules (the likelihood takes each
+    condition's simulated mean as an independent estimate), and a condition's seeds must not
+    depend on the file around it (files at the same conditions share their runs)."""
+    from zbgym.diagnosis.surface import Plan, condition_seeds
+
+    heights = [{"drop_height_mm": h} for h in (10.0, 20.0, 40.0, 80.0, 160.0, 320.0)]
+    plan = Plan({"drop": heights}, ("shape",), quick=True)
+    calls = [c for c in plan.calls() if c[2] == [{"shape": s} for s in (0.05, 0.25, 0.5, 1.0)]]
+    assert len(calls) == 1
+    seeds = calls[0][3]
+    assert [len(s) for s in seeds] == [12] * 6
+    assert len({x for s in seeds for x in s}) == 72  # no seed shared between heights
+    other = Plan({"drop": heights[::-1][:3]}, ("shape",), quick=True)
+    assert other.seeds("drop", 12) == seeds[::-1][:3]
+    assert plan.runs() == sum(len(p) * len(e) * sum(map(len, s)) for _, p, e, s in plan.calls())
+    assert condition_seeds("roll", {"slope_angle_deg": 45.0, "slope_length_mm": 20.0}, 3) != \
+        condition_seeds("roll", {"slope_angle_deg": 45.0, "slope_length_mm": 40.0}, 3)
+    with pytest.raises(ValueError, match="runs per node must be 1 to 100"):
+        condition_seeds("drop", heights[0], 101)
+
+
 def test_repose_is_simulated_at_the_measured_fill_and_no_slower_than_the_fidelitys_lift():
     from zbgym.diagnosis.surface import bench_conditions
 

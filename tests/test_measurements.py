@@ -171,6 +171,18 @@ def test_sweep_rejects_bad_input_before_running():
         sweep("drop", fidelity="fast")
 
 
+def test_sweep_runs_each_condition_set_at_its_own_seeds():
+    plan = sweep_module.plan("drop", grid(drop_height_mm=[10, 40]), [[5, 6], [7]], effects={"shape": 0.5})
+    assert [(t["conditions"]["drop_height_mm"], t["seed"]) for t in plan] == [(10.0, 5), (10.0, 6), (40.0, 7)]
+    df = sweep("drop", grid(drop_height_mm=[10, 40]), [[5, 6], [5]], effects={"shape": 0.5})
+    assert df["seed"].tolist() == [5, 6, 5]
+    assert df["value"][2] == sweep("drop", grid(drop_height_mm=[40]), [5], effects={"shape": 0.5})["value"][0]
+    with pytest.raises(ValueError, match="2 lists for 3 condition sets"):
+        sweep_module.plan("drop", grid(drop_height_mm=[10, 20, 40]), [[1], [2]])
+    with pytest.raises(ValueError, match="at least one"):
+        sweep_module.plan("drop", grid(drop_height_mm=[10, 20]), [[1], []])
+
+
 def test_sweep_in_two_processes_gives_the_same_numbers():
     args = ("drop", grid(drop_height_mm=[10, 80])), {"seeds": 2, "effects": {"shape": 1.0, "size_spread": 1.0}}
     one = sweep(*args[0], **args[1], workers=1)

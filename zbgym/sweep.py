@@ -82,18 +82,29 @@ def _sets(value, what) -> list:
     return sets
 
 
-def plan(test, conditions=None, seeds=1, parameters=None, effects=None, fidelity=None, config=None) -> list[dict]:
-    """The runs of a sweep, every input validated before anything runs: every parameter set x
-    effect set x condition set x seed (`parameters` and `effects` a dict or a list of dicts)."""
-    declared = declared_conditions(test, fidelity)
-    module = BENCHES[test]
+def _seed_lists(seeds, n_sets: int) -> list[list[int]]:
+    """The seeds of each condition set: `seeds` a count (0 .. seeds - 1), a list of seeds, or
+    one list per condition set (a diagnosis gives each condition its own granules)."""
     if isinstance(seeds, int):
         if seeds < 1:
             raise ValueError(f"seeds must be >= 1, got {seeds}")
         seeds = range(seeds)
-    seeds = [int(s) for s in seeds]
-    if any(s < 0 for s in seeds) or not seeds:
-        raise ValueError("seeds must be whole numbers >= 0, at least one")
+    seeds = list(seeds)
+    nested = bool(seeds) and all(isinstance(s, (list, tuple, range)) for s in seeds)
+    if nested and len(seeds) != n_sets:
+        raise ValueError(f"seeds: {len(seeds)} lists for {n_sets} condition sets; give one list per condition set")
+    lists = [[int(s) for s in part] for part in seeds] if nested else [[int(s) for s in seeds]] * n_sets
+    if any(not part or any(s < 0 for s in part) for part in lists):
+        raise ValueError("seeds must be whole numbers >= 0, at least one (per condition set)")
+    return lists
+
+
+def plan(test, conditions=None, seeds=1, parameters=None, effects=None, fidelity=None, config=None) -> list[dict]:
+    """The runs of a sweep, every input validated before anything runs: every parameter set x
+    effect set x condition set x seed (`parameters` and `effects` a dict or a list of dicts;
+    `seeds` a count, a list, or one list per condition set)."""
+    declared = declared_conditions(test, fidelity)
+    module = BENCHES[test]
     param_sets = [module.resolve_parameters(module.DEFAULT_PARAMETERS, p) for p in _sets(parameters, "parameters")]
     effect_sets = [resolve_effects(e) for e in _sets(effects, "effects")]
     sets = [dict(c) for c in (conditions if conditions is not None else [{}])]
@@ -101,11 +112,12 @@ def plan(test, conditions=None, seeds=1, parameters=None, effects=None, fidelity
         raise ValueError("no condition sets to run")
     for given in sets:
         resolve_conditions(test, declared, given)  # names and ranges, up front
+    per_set = _seed_lists(seeds, len(sets))
     tasks = []
     for params in param_sets:
         for strengths in effect_sets:
-            for given in sets:
-                for seed in seeds:
+            for given, set_seeds in zip(sets, per_set):
+                for seed in set_seeds:
                     task = {"test": test, "conditions": {k: float(v) for k, v in sorted(given.items())},
                             "seed": seed, "parameters": params, "effects": strengths, "fidelity": fidelity,
                             "config": config}
@@ -164,7 +176,7 @@ def sweep(test: str, conditions=None, seeds=1, *, parameters: dict | None = None
           fidelity: str | None = None, config=None, workers=1, out=None,
           progress: bool | None = None) -> pd.DataFrame:
     """Run `test` at every condition set (a list of dicts; None: the defaults) for every seed
-    (a count or a list), for every parameter set and effect set (a dict each, or lists of
+    (a count, a list, or one list per condition set), for every parameter set and effect set (a dict each, or lists of
     them), in `workers` processes (a count, or a zbgym.pool.WorkerPool kept open across
     sweeps), and return one row per run in plan order."""
     tasks = plan(test, conditions, seeds, parameters, effects, fidelity, config)

@@ -10,6 +10,7 @@ lowest positive node and the sphere stands apart).
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from dataclasses import dataclass
@@ -116,6 +117,24 @@ def strength_nodes(effect: str, quick: bool, test: str | None = None) -> tuple:
 SEEDS = 12
 # Simulation seeds start here: apart from those zbgym synth uses (100 x seed + repeat).
 SEED_BASE = 1_000_000
+# Each condition draws its own seeds (condition_seeds): with one set of seeds for all, a node's
+# runs are the same granules at every condition (a clump's orientations, a spread's sizes),
+# and the error of its simulated mean is then shared by the conditions, where the likelihood
+# takes each condition's mean as an independent estimate. Measured on the quick drop surface:
+# a clump's rebounds over its 12 seeds correlated 0.85-0.998 between drop heights at strengths
+# up to 0.4 (0.15-0.35 above 0.6), and its strength intervals held the truth in 3 of 7 blind
+# cases (docs/diagnosis.md).
+SEED_STRIDE = 100  # at most this many seeds per node and condition
+
+
+def condition_seeds(test: str, values: dict, k: int) -> list[int]:
+    """The k simulation seeds of a condition: a block of SEED_STRIDE from a hash of its values,
+    the same in every file and run (so files at the same conditions share their runs)."""
+    if not 1 <= k <= SEED_STRIDE:
+        raise ValueError(f"runs per node must be 1 to {SEED_STRIDE}, got {k}")
+    text = json.dumps([test, condition_key(test, values)])
+    block = int.from_bytes(hashlib.sha256(text.encode()).digest()[:8], "big") % 1_000_000
+    return [SEED_BASE + SEED_STRIDE * block + i for i in range(k)]
 LOO_INFLATION = 8.0
 
 
@@ -158,11 +177,14 @@ class Plan:
     quick: bool
     fidelity: str = REPOSE_FIDELITY  # the repose bench's preset (its numerics)
 
-    def seeds(self, effect: str, test: str) -> list[int]:
+    def runs_per_node(self, effect: str, test: str) -> int:
         cal = CALIBRATION[test]
         random = effect != "none" and EFFECTS[effect].random
-        k = (cal.random_seeds or SEEDS) if random else cal.seeds
-        return [SEED_BASE + i for i in range(k)]
+        return (cal.random_seeds or SEEDS) if random else cal.seeds
+
+    def seeds(self, test: str, k: int) -> list[list[int]]:
+        """k seeds for each of the test's conditions (condition_seeds), in their order."""
+        return [condition_seeds(test, c, k) for c in self.tests[test]]
 
     def bench_conditions(self, test: str) -> list[dict]:
         return [bench_conditions(test, c, self.fidelity) for c in self.tests[test]]
@@ -175,9 +197,9 @@ class Plan:
             groups = {}
             for effect in ("none", *self.effects):
                 sets = [{}] if effect == "none" else [{effect: s} for s in strength_nodes(effect, self.quick, test)]
-                groups.setdefault(len(self.seeds(effect, test)), []).extend(sets)
+                groups.setdefault(self.runs_per_node(effect, test), []).extend(sets)
             for k, sets in groups.items():
-                yield test, params, sets, [SEED_BASE + i for i in range(k)]
+                yield test, params, sets, self.seeds(test, k)
 
     def refinement_calls(self, effect: str, strengths):
         """The sweep calls that add `strengths` to an effect's grid in the tests whose runs
@@ -186,10 +208,10 @@ class Plan:
             cal = CALIBRATION[test]
             if not cal.costly:
                 yield (test, [{cal.parameter: float(v)} for v in cal.grid(self.quick)],
-                       [{effect: float(s)} for s in strengths], self.seeds(effect, test))
+                       [{effect: float(s)} for s in strengths], self.seeds(test, self.runs_per_node(effect, test)))
 
     def runs(self) -> int:
-        return sum(len(p) * len(e) * len(s) * len(self.tests[t]) for t, p, e, s in self.calls())
+        return sum(len(p) * len(e) * sum(map(len, s)) for t, p, e, s in self.calls())
 
 
 def run_plan(plan: Plan, workers=1, cache_dir=None, progress: bool | None = None, calls=None):
