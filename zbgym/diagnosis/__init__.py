@@ -40,6 +40,9 @@ from .surface import CALIBRATION, DEFAULT_TESTS, SUPPORTED_TESTS, Plan, Surface,
 
 BOOTSTRAP_DRAWS = 400
 QUICK_BOOTSTRAP_DRAWS = 200
+# Refits of the winner on bootstrap samples of its surfaces' runs (its strength interval).
+SURFACE_DRAWS = 200
+QUICK_SURFACE_DRAWS = 100
 # The winner's strength refinement (_refine_strength): at most this many rounds of new
 # strength nodes, on this grid (no two nodes closer).
 REFINE_ROUNDS = 3
@@ -169,6 +172,13 @@ def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, 
                 # read from the refined surfaces.
                 winner.update(_scored(m, f, data, before, gap0), statistic_refined=2 * (f.loglik - sphere_fit.loglik))
             winner["strength_nodes_added"] = added
+            # The winner's interval with its surfaces' Monte Carlo error (stats.surface_interval).
+            interval, refits = stats.surface_interval(winner["_model"], winner["_fit"], data,
+                                                      QUICK_SURFACE_DRAWS if quick else SURFACE_DRAWS,
+                                                      np.random.default_rng([seed, 5]))
+            winner["strength_interval_profile"] = winner["strength_interval"]
+            winner["strength_interval"] = list(interval)
+            winner["surface_refits"] = len(refits)
         ties = _ties(winner, ranking, threshold, sphere, sphere_fit, data, plan) if winner else []
         after = winner["after"] if winner else before
         result = {
@@ -235,7 +245,7 @@ def _refine_strength(m: Model, f, plan: Plan, runs: dict, data: dict, numerical:
         if not want:
             break
         calls = list(plan.refinement_calls(m.effect, want))
-        n_runs += sum(len(p) * len(e) * len(k) * len(plan.tests[t]) for t, p, e, k in calls)
+        n_runs += sum(len(p) * len(e) * sum(map(len, k)) for t, p, e, k in calls)  # k: seeds per condition
         new = run_plan(plan, workers, cache, progress, calls=calls)
         for t, df in new.items():
             runs[t] = pd.concat([runs[t], df], ignore_index=True)

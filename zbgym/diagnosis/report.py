@@ -151,6 +151,11 @@ def markdown(result, figures) -> str:
                       f"{', '.join(t for t in result['tests'] if not CALIBRATION[t].costly)} (between the grid's "
                       f"nodes the interpolation would bias them); its statistic there: "
                       f"{won['statistic_refined']:.1f}."]
+    if won and won.get("surface_refits"):
+        lo, hi = won["strength_interval_profile"]
+        lines += ["", f"{won['effect']}'s interval includes its surfaces' own Monte Carlo error: the fit repeated on "
+                      f"{won['surface_refits']} bootstrap samples of their runs, added in quadrature to the profile "
+                      f"likelihood's interval [{lo:.2f}, {hi:.2f}]."]
     for tie in result["ties"]:
         s = tie["separating_condition"]
         lines += ["", f"Tie: {tie['effects'][0]} and {tie['effects'][1]} explain the data about equally well "

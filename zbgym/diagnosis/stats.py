@@ -280,6 +280,33 @@ def fit(model: Model) -> Fit:
     return f
 
 
+def surface_interval(model: Model, f: Fit, data: dict, draws: int, rng):
+    """The strength's interval with the surfaces' own Monte Carlo error added. The profile
+    interval takes the simulated surfaces as given (their mean's run-to-run variance aside),
+    yet where a few runs per node must resolve a heavy-tailed scatter (a clump's rebounds) the
+    surface along the strength is itself uncertain, and the estimate moves with it. So the
+    model is refitted on `draws` bootstrap samples of its runs (Surface.resampled), and on
+    each side of the estimate the profile interval's half-width and the refits' (from the
+    estimate to their 2.5 or 97.5 % point) add in quadrature, data and surface errors being
+    independent. A model without scatter between runs keeps its profile interval. Returns
+    (interval, the refits' strengths)."""
+    if len(model.strengths) < 2 or all(s.node_count.max() <= 1 for s in model.surfaces.values()):
+        return f.interval, np.array([])
+    found = []
+    for _ in range(draws):
+        surfaces = {t: s.resampled(rng) for t, s in model.surfaces.items()}
+        if all(s.usable for s in surfaces.values()):
+            found.append(fit(Model.build(model.effect, surfaces, data, model.numerical)).strength)
+    found = np.array(found)
+    if not len(found):
+        return f.interval, found
+    q_lo, q_hi = np.quantile(found, [(1 - LEVEL) / 2, (1 + LEVEL) / 2])
+    (lo, hi), s = f.interval, f.strength
+    lo = s - math.hypot(s - lo, max(0.0, s - q_lo))
+    hi = s + math.hypot(hi - s, max(0.0, q_hi - s))
+    return (max(lo, float(model.strengths[0])), min(hi, float(model.strengths[-1]))), found
+
+
 def evaluate(model: Model, test: str, theta: float, strength: float):
     """(mean, sd, variance of the mean) at every simulated condition of `test`."""
     mean, sd, mean_var = model.surfaces[test].evaluate(np.array([theta]), np.array([strength]))

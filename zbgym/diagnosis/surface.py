@@ -122,8 +122,8 @@ SEED_BASE = 1_000_000
 # and the error of its simulated mean is then shared by the conditions, where the likelihood
 # takes each condition's mean as an independent estimate. Measured on the quick drop surface:
 # a clump's rebounds over its 12 seeds correlated 0.85-0.998 between drop heights at strengths
-# up to 0.4 (0.15-0.35 above 0.6), and its strength intervals held the truth in 3 of 7 blind
-# cases (docs/diagnosis.md).
+# up to 0.4 (0.15-0.35 above 0.6), a size spread's 0.94-0.99, and a shape's strength
+# intervals held the truth in 3 of 7 blind cases (docs/diagnosis.md).
 SEED_STRIDE = 100  # at most this many seeds per node and condition
 
 
@@ -264,8 +264,6 @@ class Surface:
         grid = ([0.0] if nested else []) + list(strength_nodes(effect, quick, test))
         self.s_nodes = np.array(sorted(set(grid) | {float(s) for s in extra_strengths}))
         self.nested = nested
-        shape = (len(self.keys), len(self.theta_nodes), len(self.s_nodes))
-        mean, sd, count = np.full(shape, np.nan), np.zeros(shape), np.zeros(shape, dtype=int)
         # Every successful run's node (condition, parameter, strength) in one pass; runs of
         # other effects, or off the grid, have none.
         ok = runs[runs["status"] == "ok"]
@@ -284,15 +282,26 @@ class Surface:
             node_t[text] = j if abs(self.theta_nodes[j] - t) <= 1e-9 else None
         conditions_of = zip(*(ok[k].to_numpy(dtype=float).tolist() for k in experiment_conditions(test)))
         groups: dict = {}
-        for key, params, effects, value in zip(conditions_of, ok["parameters"], ok["effects"],
-                                               ok["value"].to_numpy().tolist()):
+        # A table without seeds (made by hand) numbers each node's runs in their order.
+        seeds = ok["seed"].to_numpy().tolist() if "seed" in ok else [None] * len(ok)
+        for key, params, effects, seed, value in zip(conditions_of, ok["parameters"], ok["effects"], seeds,
+                                                     ok["value"].to_numpy().tolist()):
             i, j, m = where_c.get(key), node_t[params], node_s[effects]
             if i is None or j is None or m is None:
                 continue
-            groups.setdefault((i, j, m), []).append(value)
+            node = groups.setdefault((i, j, m), {})
+            node[len(node) if seed is None else int(seed)] = value
+        # Each node's runs by seed (resampled() draws seeds, the same at every node of a condition).
+        self.node_runs = {k: (np.array(sorted(v)), np.array([v[x] for x in sorted(v)])) for k, v in groups.items()}
+        self._set_nodes({k: values for k, (_, values) in self.node_runs.items()})
+
+    def _set_nodes(self, groups: dict):
+        """Node means, s.d.s and counts (and what follows from them) from each node's run values."""
+        cal = self.cal
+        shape = (len(self.keys), len(self.theta_nodes), len(self.s_nodes))
+        mean, sd, count = np.full(shape, np.nan), np.zeros(shape), np.zeros(shape, dtype=int)
         self.kurtosis = pooled_excess_kurtosis(groups.values())
-        for (i, j, m), values in groups.items():
-            v = np.asarray(values)
+        for (i, j, m), v in groups.items():
             # The arithmetic mean (what repeats average to), on the log axis for a rolling distance.
             mean[i, j, m] = math.log(max(v.mean(), 1e-9)) if cal.log_output else v.mean()
             sd[i, j, m] = v.std(ddof=1) if len(v) > 1 else 0.0
@@ -307,6 +316,29 @@ class Surface:
         self.missing = int(np.isnan(mean).sum())
         self.interp_var = (self._interpolation_variance() if self.usable
                            else np.zeros((len(self.keys), len(self.s_nodes))))
+
+    def resampled(self, rng) -> "Surface":
+        """The surface from a bootstrap sample of its runs: at each condition, as many seeds as
+        it has drawn with replacement, and every node of that condition takes the runs of the
+        drawn seeds (its nodes share their seeds, condition_seeds; the conditions' are
+        independent). What the surface would have been with other granules: its own Monte
+        Carlo error, which the strength's profile interval does not see (stats.surface_interval)."""
+        out = object.__new__(Surface)
+        out.__dict__.update(self.__dict__)
+        universe: dict = {}
+        for (i, _, _), (seeds, _) in self.node_runs.items():
+            universe.setdefault(i, set()).update(seeds.tolist())
+        drawn = {}
+        for i, u in universe.items():
+            u = np.array(sorted(u))
+            drawn[i] = rng.choice(u, size=len(u), replace=True)
+        groups = {}
+        for (i, j, m), (seeds, values) in self.node_runs.items():
+            at = np.searchsorted(seeds, drawn[i]).clip(0, len(seeds) - 1)
+            take = at[seeds[at] == drawn[i]]
+            groups[(i, j, m)] = values[take] if len(take) else values
+        out._set_nodes(groups)
+        return out
 
     def numerical_variance(self):
         """Per condition, the interpolation error's variance at the sphere's end (strength 0,
