@@ -328,6 +328,70 @@ def test_repose_surface_from_three_runs_per_node_recovers_parameter_and_strength
     assert effect.surfaces["repose"].node_sd.max() == pytest.approx(0.5, rel=0.4)  # pooled over 3 x 3 runs
 
 
+def _noisy_pile_runs(rng, runs_per_node, sd=0.5):
+    """Runs of an analytic pile (as below) on repose's quick grid, with seeds."""
+    import pandas as pd
+
+    from zbgym.diagnosis.surface import CALIBRATION, bench_conditions
+
+    cal = CALIBRATION["repose"]
+    base = {"lift_speed_mm_s": 5.0, "fill_height_mm": 61.3, "sheet_side_mm": 120.0}
+    conds = [bench_conditions("repose", {**base, "cylinder_diameter_mm": d}) for d in (40.0, 50.0)]
+    rows = [{**c, "seed": 100 * i + k, "status": "ok",
+             "value": 5 + 3 * math.log(mu / 0.005) + st_ * (2 if c["cylinder_diameter_mm"] == 40.0 else 6)
+             + sd * rng.standard_normal(),
+             "parameters": json.dumps({"mu_r_pp": float(mu)}), "effects": json.dumps({"cohesion": st_} if st_ else {})}
+            for i, c in enumerate(conds) for mu in cal.grid(True) for st_ in (0.0, 0.05, 1.0) for k in range(runs_per_node)]
+    return pd.DataFrame(rows), conds, base
+
+
+def test_a_resampled_surface_draws_each_conditions_seeds_once_for_all_its_nodes():
+    """A bootstrap sample of a surface's runs draws, per condition, its seeds with replacement,
+    the same draw at every node of that condition (its nodes share their seeds) and another
+    draw at each condition (theirs are independent). Every run's value here is its seed's
+    number (0-5), so a node's resampled mean is the mean of the numbers drawn."""
+    from zbgym.diagnosis.surface import Surface
+
+    runs, conds, _ = _noisy_pile_runs(np.random.default_rng(1), 6)
+    runs["value"] = (runs["seed"] % 100).astype(float)
+    surface = Surface("repose", "cohesion", runs, conds, quick=True)
+    assert np.all(surface.node_mean == 2.5) and np.all(surface.node_count == 6)
+    moved = set()
+    rng = np.random.default_rng(3)
+    for _ in range(4):
+        r = surface.resampled(rng)
+        assert np.all(r.node_count == 6)
+        for i in range(len(conds)):
+            assert np.ptp(r.node_mean[i]) == 0.0  # one draw for all the condition's nodes
+        moved.add(tuple(r.node_mean[:, 0, 0]))
+    assert len(moved) == 4 and any(a != b for a, b in moved)  # new draws each time, per condition
+    assert np.all(surface.node_mean == 2.5)  # the surface itself is left as it was
+
+
+def test_the_strength_interval_carries_the_surfaces_monte_carlo_error():
+    """With noisy surfaces (3 runs per node) the winner's interval widens beyond the profile
+    likelihood's on each side; deterministic surfaces keep the profile interval."""
+    from zbgym.diagnosis.surface import Surface
+
+    rng = np.random.default_rng(5)
+    runs, conds, base = _noisy_pile_runs(rng, 3)
+    y = np.array([[5 + 3 * math.log(0.03 / 0.005) + 0.6 * (2 if c["cylinder_diameter_mm"] == 40.0 else 6)
+                   + 0.6 * rng.standard_normal() for _ in range(10)] for c in conds])
+    data = {"repose": stats.TestData("repose", [{**base, "cylinder_diameter_mm": c["cylinder_diameter_mm"]}
+                                                for c in conds], y.mean(1), y.var(1, ddof=1), np.full(2, 10.0), 0.3)}
+    model = Model.build("cohesion", {"repose": Surface("repose", "cohesion", runs, conds, quick=True)}, data)
+    f = fit(model)
+    interval, refits = stats.surface_interval(model, f, data, 60, np.random.default_rng(0))
+    assert len(refits) == 60 and np.std(refits) > 0.01
+    assert interval[0] < f.interval[0] and interval[1] > f.interval[1]
+    assert interval[0] <= f.strength <= interval[1]
+    exact, _, _ = _noisy_pile_runs(np.random.default_rng(5), 1, sd=0.0)
+    model = Model.build("cohesion", {"repose": Surface("repose", "cohesion", exact, conds, quick=True)}, data)
+    f = fit(model)
+    interval, refits = stats.surface_interval(model, f, data, 60, np.random.default_rng(0))
+    assert interval == f.interval and len(refits) == 0
+
+
 # ---------------------------------------------------------------- end to end
 
 EFFECTS = ["restitution_speed", "air_drag", "size_spread"]  # one random effect; a clump's runs cost more
