@@ -18,7 +18,8 @@ lies, which unmodelled effect closes it, and by how much (docs/diagnosis.md).
    condition that would separate them.
 3. How far: lack of fit and held-out error before and after, the strength with its
    profile-likelihood interval, both read from the winner's surfaces refined with strength
-   nodes at the estimate and the interval's ends.
+   nodes at the estimate and the interval's ends; the interval then widened by the surfaces'
+   own Monte Carlo error (refits on bootstrap samples of their runs, stats.surface_interval).
 """
 from __future__ import annotations
 
