@@ -253,7 +253,7 @@ def test_each_condition_draws_its_own_granules_the_same_in_every_file():
     assert len({x for s in seeds for x in s}) == 72  # no seed shared between heights
     other = Plan({"drop": heights[::-1][:3]}, ("shape",), quick=True)
     assert other.seeds("drop", 12) == seeds[::-1][:3]
-    assert plan.runs() == sum(len(p) * len(e) * sum(map(len, s)) for _, p, e, s in plan.calls())
+    assert plan.runs() == sum(len(p) * len(e) * 6 * (12 if e[0] else 1) for _, p, e, _ in plan.calls())
     assert condition_seeds("roll", {"slope_angle_deg": 45.0, "slope_length_mm": 20.0}, 3) != \
         condition_seeds("roll", {"slope_angle_deg": 45.0, "slope_length_mm": 40.0}, 3)
     with pytest.raises(ValueError, match="runs per node must be 1 to 100"):

@@ -246,7 +246,7 @@ def _refine_strength(m: Model, f, plan: Plan, runs: dict, data: dict, numerical:
         if not want:
             break
         calls = list(plan.refinement_calls(m.effect, want))
-        n_runs += sum(len(p) * len(e) * sum(map(len, k)) for t, p, e, k in calls)  # k: seeds per condition
+        n_runs += plan.runs(calls)
         new = run_plan(plan, workers, cache, progress, calls=calls)
         for t, df in new.items():
             runs[t] = pd.concat([runs[t], df], ignore_index=True)

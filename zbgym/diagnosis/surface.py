@@ -135,6 +135,8 @@ def condition_seeds(test: str, values: dict, k: int) -> list[int]:
     text = json.dumps([test, condition_key(test, values)])
     block = int.from_bytes(hashlib.sha256(text.encode()).digest()[:8], "big") % 1_000_000
     return [SEED_BASE + SEED_STRIDE * block + i for i in range(k)]
+
+
 LOO_INFLATION = 8.0
 
 
@@ -210,8 +212,9 @@ class Plan:
                 yield (test, [{cal.parameter: float(v)} for v in cal.grid(self.quick)],
                        [{effect: float(s)} for s in strengths], self.seeds(test, self.runs_per_node(effect, test)))
 
-    def runs(self) -> int:
-        return sum(len(p) * len(e) * sum(map(len, s)) for t, p, e, s in self.calls())
+    def runs(self, calls=None) -> int:
+        """Bench runs of `calls` (as calls() or refinement_calls() yield them; default every call)."""
+        return sum(len(p) * len(e) * sum(map(len, s)) for _, p, e, s in (self.calls() if calls is None else calls))
 
 
 def run_plan(plan: Plan, workers=1, cache_dir=None, progress: bool | None = None, calls=None):
@@ -336,6 +339,8 @@ class Surface:
         for (i, j, m), (seeds, values) in self.node_runs.items():
             at = np.searchsorted(seeds, drawn[i]).clip(0, len(seeds) - 1)
             take = at[seeds[at] == drawn[i]]
+            # A node missing runs (failed) takes the drawn seeds it has; one with none of
+            # them keeps its own runs rather than vanishing from the surface.
             groups[(i, j, m)] = values[take] if len(take) else values
         out._set_nodes(groups)
         return out
