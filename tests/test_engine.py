@@ -181,30 +181,42 @@ def test_steps_in_one_call_equal_one_call_per_step(parallel, orientation):
         return sim
     one, many = run(1, 600), run(600, 1)
     assert one.n_rebuilds > 0 and one.steps == many.steps == 600
+    assert one.n_rebuilds == many.n_rebuilds  # the fused pass flags the rebuilds as pass 1 does
     for name in ("b_pos", "b_vel", "b_angmom", "b_omega", "b_quat", "s_pos"):
         np.testing.assert_array_equal(getattr(one, name), getattr(many, name), err_msg=name)
 
 
-def test_kernel_scans_match_the_plain_scan():
-    # The list checks' largest displacement (four running maxima) and the first failed body
-    # against the plain loops they replace, for every remainder of the length modulo 4,
-    # with NaN (passed over, as max(m, nan) does) and inf entries.
-    from zbgym.dem.kernels import OK, OVERLAP, first_failed, largest
+def test_list_flags_decide_as_the_largest_displacement_would():
+    # Each thread flags the spheres it places (kernels.flag_moved) instead of one thread
+    # scanning them all: the rebuild decisions must be the scan's, sqrt(max d2w) + moved > skin
+    # and max(0, max d2) > limit, with NaN entries passed over (as max(m, nan) does) and inf
+    # entries (a list never built); and the first failed body is found as the plain loop finds it.
+    from zbgym.dem.kernels import (MOVED_FLAGS_LENGTH, OK, OVERLAP, PAIRS_MOVED, WALLS_MOVED, first_failed,
+                                   flag_moved)
     rng = np.random.default_rng(4)
-    for n in range(0, 11):
-        a = rng.uniform(0, 1, n)
-        if n > 3:
-            a[1], a[n - 1] = np.nan, 7.5
-        plain = 0.0
-        for x in a:
-            plain = max(plain, x)
-        assert largest(a) == plain
+    skin = 1.0
+    for n in range(0, 9):
+        for trial in range(40):
+            d2 = rng.uniform(0, 0.5, n) ** 2
+            d2w = rng.uniform(0, 1.2, n) ** 2
+            if n > 3 and trial % 3 == 0:
+                d2[1], d2w[2] = np.nan, np.nan
+            if n > 2 and trial % 5 == 0:
+                d2w[n - 1] = np.inf
+            moved = rng.choice([0.0, rng.uniform(0, 1.1)])
+            limit = 0.25 * skin * skin
+            flags = np.zeros(MOVED_FLAGS_LENGTH, dtype=np.int64)
+            for s in range(n):
+                flag_moved(s, d2, d2w, flags, limit, moved, skin, 1)
+            worst = max([0.0] + [x for x in d2 if not np.isnan(x)])
+            worst_w = max([0.0] + [x for x in d2w if not np.isnan(x)])
+            assert bool(flags[PAIRS_MOVED]) == (worst > limit)
+            assert (bool(flags[WALLS_MOVED]) or moved > skin) == (math.sqrt(worst_w) + moved > skin)
         status = np.full(n, OK, dtype=np.int64)
         assert first_failed(status) == -1
         if n:
             status[n // 2:] = OVERLAP
             assert first_failed(status) == n // 2
-    assert largest(np.array([0.1, np.inf, 0.2, 0.3, 0.4])) == np.inf
 
 
 def test_time_step_too_large_is_reported_not_returned():

@@ -102,22 +102,41 @@ def moved2(s_pos, ref, s):
     return d0 * d0 + d1 * d1 + d2 * d2
 
 
+# moved_flags: set by the passes that place the spheres (1. and the fused 5.) when a sphere
+# needs the pair list (PAIRS_MOVED) or its near-wall list (WALLS_MOVED) rebuilt.
+PAIRS_MOVED, WALLS_MOVED = 0, 1
+MOVED_FLAGS_LENGTH = 2
+
+
 @njit(cache=True)
-def largest(a):
-    """max(0, a[0], ..., a[n - 1]), as the scan `m = max(m, a[s])` gives it (NaN entries passed
-    over), with four running maxima: one chain of compares was the scan's cost. max is exact,
-    so the order does not matter."""
-    m0 = m1 = m2 = m3 = 0.0
-    n = a.shape[0]
-    q = n - n % 4
-    for s in range(0, q, 4):
-        m0 = max(m0, a[s])
-        m1 = max(m1, a[s + 1])
-        m2 = max(m2, a[s + 2])
-        m3 = max(m3, a[s + 3])
-    for s in range(q, n):
-        m0 = max(m0, a[s])
-    return max(max(m0, m1), max(m2, m3))
+def lists_watch(t_next, moved_flags, w_speed, w_tau_build, w_motion, w_mparam):
+    """Clear moved_flags before a pass that places the spheres for the step ending at t_next,
+    and return the largest wall travel since the near-wall lists were built, at t_next."""
+    moved_flags[PAIRS_MOVED] = 0
+    moved_flags[WALLS_MOVED] = 0
+    moved = 0.0
+    for w in range(w_speed.shape[0]):
+        moved = max(moved, w_speed[w] * abs(wall_travel(t_next, w, w_motion, w_mparam) - w_tau_build[w]))
+    return moved
+
+
+@njit(cache=True)
+def flag_moved(s, s_disp2, s_disp2w, moved_flags, pair_limit, wall_moved, skin, nw):
+    """Flag a rebuild if sphere s, just placed, has moved past the pair list's limit or could
+    have closed the skin to a wall left out of its near-wall list.
+
+    The thread that places a sphere tests it, instead of one thread scanning every sphere's
+    displacement after the pass: that scan pulled the other thread's freshly written cache
+    lines across at every step, and the thread writing them had to take them back (on a
+    2-core AMD EPYC, 2 threads: the body pass took the second thread 1.8 times as long as
+    the first, 20 % of a step of spheres without contacts; docs/engine.md). A flag is written
+    only when set, as b_status only when it changes. The decision is the former one exactly:
+    sqrt and + are monotonic, so some sphere's sqrt(d2w) + moved > skin if and only if the
+    largest one's is."""
+    if s_disp2[s] > pair_limit and moved_flags[PAIRS_MOVED] == 0:
+        moved_flags[PAIRS_MOVED] = 1
+    if nw > 0 and math.sqrt(s_disp2w[s]) + wall_moved > skin and moved_flags[WALLS_MOVED] == 0:
+        moved_flags[WALLS_MOVED] = 1
 
 
 @njit(cache=True)
@@ -173,7 +192,7 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                b_pos, b_vel, b_quat, b_angmom, b_omega, b_mass, b_inv_mass, b_inv_inertia, b_i_scalar,
                b_inv_i_scalar, b_inv_i_sphere, b_sph_start, b_force, b_torque, b_status, b_bad_value,
                s_body, s_offset, s_radius, s_material, s_pos, s_vel, s_force, s_torque,
-               s_pos_build, s_disp2, s_overlap, s_pos_wbuild, s_disp2w,
+               s_pos_build, s_disp2, s_overlap, s_pos_wbuild, s_disp2w, moved_flags,
                row_start, pair_j, pair_reduced, pair_hist, inc_start, inc_pair, pair_out,
                w_type, w_geom0, w_motion, w_mparam, w_material, w_now, w_hist,
                w_speed, w_tau_build, sw_count, sw_wall,
@@ -219,6 +238,8 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
     # otherwise; measured: about 1 % of the bed's step on one thread).
     roll_a = model[M_ROLLING] == ROLLING_A
     roll_c = model[M_ROLLING] == ROLLING_C
+    pair_limit = 0.25 * skin * skin  # squared: half the skin
+    wall_moved = 0.0
     n_iter = 1 if prime else n_steps
     half = 0.0 if prime else 0.5 * dt
     step_dt = 0.0 if prime else dt
@@ -233,7 +254,10 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
         fuse = not prime and it + 1 < n_iter and watch_body < 0
         # 1. First half kick and drift of each body; place its spheres. Done already at the end
         # of the previous step (5.) within a call.
-        for b in prange(0 if resuming or drifted else nb):
+        placing = not (resuming or drifted)
+        if placing:
+            wall_moved = lists_watch(t + step_dt, moved_flags, w_speed, w_tau_build, w_motion, w_mparam)
+        for b in prange(nb if placing else 0):
             inv_m = b_inv_mass[b]
             for a in range(3):
                 b_vel[b, a] += half * b_force[b, a] * inv_m
@@ -250,6 +274,7 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                     s_vel[s, a] = b_vel[b, a]
                 s_disp2[s] = moved2(s_pos, s_pos_build, s)
                 s_disp2w[s] = moved2(s_pos, s_pos_wbuild, s)
+                flag_moved(s, s_disp2, s_disp2w, moved_flags, pair_limit, wall_moved, skin, nw)
                 continue
             R = quat_to_matrix(b_quat, b)
             wx, wy, wz = world_omega(R, b_inv_inertia, b_angmom, b)
@@ -273,16 +298,14 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                 s_vel[s, 2] = b_vel[b, 2] + wx * oy - wy * ox
                 s_disp2[s] = moved2(s_pos, s_pos_build, s)
                 s_disp2w[s] = moved2(s_pos, s_pos_wbuild, s)
+                flag_moved(s, s_disp2, s_disp2w, moved_flags, pair_limit, wall_moved, skin, nw)
         if not resuming:
             t += step_dt
             update_wall_poses(t, w_type, w_geom0, w_motion, w_mparam, w_now)
             # 2a. The near-wall lists hold while no sphere and wall can have closed the skin.
             if nw > 0:
-                worst = largest(s_disp2w)
-                moved = 0.0
-                for w in range(nw):
-                    moved = max(moved, w_speed[w] * abs(wall_travel(t, w, w_motion, w_mparam) - w_tau_build[w]))
-                if math.sqrt(worst) + moved > skin:
+                # Some sphere flagged, or none needed (sqrt(0) + moved > skin).
+                if moved_flags[WALLS_MOVED] or wall_moved > skin:
                     for s in prange(ns):
                         px, py, pz = s_pos[s, 0], s_pos[s, 1], s_pos[s, 2]
                         count = 0
@@ -298,7 +321,7 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                     for w in range(nw):
                         w_tau_build[w] = wall_travel(t, w, w_motion, w_mparam)
             # 2b. The pair list holds while no sphere has moved half the skin since it was built.
-            if use_pairs and largest(s_disp2) > 0.25 * skin * skin:
+            if use_pairs and (moved_flags[PAIRS_MOVED] or 0.0 > pair_limit):
                 return REBUILD, done, -1, 0.0, t
 
         # 3. Sphere-sphere contacts, one row (sphere i and its partners j > i) per thread.
@@ -437,6 +460,8 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
 
         # 5. Per body: total force and torque, second half kick, sanity checks; within a call,
         # the next step's first half kick and drift (1.).
+        if fuse:
+            wall_moved = lists_watch(t + step_dt, moved_flags, w_speed, w_tau_build, w_motion, w_mparam)
         for b in prange(nb):
             m = b_mass[b]
             fx = m * gravity[0]
@@ -488,7 +513,8 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
             if not math.isfinite(total):
                 status = NON_FINITE
                 bad = total
-            b_status[b] = status
+            if b_status[b] != status:  # written only when it changes (flag_moved says why)
+                b_status[b] = status
             b_bad_value[b] = bad
             if fuse:
                 # The next step's 1., the same operations written out again. Not a shared
@@ -513,6 +539,7 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                         s_vel[s, a] = b_vel[b, a]
                     s_disp2[s] = moved2(s_pos, s_pos_build, s)
                     s_disp2w[s] = moved2(s_pos, s_pos_wbuild, s)
+                    flag_moved(s, s_disp2, s_disp2w, moved_flags, pair_limit, wall_moved, skin, nw)
                 else:
                     R = quat_to_matrix(b_quat, b)
                     wx, wy, wz = world_omega(R, b_inv_inertia, b_angmom, b)
@@ -536,6 +563,7 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                         s_vel[s, 2] = b_vel[b, 2] + wx * oy - wy * ox
                         s_disp2[s] = moved2(s_pos, s_pos_build, s)
                         s_disp2w[s] = moved2(s_pos, s_pos_wbuild, s)
+                        flag_moved(s, s_disp2, s_disp2w, moved_flags, pair_limit, wall_moved, skin, nw)
 
         b = first_failed(b_status)
         if b >= 0:

@@ -130,6 +130,7 @@ class Simulation:
         # The near-wall lists (kernels._run_steps): built by the kernel on its first call.
         self.s_pos_wbuild = np.full((ns, 3), np.inf)
         self.s_disp2w = np.full(ns, np.inf)
+        self.moved_flags = np.zeros(kernels.MOVED_FLAGS_LENGTH, dtype=np.int64)
 
         (self.w_type, self.w_geom0, self.w_motion, self.w_mparam, self.w_material) = pack_walls(self.walls)
         self.w_now = self.w_geom0.copy()
@@ -235,7 +236,7 @@ class Simulation:
             self.b_status, self.b_bad_value,
             self.s_body, self.s_offset, self.s_radius, self.s_material, self.s_pos, self.s_vel,
             self.s_force, self.s_torque, self.s_pos_build, self.s_disp2, self.s_overlap, self.s_pos_wbuild, self.s_disp2w,
-            self.row_start, self.pair_j, self.pair_reduced, self.pair_hist, self.inc_start, self.inc_pair, self.pair_out,
+            self.moved_flags, self.row_start, self.pair_j, self.pair_reduced, self.pair_hist, self.inc_start, self.inc_pair, self.pair_out,
             self.w_type, self.w_geom0, self.w_motion, self.w_mparam, self.w_material, self.w_now, self.w_hist,
             self.w_speed, self.w_tau_build, self.sw_count, self.sw_wall,
             self.model, self.coef,
