@@ -125,14 +125,12 @@ def flag_moved(s, s_disp2, s_disp2w, moved_flags, pair_limit, wall_moved, skin, 
     """Flag a rebuild if sphere s, just placed, has moved past the pair list's limit or could
     have closed the skin to a wall left out of its near-wall list.
 
-    The thread that places a sphere tests it, instead of one thread scanning every sphere's
-    displacement after the pass: that scan pulled the other thread's freshly written cache
-    lines across at every step, and the thread writing them had to take them back (on a
-    2-core AMD EPYC, 2 threads: the body pass took the second thread 1.8 times as long as
-    the first, 20 % of a step of spheres without contacts; docs/engine.md). A flag is written
-    only when set, as b_status only when it changes. The decision is the former one exactly:
-    sqrt and + are monotonic, so some sphere's sqrt(d2w) + moved > skin if and only if the
-    largest one's is."""
+    The thread that places a sphere tests it, so that no thread reads the cache lines another
+    has just written (a scan of every sphere after the pass did, at every step, and slowed
+    the second thread: docs/engine.md, "Threads on the EPYC host"). A flag is written only
+    when set, as b_status only when it changes. The decision is a scan's exactly: sqrt and +
+    are monotonic, so some sphere's sqrt(d2w) + moved > skin if and only if the largest
+    one's is."""
     if s_disp2[s] > pair_limit and moved_flags[PAIRS_MOVED] == 0:
         moved_flags[PAIRS_MOVED] = 1
     if nw > 0 and math.sqrt(s_disp2w[s]) + wall_moved > skin and moved_flags[WALLS_MOVED] == 0:
