@@ -5,6 +5,7 @@ import pytest
 
 from zbgym.benches import BENCHES, drop, roll, slip
 from zbgym.dem import EngineConfig
+from zbgym.effects import EFFECTS
 
 
 @pytest.mark.parametrize("mu", [0.3, 0.5, 0.758])
@@ -14,6 +15,18 @@ def test_slide_angle_is_atan_mu(mu):
     # The documented lag of the 1 mm/s criterion accounts for the offset.
     assert r.value - r.details["criterion_lag_deg"] == pytest.approx(math.degrees(math.atan(mu)), abs=0.05)
     assert not r.details["tipping"]
+
+
+@pytest.mark.parametrize("effect", sorted(n for n, e in EFFECTS.items() if e.random))
+def test_a_boards_slip_angle_does_not_depend_on_its_granules(effect):
+    # A rigid board slides at Coulomb's angle whatever its granules' shapes or sizes; the
+    # diagnosis runs 4 boards per node of a random effect on that ground
+    # (diagnosis.surface.CALIBRATION). Measured: 0.0001-0.004 deg of scatter over 12 seeds,
+    # against synth's 0.3 deg of noise per repeat.
+    sphere = slip.run({"mu_s_pw": 0.3}).value
+    values = [slip.run({"mu_s_pw": 0.3}, seed=s, effects={effect: 1.0}).value for s in range(4)]
+    assert len(set(values)) > 1  # other granules in every run
+    assert max(abs(v - sphere) for v in values) < 0.01
 
 
 def test_elastic_drop_comes_back_to_its_release_height():

@@ -72,7 +72,12 @@ CALIBRATION = {
     "drop": Calibrated("e_pw", 0.15, 0.85, "linear", 13, 9, False,
                        EngineConfig(time_step_fraction=CONVERGED_TIME_STEP_FRACTION)),
     "roll": Calibrated("mu_r_pw", 0.01, 0.3, "log", 13, 9, True),
-    "slip": Calibrated("mu_s_pw", 0.3, 1.6, "atan", 5, 4, False),
+    # A board's angle is Coulomb's whatever its granules' shapes or sizes: over 12 seeds of a
+    # clump or a size spread its runs scatter by 0.0001-0.004 deg (s.d. per node, measured on
+    # the quick grid), against synth's 0.3 deg per repeat, so 4 runs per node pin the mean
+    # (the rare board that tips, about 1 deg early at mu_s_pw 1.6, enters the surfaces' Monte
+    # Carlo error as at 12). 12 made the clump boards three quarters of a slip file's cost.
+    "slip": Calibrated("mu_s_pw", 0.3, 1.6, "atan", 5, 4, False, random_seeds=4),
     # The pile's angle against its rolling friction, the parameter the sphere model has to
     # absorb a shape or a size spread into. 3 runs per node for every model: the fill's
     # packing is seeded, and a pile averages over its granules' shapes and sizes.
@@ -113,7 +118,7 @@ def strength_nodes(effect: str, quick: bool, test: str | None = None) -> tuple:
 # runs mostly miss the tail: with 3 or 6 per node a shape of 0.5 in LAMMPS's drops came out at
 # 0.84-1.00 with intervals missing it; with 12 (and the kurtosis in the spread's likelihood)
 # at 0.14-0.77, every interval holding 0.5 (docs/diagnosis.md). The full grids keep 12: more
-# is unmeasured, and a full drop, roll and slip file already needs 18900 runs.
+# is unmeasured, and a full drop, roll and slip file already needs 17460 runs.
 SEEDS = 12
 # Simulation seeds start here: apart from those zbgym synth uses (100 x seed + repeat).
 SEED_BASE = 1_000_000
