@@ -41,6 +41,34 @@ def test_drop_rebound_follows_restitution(e):
     assert r.details["contact_time_s"] == pytest.approx(2.8e-3, rel=0.15)
 
 
+@pytest.mark.parametrize("effects, height", [(None, 320.0), (None, 5.0), ({"shape": 0.5}, 160.0),
+                                             ({"air_drag": 1.0}, 500.0), ({"cohesion": 1.0}, 10.0)],
+                         ids=["sphere-320", "sphere-5", "clump-160", "drag-500", "cohesive-10"])
+def test_drop_looks_only_where_a_look_can_decide(monkeypatch, effects, height):
+    # The fall is taken in one compiled call up to a chunk before the sheet could be reached
+    # (drop._falling_chunks); a look after every chunk must give the same result, bit for bit.
+    config = EngineConfig(time_step_fraction=drop.CONVERGED_TIME_STEP_FRACTION)
+    fast = drop.run({"e_pw": 0.3}, {"drop_height_mm": height}, seed=2, effects=effects, config=config)
+    monkeypatch.setattr(drop, "_falling_chunks", lambda z, vz, g, dt: 1)
+    slow = drop.run({"e_pw": 0.3}, {"drop_height_mm": height}, seed=2, effects=effects, config=config)
+    assert fast.value == slow.value and fast.details == slow.details
+
+
+@pytest.mark.parametrize("height_mm", [5.0, 40.0, 500.0])
+@pytest.mark.parametrize("dt", [5e-6, 2e-5])
+def test_drop_falls_in_one_call_no_further_than_the_sheet(height_mm, dt):
+    # Velocity Verlet places a body falling from rest exactly: z - g t^2 / 2 after t. The
+    # steps granted must end above the sheet, within two chunks of touching it.
+    g, z = 9.81, height_mm * 1e-3
+    steps = drop._falling_chunks(z, 0.0, g, dt) * drop._CHUNK
+    touch = math.sqrt(2 * z / g) / dt
+    assert z - 0.5 * g * (steps * dt) ** 2 > 0.0
+    assert touch - 2 * drop._CHUNK <= steps < touch
+    # Already moving down at 1 m/s: the sheet comes sooner.
+    assert drop._falling_chunks(z, -1.0, g, dt) < drop._falling_chunks(z, 0.0, g, dt)
+    assert drop._falling_chunks(-1e-6, -1.0, g, dt) == 1
+
+
 def test_drop_is_monotonic_in_restitution():
     values = [drop.run({"e_pw": e}).value for e in (0.3, 0.4, 0.5, 0.6, 0.7)]
     assert values == sorted(values)

@@ -66,7 +66,7 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
     touched = False
     details = {"diameter_mm": d * 1e3, "time_step_s": sim.dt}
     while sim.time < limit:
-        sim.run(_CHUNK)
+        sim.run(_CHUNK * (1 if touched else _falling_chunks(lowest(), float(sim.b_vel[0, 2]), g, sim.dt)))
         z, vz = lowest(), float(sim.b_vel[0, 2])
         if z < 0.0:
             touched = True
@@ -87,6 +87,21 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
         details["stuck"] = True  # held by adhesion: no rebound
         return BenchResult(NAME, OBSERVABLE, 0.0, p, c, seed, details)
     raise RuntimeError("drop bench: the granule neither hit nor left the sheet in the time allowed")
+
+
+def _falling_chunks(z, vz, g, dt) -> int:
+    """Chunks of _CHUNK steps the granule can fall, from lowest-point height z (m) at vertical
+    speed vz, before it could reach the sheet, less one; at least 1. A look at the state
+    between them would find it still in the air and change nothing, so one compiled call
+    takes them all, and every later look falls on the same step as with a look per chunk (the
+    same result, bit for bit: tests/test_benches.py). No falling granule can be faster:
+    released at rest, it meets only gravity and drag (at the centre: no torque, so a clump does
+    not turn), and velocity Verlet places it exactly under a constant force."""
+    u = max(0.0, -vz)
+    if z <= 0.0:
+        return 1
+    t_touch = (np.sqrt(u * u + 2.0 * g * z) - u) / g
+    return max(1, int(t_touch / dt) // _CHUNK - 1)
 
 
 def _apex_by_stepping(sim, reach):

@@ -84,15 +84,16 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
     still_since = None
     while sim.time < MAX_TIME:
         sim.run(_CHUNK)
-        x = sim.b_pos[0]
-        # Every component sphere past the foot's corner, one at least touching the sheet.
-        touching = sim.s_pos[:, 2] < sim.s_radius * 1.01
-        on_sheet = bool((sim.s_pos[:, 0] > sim.s_radius).all() and touching.any())
         speed = float(np.linalg.norm(sim.b_vel[0]))
         spin = float(np.linalg.norm(sim.b_omega[0])) * r
         if speed < REST_SPEED and spin < REST_SPEED:
             still_since = sim.time if still_since is None else still_since
             if sim.time - still_since >= REST_TIME:
+                # Every component sphere past the foot's corner, one at least touching the
+                # sheet (looked at only here, where it decides: a look costs a roll a third
+                # of its time beside its steps).
+                touching = sim.s_pos[:, 2] < sim.s_radius * 1.01
+                on_sheet = bool((sim.s_pos[:, 0] > sim.s_radius).all() and touching.any())
                 details = {"time_to_rest_s": still_since, "diameter_mm": d * 1e3, "time_step_s": sim.dt,
                            "loss_free_distance_mm": loss_free_distance_mm(
                                c["slope_angle_deg"], c["slope_length_mm"], p["mu_r_pw"])}
@@ -107,5 +108,5 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
         else:
             still_since = None
     raise RuntimeError(f"roll bench: the granule was still moving after {MAX_TIME:g} s simulated "
-                       f"(speed {speed:.3g} m/s at x = {x[0]:.3g} m; mu_r_pw = {p['mu_r_pw']:g} may be "
+                       f"(speed {speed:.3g} m/s at x = {sim.b_pos[0, 0]:.3g} m; mu_r_pw = {p['mu_r_pw']:g} may be "
                        f"too small, or e_pw too close to 1 for its bouncing to die out)")
