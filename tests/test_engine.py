@@ -354,3 +354,28 @@ def test_a_watched_flight_stops_where_one_look_per_step_does(parallel):
     assert best > 0.05 and looked.b_vel[0, 2] < 0.0  # a real flight, ended by the fall
     for name in ("b_pos", "b_vel", "b_angmom", "b_quat", "s_pos"):
         np.testing.assert_array_equal(getattr(watched, name), getattr(looked, name), err_msg=name)
+
+
+def test_a_new_simulation_runs_the_machine_code_of_an_earlier_ones_argument_types():
+    # Simulation keeps the kernels' compiled entry points by their arguments' types: a second
+    # simulation of the same kinds of arrays must find the first's, and give the same bits as
+    # one that went through numba's dispatcher.
+    from zbgym.dem import simulation as sim_module
+
+    def drop():
+        sim = sphere_on_plane(e=0.4, z=0.01)
+        sim.run(2000)
+        return sim
+    sim_module._ENTRIES.clear()
+    first = drop()
+    assert len(sim_module._ENTRIES) == 1
+    second = drop()
+    assert second._entry is first._entry is next(iter(sim_module._ENTRIES.values()))
+    for name in ("b_pos", "b_vel", "b_angmom"):
+        np.testing.assert_array_equal(getattr(first, name), getattr(second, name), err_msg=name)
+    # Whatever changes numba's type of an argument changes its key.
+    readonly = np.zeros(3)
+    readonly.flags.writeable = False
+    kinds = [np.zeros(3), np.zeros(3, dtype=np.int64), readonly, np.zeros((3, 1)), np.zeros((3, 3))[:, 0],
+             np.zeros((3, 3), order="F"), 1.0, 1, True]
+    assert len({sim_module._argument_types((k,)) for k in kinds}) == len(kinds)

@@ -56,6 +56,18 @@ class EngineConfig:
 # Callables observer(simulation) run after every run() call of every simulation while they are
 # registered (zbgym.vtk records states this way, without the benches knowing).
 _OBSERVERS: list = []
+# Compiled entry points of the kernels by their arguments' types (_argument_types): a new
+# simulation whose arguments have the types of an earlier one's calls the machine code at
+# once, without the dispatcher's type resolution of its 60 arguments (1 ms, a third of a
+# drop evaluation).
+_ENTRIES: dict = {}
+
+
+def _argument_types(args) -> tuple:
+    """What numba's type of each kernel argument depends on, cheaply: an array's dtype,
+    dimensions, layout, writeability and alignment; a scalar's Python type."""
+    return tuple((a.dtype.str, a.ndim, a.flags.c_contiguous, a.flags.f_contiguous, a.flags.writeable, a.flags.aligned)
+                 if isinstance(a, np.ndarray) else type(a) for a in args)
 
 
 @contextmanager
@@ -243,6 +255,9 @@ class Simulation:
             self.lo, self.hi, self.ncell, self.cell_size, self.skin, self.reach, self.use_pairs,
             float(self.config.max_overlap_fraction), watch_body, self._no_watch if watch is None else watch)
         if self._entry is None:
+            key = (self._kernel.py_func.__name__, _argument_types(args))
+            self._entry = _ENTRIES.get(key)
+        if self._entry is None:
             status, done, bad_body, bad_value, self.time = self._kernel(*args)
             # From now on the compiled entry point of exactly these argument types: it skips
             # the dispatcher's type resolution of the 60 arguments (about 10 us a call, a fifth
@@ -250,6 +265,8 @@ class Simulation:
             # replaces (rebuilds, removals) is made with the same dtype and C layout.
             compiled = self._kernel.overloads.get(tuple(numba.typeof(a) for a in args))
             self._entry = compiled.entry_point if compiled is not None else self._kernel
+            if compiled is not None:
+                _ENTRIES[key] = self._entry
         else:
             status, done, bad_body, bad_value, self.time = self._entry(*args)
         self.steps += done
