@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..dem import EngineConfig, Plane, Simulation
+from ..dem.simulation import observed
 from ..granule import Granule
 from ..study import GRANULE_ID, SILICONE, SILICONE_ID, interactions
 from .base import BenchResult, Condition, apply_material, engine_config, resolve_conditions, resolve_parameters, resolve_physics
@@ -66,7 +67,9 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
     touched = False
     details = {"diameter_mm": d * 1e3, "time_step_s": sim.dt}
     while sim.time < limit:
-        sim.run(_CHUNK * (1 if touched else _falling_chunks(lowest(), float(sim.b_vel[0, 2]), g, sim.dt)))
+        # The fall in one call, except while recorded (zbgym.vtk): the same steps either way.
+        falling = not touched and not observed()
+        sim.run(_CHUNK * (_falling_chunks(lowest(), float(sim.b_vel[0, 2]), g, sim.dt) if falling else 1))
         z, vz = lowest(), float(sim.b_vel[0, 2])
         if z < 0.0:
             touched = True

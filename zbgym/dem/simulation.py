@@ -80,6 +80,12 @@ def observe(observer):
         _OBSERVERS.remove(observer)
 
 
+def observed() -> bool:
+    """Whether an observer is registered (observe): a bench that would take many steps in one
+    call for speed takes them in its usual chunks, so a recording gets its frames."""
+    return bool(_OBSERVERS)
+
+
 class Simulation:
     """Rigid bodies of spheres among walls, advanced by velocity Verlet.
 
