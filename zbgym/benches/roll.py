@@ -90,8 +90,8 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
             still_since = sim.time if still_since is None else still_since
             if sim.time - still_since >= REST_TIME:
                 # Every component sphere past the foot's corner, one at least touching the
-                # sheet (looked at only here, where it decides: a look costs a roll a third
-                # of its time beside its steps).
+                # sheet: tested only at the look that decides (at every look these array
+                # tests were a third of a roll's time).
                 touching = sim.s_pos[:, 2] < sim.s_radius * 1.01
                 on_sheet = bool((sim.s_pos[:, 0] > sim.s_radius).all() and touching.any())
                 details = {"time_to_rest_s": still_since, "diameter_mm": d * 1e3, "time_step_s": sim.dt,
