@@ -356,6 +356,56 @@ def test_a_watched_flight_stops_where_one_look_per_step_does(parallel):
         np.testing.assert_array_equal(getattr(watched, name), getattr(looked, name), err_msg=name)
 
 
+@pytest.mark.parametrize("parallel", [True, False], ids=["parallel", "serial"])
+@pytest.mark.parametrize("clump", [False, True], ids=["sphere", "clump"])
+def test_a_watched_rest_stops_where_a_look_per_period_in_python_does(parallel, clump):
+    # A granule rolls to rest on a plane under rolling friction; Simulation.run_until_rest
+    # looks at it every `period` steps inside one call. A look in Python after each
+    # run(period) must stop at the same step with the same rest time and the same bits, and a
+    # time limit reached first must end at the first look at or after it, not at rest.
+    speed, rest_time, period = 1e-4, 0.02, 50
+
+    def start():
+        if clump:
+            body = make_clump([(0, 0, 0), (1.2 * R, 0, 0)], [R, 0.7 * R], 0, RHO, position=(0, 0, R),
+                              velocity=(0.05, 0.0, 0.0), angular_velocity=(0.0, 5.0, 2.0))
+        else:
+            body = make_sphere((0, 0, R), R, 0, RHO, velocity=(0.05, 0.0, 0.0), angular_velocity=(0.0, 0.05 / R, 0.0))
+        inter = Interaction(0.5, 0.5, 0.1)
+        return Simulation([body], [Plane((0, 0, 0), (0, 0, 1), 1)], [GRANULE, SILICONE], {(0, 0): inter, (0, 1): inter},
+                          ((-5, -5, -0.01), (5, 5, 0.5)), engine_config(parallel=parallel))
+
+    def look_in_python(sim, limit):
+        reach = 2.2 * R if clump else R
+        still = None
+        while True:
+            sim.run(period)
+            v, w = np.linalg.norm(sim.b_vel[0]), np.linalg.norm(sim.b_omega[0]) * reach
+            if v < speed and w < speed:
+                still = sim.time if still is None else still
+                if sim.time - still >= rest_time:
+                    return still
+            else:
+                still = None
+            if sim.time >= limit:
+                return None
+
+    reach = 2.2 * R if clump else R
+    looked = start()
+    rest = look_in_python(looked, 10.0)
+    watched = start()
+    assert watched.run_until_rest(0, reach, speed, rest_time, period, 10.0) == rest
+    assert rest > 0.02 and watched.steps == looked.steps and watched.steps % period == 0
+    for name in ("b_pos", "b_vel", "b_angmom", "b_quat", "s_pos"):
+        np.testing.assert_array_equal(getattr(watched, name), getattr(looked, name), err_msg=name)
+    limit = 0.5 * rest  # still rolling then
+    looked, watched = start(), start()
+    assert look_in_python(looked, limit) is None
+    assert watched.run_until_rest(0, reach, speed, rest_time, period, limit) is None
+    assert watched.steps == looked.steps and limit <= watched.time < limit + period * watched.dt
+    np.testing.assert_array_equal(watched.b_pos, looked.b_pos)
+
+
 def test_a_new_simulation_runs_the_machine_code_of_an_earlier_ones_argument_types():
     # Simulation keeps the kernels' compiled entry points by their arguments' types: a second
     # simulation of the same kinds of arrays must find the first's, and give the same bits as

@@ -81,32 +81,24 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
     sim = Simulation([body], [slope, sheet], [granule.material, SILICONE], interactions(p, granule.work_of_adhesion), domain,
                      engine_config(cfg))
 
-    still_since = None
-    while sim.time < MAX_TIME:
-        sim.run(_CHUNK)
-        speed = float(np.linalg.norm(sim.b_vel[0]))
-        spin = float(np.linalg.norm(sim.b_omega[0])) * r
-        if speed < REST_SPEED and spin < REST_SPEED:
-            still_since = sim.time if still_since is None else still_since
-            if sim.time - still_since >= REST_TIME:
-                # Every component sphere past the foot's corner, one at least touching the
-                # sheet: tested only at the look that decides (at every look these array
-                # tests were a third of a roll's time).
-                touching = sim.s_pos[:, 2] < sim.s_radius * 1.01
-                on_sheet = bool((sim.s_pos[:, 0] > sim.s_radius).all() and touching.any())
-                details = {"time_to_rest_s": still_since, "diameter_mm": d * 1e3, "time_step_s": sim.dt,
-                           "loss_free_distance_mm": loss_free_distance_mm(
-                               c["slope_angle_deg"], c["slope_length_mm"], p["mu_r_pw"])}
-                if not on_sheet:
-                    # At rest on the slope or wedged in the foot's corner (a clump, or held by
-                    # adhesion): it travelled no distance on the sheet.
-                    details["stopped_before_sheet"] = True
-                    return BenchResult(NAME, OBSERVABLE, 0.0, p, c, seed, details)
-                contact = sim.s_pos[touching]  # the final contact point(s) on the sheet
-                details["lateral_drift_mm"] = float(np.mean(contact[:, 1])) * 1e3
-                return BenchResult(NAME, OBSERVABLE, float(np.mean(contact[:, 0])) * 1e3, p, c, seed, details)
-        else:
-            still_since = None
+    # Looked at every _CHUNK steps, inside the compiled call (Simulation.run_until_rest).
+    still_since = sim.run_until_rest(0, r, REST_SPEED, REST_TIME, _CHUNK, MAX_TIME)
+    if still_since is not None:
+        # Every component sphere past the foot's corner, one at least touching the sheet.
+        touching = sim.s_pos[:, 2] < sim.s_radius * 1.01
+        on_sheet = bool((sim.s_pos[:, 0] > sim.s_radius).all() and touching.any())
+        details = {"time_to_rest_s": still_since, "diameter_mm": d * 1e3, "time_step_s": sim.dt,
+                   "loss_free_distance_mm": loss_free_distance_mm(
+                       c["slope_angle_deg"], c["slope_length_mm"], p["mu_r_pw"])}
+        if not on_sheet:
+            # At rest on the slope or wedged in the foot's corner (a clump, or held by
+            # adhesion): it travelled no distance on the sheet.
+            details["stopped_before_sheet"] = True
+            return BenchResult(NAME, OBSERVABLE, 0.0, p, c, seed, details)
+        contact = sim.s_pos[touching]  # the final contact point(s) on the sheet
+        details["lateral_drift_mm"] = float(np.mean(contact[:, 1])) * 1e3
+        return BenchResult(NAME, OBSERVABLE, float(np.mean(contact[:, 0])) * 1e3, p, c, seed, details)
+    speed = float(np.linalg.norm(sim.b_vel[0]))
     raise RuntimeError(f"roll bench: the granule was still moving after {MAX_TIME:g} s simulated "
                        f"(speed {speed:.3g} m/s at x = {sim.b_pos[0, 0]:.3g} m; mu_r_pw = {p['mu_r_pw']:g} may be "
                        f"too small, or e_pw too close to 1 for its bouncing to die out)")

@@ -38,12 +38,25 @@ PAIR_OUT_WIDTH = 10  # F on i (3), torque on i (3), torque on j (3), overlap / m
 # next steps out of contact skip rewriting them (measured: 3 % of the bed's step).
 NO_CONTACT = -math.inf
 
-# The watch (a float array) of one body followed step by step inside a call: the call stops
-# after the first step at which the body's lowest point lies below WATCH_FLOOR, or its centre
-# moves down and lies WATCH_FALL below the highest it reached; until then WATCH_LOWEST and
-# WATCH_CENTRE hold the highest the lowest point and the centre reached (at step ends).
-WATCH_FLOOR, WATCH_FALL, WATCH_LOWEST, WATCH_CENTRE = 0, 1, 2, 3
-WATCH_LENGTH = 4
+# The watch (a float array) of one body followed inside a call, so that a bench's stop
+# condition costs no call per look. Its kind (WATCH_KIND):
+# - WATCH_APEX, looked at after every step: the call stops after the first step at which the
+#   body's lowest point lies below WATCH_FLOOR, or its centre moves down and lies WATCH_FALL
+#   below the highest it reached; until then WATCH_LOWEST and WATCH_CENTRE hold the highest the
+#   lowest point and the centre reached (at step ends).
+# - WATCH_REST, looked at every WATCH_PERIOD steps (WATCH_PHASE counts the steps since the last
+#   look): the call stops at the first look at which the body's speed and its spin times
+#   WATCH_REACH have both stayed below WATCH_SPEED, at every look, for WATCH_REST_TIME
+#   (WATCH_STILL_SINCE: the time of the first such look, or -inf), with WATCH_OUTCOME =
+#   WATCH_AT_REST; or, not at rest, at the first look at or after WATCH_TIME_LIMIT, with
+#   WATCH_OUTCOME = WATCH_TIME_UP.
+WATCH_KIND = 0
+WATCH_APEX, WATCH_REST = 0, 1
+WATCH_FLOOR, WATCH_FALL, WATCH_LOWEST, WATCH_CENTRE = 1, 2, 3, 4
+(WATCH_PERIOD, WATCH_PHASE, WATCH_SPEED, WATCH_REACH, WATCH_REST_TIME, WATCH_STILL_SINCE, WATCH_TIME_LIMIT,
+ WATCH_OUTCOME) = 1, 2, 3, 4, 5, 6, 7, 8
+WATCH_AT_REST, WATCH_TIME_UP = 1.0, 2.0
+WATCH_LENGTH = 9
 
 
 @njit(cache=True, inline="always")
@@ -174,8 +187,27 @@ def store_history(hist, k, columns, h):
 
 
 @njit(cache=True)
-def watched(b, watch, b_pos, b_vel, b_sph_start, s_pos, s_radius):
-    """Update body b's watch at a step's end; True when its stop condition holds."""
+def watched(b, watch, t, b_pos, b_vel, b_omega, b_sph_start, s_pos, s_radius):
+    """Look at body b's watch at the end of a step (time t); True when its stop condition
+    holds. The kernel calls it only at the steps a watch looks at (its arrays' reference
+    counts cost a call per step about a third of a lone granule's step, measured)."""
+    if watch[WATCH_KIND] == WATCH_REST:
+        vx, vy, vz = b_vel[b, 0], b_vel[b, 1], b_vel[b, 2]
+        wx, wy, wz = b_omega[b, 0], b_omega[b, 1], b_omega[b, 2]
+        speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+        spin = math.sqrt(wx * wx + wy * wy + wz * wz) * watch[WATCH_REACH]
+        if speed < watch[WATCH_SPEED] and spin < watch[WATCH_SPEED]:
+            if watch[WATCH_STILL_SINCE] == -math.inf:
+                watch[WATCH_STILL_SINCE] = t
+            if t - watch[WATCH_STILL_SINCE] >= watch[WATCH_REST_TIME]:
+                watch[WATCH_OUTCOME] = WATCH_AT_REST
+                return True
+        else:
+            watch[WATCH_STILL_SINCE] = -math.inf
+        if t >= watch[WATCH_TIME_LIMIT]:
+            watch[WATCH_OUTCOME] = WATCH_TIME_UP
+            return True
+        return False
     low = math.inf
     for s in range(b_sph_start[b], b_sph_start[b + 1]):
         low = min(low, s_pos[s, 2] - s_radius[s])
@@ -216,9 +248,10 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
     cannot have reached the sphere. A wall out of the list would only have had its (zero)
     history cleared, so the lists change no result.
 
-    With watch_body >= 0 the call follows that body after every step (`watch`, WATCH_*) and
-    returns WATCHED once its stop condition holds: a bench that needs the highest point of a
-    flight (a clump turning, a granule under drag) gets it from one call, not one call per step.
+    With watch_body >= 0 the call follows that body (`watch`, WATCH_*) and returns WATCHED once
+    its stop condition holds: a bench that needs the highest point of a flight (a clump turning,
+    a granule under drag) or the moment a granule comes to rest gets it from one call, not one
+    call per look.
     """
     nb = b_pos.shape[0]
     ns = s_pos.shape[0]
@@ -248,8 +281,9 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
         # The next step's first half kick and drift join this step's second half kick (5.),
         # one pass over the bodies instead of two; not on a call's last step, so that a call
         # returns full-step velocities. The same operations in the same order: the same bits.
-        # Not while watching: the watch reads each step's end state, which fusing would advance.
-        fuse = not prime and it + 1 < n_iter and watch_body < 0
+        # Not before a watch's look: it reads the step's end state, which fusing would advance.
+        fuse = not prime and it + 1 < n_iter and not (watch_body >= 0 and (
+            watch[WATCH_KIND] == WATCH_APEX or watch[WATCH_PHASE] + 1.0 >= watch[WATCH_PERIOD]))
         # 1. First half kick and drift of each body; place its spheres. Done already at the end
         # of the previous step (5.) within a call.
         placing = not (resuming or drifted)
@@ -569,8 +603,15 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
         if not prime:
             done += 1
         drifted = fuse
-        if watch_body >= 0 and not prime and watched(watch_body, watch, b_pos, b_vel, b_sph_start, s_pos, s_radius):
-            return WATCHED, done, watch_body, 0.0, t
+        if watch_body >= 0 and not prime:
+            look = True
+            if watch[WATCH_KIND] == WATCH_REST:
+                watch[WATCH_PHASE] += 1.0
+                look = watch[WATCH_PHASE] >= watch[WATCH_PERIOD]
+                if look:
+                    watch[WATCH_PHASE] = 0.0
+            if look and watched(watch_body, watch, t, b_pos, b_vel, b_omega, b_sph_start, s_pos, s_radius):
+                return WATCHED, done, watch_body, 0.0, t
     return OK, done, -1, 0.0, t
 
 

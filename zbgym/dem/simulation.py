@@ -312,6 +312,39 @@ class Simulation:
                 observer(self)
         return float(watch[kernels.WATCH_LOWEST]) if stopped else None
 
+    def run_until_rest(self, body: int, reach: float, speed: float, rest_time: float, period: int,
+                       time_limit: float) -> float | None:
+        """Step on, looking at `body` every `period` steps, until at every look for
+        `rest_time` its speed and its spin times `reach` have stayed below `speed`; returns the
+        time of the first of those looks. Returns None once a look at or after `time_limit`
+        (simulated seconds) finds it not at rest. Compiled calls with the look inside
+        (kernels.WATCH_REST): the same steps, bit for bit, as `run(period)` and a look in
+        Python, for a few percent of the steps' cost instead of about 10 us a look."""
+        if period < 1 or reach <= 0.0 or speed <= 0.0 or rest_time < 0.0:
+            raise ValueError("run_until_rest needs period >= 1, reach > 0, speed > 0 and rest_time >= 0")
+        watch = np.zeros(kernels.WATCH_LENGTH)
+        watch[kernels.WATCH_KIND] = kernels.WATCH_REST
+        watch[kernels.WATCH_PERIOD] = period
+        watch[kernels.WATCH_SPEED] = speed
+        watch[kernels.WATCH_REACH] = reach
+        watch[kernels.WATCH_REST_TIME] = rest_time
+        watch[kernels.WATCH_STILL_SINCE] = -np.inf
+        watch[kernels.WATCH_TIME_LIMIT] = time_limit
+        self._watch, self._watch_body = None, -1  # not a watch run_until_apex may resume
+        # One call, with enough steps for the time limit's look (more only if the rounding of
+        # the time left it short); while a recording observes, a call per look, as run(period).
+        steps = period if _OBSERVERS else int(max(0.0, time_limit - self.time) / self.dt) + 2 * period + 1
+        while True:
+            stopped = self._call(steps, watch_body=int(body), watch=watch)
+            for observer in _OBSERVERS:
+                observer(self)
+            if stopped:
+                break
+            steps = period
+        if watch[kernels.WATCH_OUTCOME] == kernels.WATCH_TIME_UP:
+            return None
+        return float(watch[kernels.WATCH_STILL_SINCE])
+
     def run_for(self, seconds: float):
         self.run(int(round(seconds / self.dt)))
 
