@@ -19,6 +19,12 @@ conditions).
 
     python scripts/profile_engine.py --repose [--seed 0] [--fidelity paper|fast|tiny]
         [--effect NAME=S ...] [--condition NAME=VALUE ...] [--threads T] [--json]
+
+--host asks what a second thread gains on this host without the engine: a compute-bound
+chain and a load-bound gather over --megabytes of arrays (the bed's footprint by default),
+as numba parallel loops, 1 and 2 threads paired.
+
+    python scripts/profile_engine.py --host [--megabytes 4.8] [--repeats 5] [--json]
 """
 from __future__ import annotations
 
@@ -112,6 +118,57 @@ def _repose(seed: int, fidelity: str = "paper", effects: dict | None = None, con
             "ms_per_rebuild": spent["rebuild"] / max(1, spent["rebuilds"]) * 1e3}
 
 
+@numba.njit(parallel=True, cache=True)
+def _chain(a, rounds):
+    """Compute-bound: a latency-bound multiply-add chain per element, no memory traffic."""
+    for _ in range(rounds):
+        for i in numba.prange(a.shape[0]):
+            x = a[i]
+            for _k in range(40):
+                x = x * 0.999999 + 1e-7
+            a[i] = x
+
+
+@numba.njit(parallel=True, cache=True)
+def _gather(src, idx, out, rounds):
+    """Load-bound, as the pair loop: each element sums 8 rows of `src` near its own index."""
+    for _ in range(rounds):
+        for i in numba.prange(out.shape[0]):
+            acc = 0.0
+            for q in range(8):
+                j = idx[i * 8 + q]
+                acc += src[j, 0] * src[j, 1] + src[j, 2]
+            out[i] = acc
+
+
+def _host(megabytes: float, repeats: int) -> dict:
+    """What a second thread gains on this host for loops of known kind (no engine code): the
+    compute-bound chain, and the gather over `megabytes` of arrays (the bed's are 4.8 MB), as
+    numba parallel loops. Each repeat times 1 and then 2 threads, so the gains are paired."""
+    n = max(1000, int(megabytes * 1e6 / 88))  # 24 B of src and 64 B of indices per element
+    rng = np.random.default_rng(0)
+    src = rng.random((n, 3))
+    idx = (np.repeat(np.arange(n), 8) + rng.integers(-64, 65, n * 8)) % n
+    out, chain = np.zeros(n), np.ones(4000)
+    rounds = max(2, int(100 / megabytes))
+
+    def timed(fn, *args):
+        fn(*args[:-1], 1)  # compiled and warm
+        t = time.perf_counter()
+        fn(*args)
+        return time.perf_counter() - t
+
+    gains = {"compute-bound chain": [], "gather": []}
+    for _ in range(repeats):
+        times = {}
+        for threads in (1, 2):
+            numba.set_num_threads(threads)
+            times[threads] = (timed(_chain, chain, 2000), timed(_gather, src, idx, out, rounds))
+        gains["compute-bound chain"].append(times[1][0] / times[2][0])
+        gains["gather"].append(times[1][1] / times[2][1])
+    return {"megabytes": megabytes, "repeats": repeats, "gain_of_second_thread": gains}
+
+
 def _pairs(items, option) -> dict:
     out = {}
     for text in items:
@@ -133,8 +190,23 @@ def main(argv=None) -> int:
     ap.add_argument("--fidelity", default="paper", help="--repose: the fidelity preset (default %(default)s)")
     ap.add_argument("--effect", action="append", default=[], metavar="NAME=S", help="--repose: an effect on")
     ap.add_argument("--condition", action="append", default=[], metavar="NAME=VALUE", help="--repose: a condition")
+    ap.add_argument("--host", action="store_true", help="what a second thread gains on this host, without the engine")
+    ap.add_argument("--megabytes", type=float, default=4.8, help="--host: the gather's arrays (default %(default)s)")
+    ap.add_argument("--repeats", type=int, default=5, help="--host: paired 1- and 2-thread timings (default %(default)s)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
+    if a.host:
+        if not (a.megabytes > 0 and a.repeats >= 1):
+            print("error: --megabytes must be > 0 and --repeats >= 1", file=sys.stderr)
+            return 2
+        result = _host(a.megabytes, a.repeats)
+        if a.json:
+            print(json.dumps(result))
+        else:
+            print(f"gain of the second thread, {a.repeats} paired timings, gather over {a.megabytes:g} MB:")
+            for k, v in result["gain_of_second_thread"].items():
+                print(f"  {k:28s} median {np.median(v):.2f}x  ({', '.join(f'{g:.2f}' for g in v)})")
+        return 0
     if a.threads:
         numba.set_num_threads(a.threads)
     if a.repose:
