@@ -404,6 +404,10 @@ def test_a_watched_rest_stops_where_a_look_per_period_in_python_does(parallel, c
     assert watched.run_until_rest(0, reach, speed, rest_time, period, limit) is None
     assert watched.steps == looked.steps and limit <= watched.time < limit + period * watched.dt
     np.testing.assert_array_equal(watched.b_pos, looked.b_pos)
+    with pytest.raises(ValueError, match="body 1 is not one of 0..0"):
+        watched.run_until_rest(1, reach, speed, rest_time, period, 10.0)
+    with pytest.raises(ValueError, match="body -1"):
+        watched.run_until_apex(-1, reach, 10)
 
 
 def test_a_new_simulation_runs_the_machine_code_of_an_earlier_ones_argument_types():

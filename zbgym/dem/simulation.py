@@ -297,6 +297,7 @@ class Simulation:
         the body's bounding radius nothing higher can follow once it stops: its lowest point
         never lies above its centre, and at the centre's apex at most that radius below it.
         The same steps, bit for bit, as one call per step."""
+        self._check_body(body)
         watch = self._watch
         if not resume or watch is None or self._watch_body != body:
             lo, hi = self.b_sph_start[body], self.b_sph_start[body + 1]
@@ -320,6 +321,7 @@ class Simulation:
         (simulated seconds) finds it not at rest. Compiled calls with the look inside
         (kernels.WATCH_REST): the same steps, bit for bit, as `run(period)` and a look in
         Python, for a few percent of the steps' cost instead of about 10 us a look."""
+        self._check_body(body)
         if period < 1 or reach <= 0.0 or speed <= 0.0 or rest_time < 0.0:
             raise ValueError("run_until_rest needs period >= 1, reach > 0, speed > 0 and rest_time >= 0")
         watch = np.zeros(kernels.WATCH_LENGTH)
@@ -344,6 +346,11 @@ class Simulation:
         if watch[kernels.WATCH_OUTCOME] == kernels.WATCH_TIME_UP:
             return None
         return float(watch[kernels.WATCH_STILL_SINCE])
+
+    def _check_body(self, body):
+        # The kernel indexes the watched body unchecked: a bad index would read other memory.
+        if not 0 <= body < self.n_bodies:
+            raise ValueError(f"body {body} is not one of 0..{self.n_bodies - 1}")
 
     def run_for(self, seconds: float):
         self.run(int(round(seconds / self.dt)))
