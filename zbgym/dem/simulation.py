@@ -284,9 +284,7 @@ class Simulation:
             raise ValueError("n_steps must be >= 0")
         if n_steps:
             self._call(int(n_steps))
-            if _OBSERVERS:
-                for observer in _OBSERVERS:
-                    observer(self)
+            self._notify()
 
     def run_until_apex(self, body: int, fall: float, max_steps: int, resume: bool = False) -> float | None:
         """Step on, at most max_steps, until body's lowest point dips below zero height (the
@@ -308,9 +306,7 @@ class Simulation:
             watch[kernels.WATCH_CENTRE] = float(self.b_pos[body, 2])
             self._watch, self._watch_body = watch, body
         stopped = self._call(int(max_steps), watch_body=int(body), watch=watch)
-        if _OBSERVERS:
-            for observer in _OBSERVERS:
-                observer(self)
+        self._notify()
         return float(watch[kernels.WATCH_LOWEST]) if stopped else None
 
     def run_until_rest(self, body: int, reach: float, speed: float, rest_time: float, period: int,
@@ -322,8 +318,9 @@ class Simulation:
         (kernels.WATCH_REST): the same steps, bit for bit, as `run(period)` and a look in
         Python, for a few percent of the steps' cost instead of about 10 us a look."""
         self._check_body(body)
-        if period < 1 or reach <= 0.0 or speed <= 0.0 or rest_time < 0.0:
-            raise ValueError("run_until_rest needs period >= 1, reach > 0, speed > 0 and rest_time >= 0")
+        if period < 1 or reach <= 0.0 or speed <= 0.0 or rest_time < 0.0 or not math.isfinite(time_limit):
+            raise ValueError("run_until_rest needs period >= 1, reach > 0, speed > 0, rest_time >= 0 "
+                             "and a finite time_limit")
         watch = np.zeros(kernels.WATCH_LENGTH)
         watch[kernels.WATCH_KIND] = kernels.WATCH_REST
         watch[kernels.WATCH_PERIOD] = period
@@ -338,14 +335,18 @@ class Simulation:
         steps = period if _OBSERVERS else int(max(0.0, time_limit - self.time) / self.dt) + 2 * period + 1
         while True:
             stopped = self._call(steps, watch_body=int(body), watch=watch)
-            for observer in _OBSERVERS:
-                observer(self)
+            self._notify()
             if stopped:
                 break
             steps = period
         if watch[kernels.WATCH_OUTCOME] == kernels.WATCH_TIME_UP:
             return None
         return float(watch[kernels.WATCH_STILL_SINCE])
+
+    def _notify(self):
+        """The observers (observe) after a compiled call."""
+        for observer in _OBSERVERS:
+            observer(self)
 
     def _check_body(self, body):
         # The kernel indexes the watched body unchecked: a bad index would read other memory.
