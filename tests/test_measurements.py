@@ -94,6 +94,17 @@ def test_bad_files_name_the_line_and_column(text, message):
     assert message in str(err.value)
 
 
+def test_the_reference_table_is_refused_with_the_file_it_stands_for():
+    from importlib import resources
+
+    ref = resources.files("zbgym.data") / "reference_measurements.csv"
+    with pytest.raises(MeasurementError) as err:
+        load_measurements(ref)
+    assert "reference values" in str(err.value) and "study_measurements.csv" in str(err.value)
+    study = load_measurements(resources.files("zbgym.data") / "study_measurements.csv")
+    assert set(study["test"]) == {"drop", "slip", "roll", "repose"}
+
+
 def test_conditions_file_keeps_only_what_it_states():
     sets = read_conditions(["test,drop_height_mm,slope_length_mm", "drop,10,", "roll,,80"], "c.csv")
     assert sets == [("drop", {"drop_height_mm": 10.0}), ("roll", {"slope_length_mm": 80.0})]

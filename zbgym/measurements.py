@@ -121,6 +121,12 @@ def _csv_rows(lines, name, allowed: set, required: tuple):
         header = [h.strip() for h in next(reader)]
     except StopIteration:
         raise MeasurementError(f"{name}: the file is empty (expected a header: {','.join(required)},...)") from None
+    if {"quantity", "value", "unit"} <= set(header) and "observable" not in header:
+        # The shipped reference table (zbgym.data) lists the study's values, granule included;
+        # a user handing it to a command means the study's measurements.
+        raise MeasurementError(f"{name}: this is a table of the study's reference values (columns test, quantity, "
+                               f"value, unit), not a measurement file; the study's measurements as a file: "
+                               f"zbgym/data/{STUDY_FILE} (zbgym.measurements.study_measurements())")
     for h in header:
         if h not in allowed:
             raise MeasurementError(f"{name}, line 1, column {h!r}: unknown column; columns: {', '.join(sorted(allowed))}")
