@@ -14,11 +14,12 @@ lists, spheres away from the walls test almost none).
 --repose times one angle-of-repose evaluation (benches.repose; `paper` unless --fidelity)
 the same way: the compiled kernel, the neighbour-list rebuilds (with the cell-list search on
 its own) and the rest (Python: the procedure's checks between kernel calls, the silhouette).
---effect and --condition run it as the diagnosis does (an effect on, a measurement's
-conditions).
+--effect, --condition and --parameter run it as the diagnosis does (an effect on, a
+measurement's conditions, a node's contact parameter).
 
     python scripts/profile_engine.py --repose [--seed 0] [--fidelity paper|fast|tiny]
-        [--effect NAME=S ...] [--condition NAME=VALUE ...] [--threads T] [--json]
+        [--effect NAME=S ...] [--condition NAME=VALUE ...] [--parameter NAME=VALUE ...]
+        [--threads T] [--json]
 
 --host asks what a second thread gains on this host without the engine: a compute-bound
 chain and a load-bound gather over --megabytes of arrays (the bed's footprint by default),
@@ -77,7 +78,8 @@ def _spread(n, walls: bool):
     return sim
 
 
-def _repose(seed: int, fidelity: str = "paper", effects: dict | None = None, conditions: dict | None = None) -> dict:
+def _repose(seed: int, fidelity: str = "paper", effects: dict | None = None, conditions: dict | None = None,
+            parameters: dict | None = None) -> dict:
     from zbgym.benches import repose
     from zbgym.dem import neighbors, simulation
 
@@ -102,7 +104,7 @@ def _repose(seed: int, fidelity: str = "paper", effects: dict | None = None, con
     simulation.build_pairs = timed(search, "search")
     try:
         t0 = time.perf_counter()
-        r = repose.run(fidelity=fidelity, seed=seed, effects=effects, conditions=conditions)
+        r = repose.run(parameters, fidelity=fidelity, seed=seed, effects=effects, conditions=conditions)
         total = time.perf_counter() - t0
     finally:
         cls._kernel_call, cls._rebuild, simulation.build_pairs = kernel, rebuild, search
@@ -112,6 +114,7 @@ def _repose(seed: int, fidelity: str = "paper", effects: dict | None = None, con
             "neighbour-list rebuilds: history, pair tables": spent["rebuild"] - spent["search"],
             "Python (procedure, silhouette)": total - spent["kernel"] - spent["rebuild"]}
     return {"seed": seed, "fidelity": fidelity, "effects": effects or {}, "conditions": conditions or {},
+            "parameters": parameters or {},
             "seconds": total, "spheres": spheres, "kernel_ns_per_sphere_step": spent["kernel"] / (steps * spheres) * 1e9, "steps": steps, "granules": n, "angle_deg": r.value,
             "kernel_calls": spent["calls"], "rebuilds": spent["rebuilds"], "breakdown_s": rows,
             "kernel_ns_per_particle_step": spent["kernel"] / (steps * n) * 1e9,
@@ -190,6 +193,8 @@ def main(argv=None) -> int:
     ap.add_argument("--fidelity", default="paper", help="--repose: the fidelity preset (default %(default)s)")
     ap.add_argument("--effect", action="append", default=[], metavar="NAME=S", help="--repose: an effect on")
     ap.add_argument("--condition", action="append", default=[], metavar="NAME=VALUE", help="--repose: a condition")
+    ap.add_argument("--parameter", action="append", default=[], metavar="NAME=VALUE",
+                    help="--repose: a contact parameter (default: the study's calibrated values)")
     ap.add_argument("--host", action="store_true", help="what a second thread gains on this host, without the engine")
     ap.add_argument("--megabytes", type=float, default=4.8, help="--host: the gather's arrays (default %(default)s)")
     ap.add_argument("--repeats", type=int, default=5, help="--host: paired 1- and 2-thread timings (default %(default)s)")
@@ -212,7 +217,7 @@ def main(argv=None) -> int:
     if a.repose:
         try:
             effects, conditions = (_pairs(a.effect, "--effect"), _pairs(a.condition, "--condition"))
-            result = _repose(a.seed, a.fidelity, effects, conditions)
+            result = _repose(a.seed, a.fidelity, effects, conditions, _pairs(a.parameter, "--parameter"))
         except ValueError as err:
             print(f"error: {err}", file=sys.stderr)
             return 2
