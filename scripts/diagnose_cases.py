@@ -52,7 +52,8 @@ def main(argv=None):
         runs = Path(a.scratch or tmp, "runs")
         try:
             rows = listed_study(cases, tests, a.compare.split(",") if a.compare else None, conditions,
-                                quick=not a.full, workers=a.workers, cache_dir=runs, seed_base=a.seed_base)
+                                quick=not a.full, workers=a.workers, cache_dir=runs, seed_base=a.seed_base,
+                                progress=True)
         except ValueError as err:
             print(f"error: {err}", file=sys.stderr)
             return 2

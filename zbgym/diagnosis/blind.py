@@ -107,16 +107,22 @@ def score(case: dict, table, tests, quick: bool, workers, cache_dir) -> dict:
 
 
 def listed_study(effects: list[tuple[str, float]], tests, compare_tests=None, conditions=None, quick: bool = True,
-                 workers=1, cache_dir=None, seed_base: int = 0) -> pd.DataFrame:
+                 workers=1, cache_dir=None, seed_base: int = 0, progress: bool = False) -> pd.DataFrame:
     """Named cases instead of drawn ones: case k is effect k (or "none") at its strength, its
     file synth's with seed seed_base + k at `conditions`, diagnosed on `tests` and, when
-    given, again on `compare_tests` (what the extra tests add). One row per diagnosis."""
+    given, again on `compare_tests` (what the extra tests add). One row per diagnosis;
+    `progress` shows a bar over the cases."""
     for effect, strength in effects:  # all judged before any run
         if effect != "none" and effect not in EFFECTS:
             raise ValueError(f"unknown effect {effect!r}; effects: none, {', '.join(EFFECTS)}")
         if effect != "none" and not 0.0 <= strength <= 1.0:
             raise ValueError(f"strength of {effect} must be in [0, 1], got {strength:g}")
     rows = []
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(effects), desc="named cases", unit=" cases")
     with pool_for(workers) as pool:
         for k, (effect, strength) in enumerate(effects):
             case = {"case": k, "truth": effect, "strength": float(strength)}
@@ -125,6 +131,10 @@ def listed_study(effects: list[tuple[str, float]], tests, compare_tests=None, co
                                progress=False)
             for test_set in [tests] + ([compare_tests] if compare_tests else []):
                 rows.append(score(case, table, test_set, quick, pool, cache_dir))
+            if bar is not None:
+                bar.update(1)
+    if bar is not None:
+        bar.close()
     return pd.DataFrame(rows)
 
 
