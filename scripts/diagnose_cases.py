@@ -4,10 +4,11 @@ and, with --compare, again on fewer tests (what the extra ones add).
 
     python scripts/diagnose_cases.py --case rolling_type_c=0.6 --case none \\
         --tests drop,roll,repose --compare drop,roll --repose-diameters 40,50 --seed-base 50 \\
-        [--full] [--workers 2] [--scratch DIR] [--json]
+        [--full] [--effects rolling_type_c,...] [--workers 2] [--scratch DIR] [--json]
 
 Case k's file has synth seed SEED_BASE + k; the conditions are synth's defaults, except the
-repose's cylinder diameters (--repose-diameters). --scratch keeps the shared runs (a rerun
+repose's cylinder diameters (--repose-diameters). --effects narrows the candidates, as zbgym
+diagnose's does (the threshold is then the largest statistic's over those alone). --scratch keeps the shared runs (a rerun
 resumes); by default they go to a temporary folder. With --json the last line is the rows as
 one JSON list.
 """
@@ -30,6 +31,7 @@ def main(argv=None):
     ap.add_argument("--repose-diameters", default=None, metavar="D1,D2,...")
     ap.add_argument("--seed-base", type=int, default=0)
     ap.add_argument("--full", action="store_true", help="the diagnosis's full grids (default: --quick)")
+    ap.add_argument("--effects", default=None, metavar="E1,E2,...", help="the candidates (default: every effect)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--scratch", default=None)
     ap.add_argument("--json", action="store_true")
@@ -53,7 +55,7 @@ def main(argv=None):
         try:
             rows = listed_study(cases, tests, a.compare.split(",") if a.compare else None, conditions,
                                 quick=not a.full, workers=a.workers, cache_dir=runs, seed_base=a.seed_base,
-                                progress=True)
+                                progress=True, candidates=a.effects.split(",") if a.effects else None)
         except ValueError as err:
             print(f"error: {err}", file=sys.stderr)
             return 2

@@ -457,14 +457,16 @@ def test_diagnose_command_rejects_bad_input_before_any_run(tmp_path, capsys):
     assert not (tmp_path / "fresh" / "runs").exists() or not any((tmp_path / "fresh" / "runs").iterdir())
 
 
-@pytest.mark.parametrize("cases, message", [([("none", 0.0), ("gravity", 0.5)], "unknown effect 'gravity'"),
-                                            ([("shape", 0.5), ("air_drag", 1.5)], "must be in [0, 1]")])
-def test_named_cases_are_judged_before_any_run(cases, message, monkeypatch):
+@pytest.mark.parametrize("cases, candidates, message", [
+    ([("none", 0.0), ("gravity", 0.5)], None, "unknown effect 'gravity'"),
+    ([("shape", 0.5), ("air_drag", 1.5)], None, "must be in [0, 1]"),
+    ([("shape", 0.5)], ["shape", "spin"], "unknown candidate effect 'spin'")])
+def test_named_cases_are_judged_before_any_run(cases, candidates, message, monkeypatch):
     from zbgym.diagnosis import blind
 
     monkeypatch.setattr(blind, "synthesize", lambda *a, **k: pytest.fail("ran before judging every case"))
     with pytest.raises(ValueError, match=message.replace("[", r"\[").replace("]", r"\]")):
-        blind.listed_study(cases, ("drop",))
+        blind.listed_study(cases, ("drop",), candidates=candidates)
 
 
 def test_the_studies_conditions_are_synths_unless_the_repose_cylinders_are_given(monkeypatch, tmp_path):

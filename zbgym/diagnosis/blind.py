@@ -91,10 +91,11 @@ def run_case(case: dict, tests, quick: bool, workers, cache_dir, seed: int, cond
     return score(case, table, tests, quick, workers, cache_dir)
 
 
-def score(case: dict, table, tests, quick: bool, workers, cache_dir) -> dict:
-    """Diagnose a case's table on `tests` and score the verdict against the truth."""
-    r = diagnose(table, quick=quick, workers=workers, cache_dir=cache_dir, seed=case["case"], progress=False,
-                 tests=list(tests))
+def score(case: dict, table, tests, quick: bool, workers, cache_dir, candidates=None) -> dict:
+    """Diagnose a case's table on `tests` (among `candidates`, default every effect) and score
+    the verdict against the truth."""
+    r = diagnose(table, effects=candidates, quick=quick, workers=workers, cache_dir=cache_dir, seed=case["case"],
+                 progress=False, tests=list(tests))
     named = next((x for x in r["ranking"] if x["effect"] == r["verdict"]), None)
     return {**case, "verdict": r["verdict"], "right": r["verdict"] == case["truth"],
             "statistic": r["ranking"][0]["statistic"], "threshold": r["threshold"],
@@ -107,11 +108,15 @@ def score(case: dict, table, tests, quick: bool, workers, cache_dir) -> dict:
 
 
 def listed_study(effects: list[tuple[str, float]], tests, compare_tests=None, conditions=None, quick: bool = True,
-                 workers=1, cache_dir=None, seed_base: int = 0, progress: bool = False) -> pd.DataFrame:
+                 workers=1, cache_dir=None, seed_base: int = 0, progress: bool = False,
+                 candidates=None) -> pd.DataFrame:
     """Named cases instead of drawn ones: case k is effect k (or "none") at its strength, its
     file synth's with seed seed_base + k at `conditions`, diagnosed on `tests` and, when
-    given, again on `compare_tests` (what the extra tests add). One row per diagnosis;
-    `progress` shows a bar over the cases."""
+    given, again on `compare_tests` (what the extra tests add), among `candidates` (default
+    every effect). One row per diagnosis; `progress` shows a bar over the cases."""
+    for effect in candidates or ():
+        if effect not in EFFECTS:
+            raise ValueError(f"unknown candidate effect {effect!r}; effects: {', '.join(EFFECTS)}")
     for effect, strength in effects:  # all judged before any run
         if effect != "none" and effect not in EFFECTS:
             raise ValueError(f"unknown effect {effect!r}; effects: none, {', '.join(EFFECTS)}")
@@ -130,7 +135,7 @@ def listed_study(effects: list[tuple[str, float]], tests, compare_tests=None, co
             table = synthesize(truth, tests, conditions=conditions, repeats=5, seed=seed_base + k, workers=pool,
                                progress=False)
             for test_set in [tests] + ([compare_tests] if compare_tests else []):
-                rows.append(score(case, table, test_set, quick, pool, cache_dir))
+                rows.append(score(case, table, test_set, quick, pool, cache_dir, candidates))
             if bar is not None:
                 bar.update(1)
     if bar is not None:
