@@ -603,6 +603,25 @@ def test_the_winners_strength_is_refined_off_the_quick_grid(tmp_path, monkeypatc
     assert lo <= truth <= hi and hi - lo < 0.01
     assert top["strength_nodes_added"] and min(abs(s - truth) for s in top["strength_nodes_added"]) < 0.01
     assert top["statistic_refined"] > top["statistic"] - 1.0  # the refined surfaces fit no worse
+    assert top["heldout_better_screening"] is True and top["heldout_better"] is True and not refined["notes"]
+    # Where the refined surfaces predict the held-out conditions no better than the sphere,
+    # the verdict stands (the screening's check passed) and a note says so.
+    refine, scored, state = dg._refine_strength, dg._scored, {"refined": False}
+
+    def refine_then_flag(*args, **kw):
+        out = refine(*args, **kw)
+        state["refined"] = True
+        return out
+
+    def scored_worse_once_refined(*args, **kw):
+        out = scored(*args, **kw)
+        return {**out, "heldout_better": False} if state["refined"] else out
+
+    monkeypatch.setattr(dg, "_refine_strength", refine_then_flag)
+    monkeypatch.setattr(dg, "_scored", scored_worse_once_refined)
+    flagged = run()
+    assert flagged["verdict"] == "air_drag" and flagged["ranking"][0]["heldout_better_screening"] is True
+    assert len(flagged["notes"]) == 1 and "no better" in flagged["notes"][0] and "screening" in flagged["notes"][0]
 
 
 def _runs(folder):

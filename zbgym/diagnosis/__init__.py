@@ -171,7 +171,13 @@ def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, 
                 # The verdict and its statistic stay the screening's (the threshold's bootstrap
                 # ran on the grid); the strength, its interval and how far the gap closes are
                 # read from the refined surfaces.
+                screened = winner["heldout_better"]
                 winner.update(_scored(m, f, data, before, gap0), statistic_refined=2 * (f.loglik - sphere_fit.loglik))
+                winner["heldout_better_screening"] = screened
+                if winner["heldout_better"] is False:
+                    notes.append(f"{winner['effect']}: on its refined surfaces the held-out gap is "
+                                 f"{winner['heldout_gap']:.3g} against the sphere's {gap0:.3g}, no better; "
+                                 f"the verdict rests on the screening's held-out check, which it passed")
             winner["strength_nodes_added"] = added
             # The winner's interval with its surfaces' Monte Carlo error (stats.surface_interval).
             interval, refits = stats.surface_interval(winner["_model"], winner["_fit"], data,
