@@ -460,7 +460,8 @@ def test_diagnose_command_rejects_bad_input_before_any_run(tmp_path, capsys):
 @pytest.mark.parametrize("cases, candidates, message", [
     ([("none", 0.0), ("gravity", 0.5)], None, "unknown effect 'gravity'"),
     ([("shape", 0.5), ("air_drag", 1.5)], None, "must be in [0, 1]"),
-    ([("shape", 0.5)], ["shape", "spin"], "unknown candidate effect 'spin'")])
+    ([("shape", 0.5)], ["shape", "spin"], "unknown effect 'spin'"),
+    ([("shape", 0.5)], [], "no candidate effects")])
 def test_named_cases_are_judged_before_any_run(cases, candidates, message, monkeypatch):
     from zbgym.diagnosis import blind
 

@@ -75,12 +75,7 @@ def check_inputs(table, effects=None, noise_sd=None, budget=None, quick=False, t
     if fidelity not in FIDELITIES:
         raise ValueError(f"unknown repose fidelity {fidelity!r}; choose one of: {', '.join(FIDELITIES)}")
     skipped = [t for t in present if t not in tests]
-    effects = tuple(EFFECTS) if effects in (None, "all") else tuple(effects)
-    for e in effects:
-        if e not in EFFECTS:
-            raise ValueError(f"unknown effect {e!r}; effects: {', '.join(EFFECTS)}")
-    if not effects:
-        raise ValueError("no candidate effects")
+    effects = candidate_effects(effects)
     noise = {t: NOISE_SD[t] for t in tests}
     for t, v in (noise_sd or {}).items():
         if t not in NOISE_SD:
@@ -96,6 +91,18 @@ def check_inputs(table, effects=None, noise_sd=None, budget=None, quick=False, t
                          f"raise the budget, use --quick ({Plan(plan.tests, effects, True, fidelity).runs()} runs) "
                          f"or name fewer effects")
     return tests, skipped, effects, noise, data, plan
+
+
+def candidate_effects(effects=None) -> tuple:
+    """The candidate effects a diagnosis scores: every effect for None or "all", else the
+    named ones, each known, at least one."""
+    effects = tuple(EFFECTS) if effects in (None, "all") else tuple(effects)
+    for e in effects:
+        if e not in EFFECTS:
+            raise ValueError(f"unknown effect {e!r}; effects: {', '.join(EFFECTS)}")
+    if not effects:
+        raise ValueError("no candidate effects")
+    return effects
 
 
 def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, noise_sd=None,
@@ -167,13 +174,12 @@ def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, 
         if winner is not None:
             m, f, added, refinement_runs = _refine_strength(winner["_model"], winner["_fit"], plan, runs, data,
                                                             numerical, pool, cache, progress)
+            winner["heldout_better_screening"] = winner["heldout_better"]
             if added:
                 # The verdict and its statistic stay the screening's (the threshold's bootstrap
                 # ran on the grid); the strength, its interval and how far the gap closes are
                 # read from the refined surfaces.
-                screened = winner["heldout_better"]
                 winner.update(_scored(m, f, data, before, gap0), statistic_refined=2 * (f.loglik - sphere_fit.loglik))
-                winner["heldout_better_screening"] = screened
                 if winner["heldout_better"] is False:
                     notes.append(f"{winner['effect']}: on its refined surfaces the held-out gap is "
                                  f"{winner['heldout_gap']:.3g} against the sphere's {gap0:.3g}, no better; "

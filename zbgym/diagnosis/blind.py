@@ -22,7 +22,7 @@ from ..effects import EFFECTS
 from ..measurements import load_measurements, write_measurements
 from ..pool import pool_for
 from ..synth import DEFAULT_CONDITIONS, synthesize
-from . import diagnose
+from . import candidate_effects, diagnose
 
 NONE_SHARE = 0.25
 STRENGTH_LOW = 0.05
@@ -114,20 +114,16 @@ def listed_study(effects: list[tuple[str, float]], tests, compare_tests=None, co
     file synth's with seed seed_base + k at `conditions`, diagnosed on `tests` and, when
     given, again on `compare_tests` (what the extra tests add), among `candidates` (default
     every effect). One row per diagnosis; `progress` shows a bar over the cases."""
-    for effect in candidates or ():
-        if effect not in EFFECTS:
-            raise ValueError(f"unknown candidate effect {effect!r}; effects: {', '.join(EFFECTS)}")
+    candidates = candidate_effects(candidates)  # judged before any run, as the cases are
     for effect, strength in effects:  # all judged before any run
         if effect != "none" and effect not in EFFECTS:
             raise ValueError(f"unknown effect {effect!r}; effects: none, {', '.join(EFFECTS)}")
         if effect != "none" and not 0.0 <= strength <= 1.0:
             raise ValueError(f"strength of {effect} must be in [0, 1], got {strength:g}")
-    rows = []
-    bar = None
-    if progress:
-        from tqdm import tqdm
+    from tqdm import tqdm
 
-        bar = tqdm(total=len(effects), desc="named cases", unit=" cases")
+    rows = []
+    bar = tqdm(total=len(effects), desc="named cases", unit=" cases", disable=not progress)
     with pool_for(workers) as pool:
         for k, (effect, strength) in enumerate(effects):
             case = {"case": k, "truth": effect, "strength": float(strength)}
@@ -136,10 +132,8 @@ def listed_study(effects: list[tuple[str, float]], tests, compare_tests=None, co
                                progress=False)
             for test_set in [tests] + ([compare_tests] if compare_tests else []):
                 rows.append(score(case, table, test_set, quick, pool, cache_dir, candidates))
-            if bar is not None:
-                bar.update(1)
-    if bar is not None:
-        bar.close()
+            bar.update(1)
+    bar.close()
     return pd.DataFrame(rows)
 
 
