@@ -1,12 +1,12 @@
 """The diagnosis checked blind: random effects (none in about a quarter of the cases) at random
 strengths, written by zbgym synth, diagnosed without being told (zbgym.diagnosis.blind).
 
-    python scripts/blind_diagnosis.py [--cases 40] [--seed 0] [--tests drop,roll] [--full]
+    python scripts/blind_diagnosis.py [--cases 40] [--seed 0] [--tests drop,roll] [--full] [--none-share 0.25]
         [--repose-diameters D1,D2,...] [--workers 2 | --scheduler ADDRESS] [--scratch DIR] [--rescore] [--json]
 
 Prints the confusion matrix, the detection threshold in strength per effect, the share named
 right above it, the false-alarm rate on none cases and the median gap reduction where the
-effect was named right; with --json the last line is one JSON object. --scratch keeps the
+effect was named right, each share with its exact 95 % interval; with --json the last line is one JSON object. --scratch keeps the
 cases, their files and the runs (a rerun resumes; --rescore diagnoses the kept files again);
 by default they go to a temporary folder. The files'
 conditions are synth's defaults, except the repose's cylinder diameters (--repose-diameters,
@@ -19,7 +19,7 @@ import json
 import sys
 import tempfile
 
-from zbgym.diagnosis.blind import blind_study, study_conditions
+from zbgym.diagnosis.blind import NONE_SHARE, blind_study, study_conditions
 from zbgym.pool import WorkerPool
 
 
@@ -28,6 +28,8 @@ def main(argv=None):
     ap.add_argument("--cases", type=int, default=40)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--tests", default="drop,roll")
+    ap.add_argument("--none-share", type=float, default=NONE_SHARE,
+                    help="the chance that a case is none (default %(default)s; 1: a study of the false alarms)")
     ap.add_argument("--full", action="store_true", help="the diagnosis's full grids (default: --quick)")
     ap.add_argument("--repose-diameters", default=None, metavar="D1,D2,...")
     ap.add_argument("--workers", type=int, default=2)
@@ -40,6 +42,9 @@ def main(argv=None):
     a = ap.parse_args(argv)
     if a.cases < 1:
         print("error: --cases must be >= 1", file=sys.stderr)
+        return 2
+    if not 0.0 <= a.none_share <= 1.0:
+        print(f"error: --none-share must be in [0, 1], got {a.none_share:g}", file=sys.stderr)
         return 2
     tests = tuple(a.tests.split(","))
     try:
@@ -55,16 +60,18 @@ def main(argv=None):
     with pool, tempfile.TemporaryDirectory(prefix="zbgym-blind-") as tmp:
         results, summary = blind_study(a.cases, a.seed, tests, quick=not a.full, workers=pool,
                                        scratch=a.scratch or tmp, progress=True, conditions=conditions,
-                                       rescore=a.rescore)
-    summary.update({"tests": a.tests, "seed": a.seed, "quick": not a.full, "repose_diameters": a.repose_diameters})
+                                       rescore=a.rescore, none_share=a.none_share)
+    summary.update({"tests": a.tests, "seed": a.seed, "none_share": a.none_share, "quick": not a.full, "repose_diameters": a.repose_diameters})
     print(results[["case", "truth", "strength", "verdict", "right", "strength_found", "gap_reduction"]]
           .to_string(index=False, float_format=lambda x: f"{x:.2f}"))
     print("\nconfusion (rows: truth, columns: verdict):")
     for truth, row in summary["confusion"].items():
         print(f"  {truth:>18}: " + ", ".join(f"{v} {n}" for v, n in row.items() if n))
     print(f"detection threshold (strength) per effect: {summary['per_effect_threshold']}")
-    print(f"named right above it: {summary['accuracy_above_threshold']} ({summary['cases_above_threshold']} cases); "
-          f"false alarms on none: {summary['false_alarm_rate']} ({summary['none_cases']} cases); "
+    print(f"named right above it: {summary['accuracy_above_threshold']} ({summary['cases_above_threshold']} cases, "
+          f"95 % interval {summary['accuracy_interval']}); "
+          f"false alarms on none: {summary['false_alarm_rate']} ({summary['none_cases']} cases, "
+          f"95 % interval {summary['false_alarm_interval']}; named {summary['false_alarms_named']}); "
           f"median gap reduction: {summary['median_gap_reduction']}")
     print(f"strength intervals holding the truth where named right: {summary['interval_coverage']} "
           f"(per effect, held of named: {summary['interval_coverage_per_effect']})")

@@ -559,6 +559,53 @@ def test_a_rescore_diagnoses_each_cases_kept_file_again(monkeypatch, tmp_path):
     assert blind.case_file(tmp_path, blind.draw_cases(1, 6)[0], ("drop",), 6000) != tmp_path / "files" / made[0]
 
 
+def test_a_false_alarm_study_draws_only_none_and_gives_each_rate_an_exact_interval(monkeypatch, tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from zbgym.diagnosis import blind
+
+    assert {c["truth"] for c in blind.draw_cases(60, 3, none_share=1.0)} == {"none"}
+    assert "none" not in {c["truth"] for c in blind.draw_cases(60, 3, none_share=0.0)}
+    with pytest.raises(ValueError, match=r"\[0, 1\]"):
+        blind.draw_cases(3, 0, none_share=1.5)
+    # Clopper-Pearson: 1 false alarm in 13 cases allows a rate from 0.2 % to 36 %.
+    assert blind.share_interval(1, 13) == [pytest.approx(0.001946, abs=1e-6), pytest.approx(0.360297, abs=1e-6)]
+    assert blind.share_interval(0, 13) == [0.0, pytest.approx(1 - 0.025 ** (1 / 13), abs=1e-9)]
+    assert blind.share_interval(0, 0) is None
+
+    written = []
+
+    def synthesize(effects, tests, seed, **kw):
+        written.append(seed)
+        return read_measurements(["test,drop_height_mm,observable,value,repeat",
+                                  f"drop,160,rebound_height_mm,{30 + seed % 7},1"])
+
+    def score(case, table, tests, *a):  # case 1 a false alarm, named shape
+        verdict = "shape" if case["case"] == 1 else "none"
+        return {**case, "verdict": verdict, "right": verdict == case["truth"], "statistic": 1.0, "threshold": 3.0,
+                "named_statistic": None, "truth_statistic": None, "strength_found": 0.0, "strength_interval": None,
+                "gap_reduction": 0.0, "seconds": 1.0, "tests": ",".join(tests)}
+
+    monkeypatch.setattr(blind, "synthesize", synthesize)
+    monkeypatch.setattr(blind, "score", score)
+    _, summary = blind.blind_study(4, 0, ("drop",), scratch=tmp_path, progress=False, none_share=1.0)
+    assert summary["none_cases"] == 4 and summary["false_alarm_rate"] == 0.25
+    assert summary["false_alarm_interval"] == blind.share_interval(1, 4) and summary["false_alarms_named"] == {"shape": 1}
+    assert summary["accuracy_interval"] is None  # no effect drawn
+    # The same scratch folder with another seed: the kept none cases are not this seed's files.
+    written.clear()
+    blind.blind_study(4, 1, ("drop",), scratch=tmp_path, progress=False, none_share=1.0)
+    assert written == [blind.case_seed({"case": k}, 1) for k in range(4)]
+    written.clear()
+    blind.blind_study(4, 1, ("drop",), scratch=tmp_path, progress=False, none_share=1.0)
+    assert written == []  # and a rerun of that seed resumes
+    script = Path(__file__).resolve().parents[1] / "scripts" / "blind_diagnosis.py"
+    done = subprocess.run([sys.executable, str(script), "--none-share", "1.5"], capture_output=True, text=True)
+    assert done.returncode == 2 and "--none-share must be in [0, 1]" in done.stderr and "Traceback" not in done.stderr
+
+
 def test_the_strength_interval_is_resolved_below_the_grids_step():
     # A profile pinned far more tightly than the grid's step: the interval's ends lie where
     # the profile crosses the cut between grid points, not on the grid (which gave a width of 0).

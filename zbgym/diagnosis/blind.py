@@ -31,7 +31,8 @@ TARGET = 0.90  # share named right above the detection threshold
 # the scores, counted and its reason kept; a rerun of the study tries it again.
 FAILED = "failed"
 CASE_COLUMNS = ("case", "truth", "strength", "verdict", "right", "statistic", "threshold", "named_statistic",
-                "truth_statistic", "strength_found", "strength_interval", "gap_reduction", "seconds", "tests", "error")
+                "truth_statistic", "strength_found", "strength_interval", "gap_reduction", "seconds", "tests", "error",
+                "synth_seed")
 
 
 def study_conditions(tests, repose_diameters=None) -> list[tuple[str, dict]]:
@@ -48,11 +49,15 @@ def study_conditions(tests, repose_diameters=None) -> list[tuple[str, dict]]:
     return conditions
 
 
-def draw_cases(n: int, seed: int, effects=tuple(EFFECTS)) -> list[dict]:
+def draw_cases(n: int, seed: int, effects=tuple(EFFECTS), none_share: float = NONE_SHARE) -> list[dict]:
+    """n cases: "none" with probability `none_share` (1 for a study of the false alarms alone),
+    else an effect drawn uniformly at a strength uniform in [STRENGTH_LOW, 1]."""
+    if not 0.0 <= none_share <= 1.0:
+        raise ValueError(f"the share of none cases must be in [0, 1], got {none_share:g}")
     rng = np.random.default_rng([seed, 4])
     cases = []
     for i in range(n):
-        if rng.random() < NONE_SHARE:
+        if rng.random() < none_share:
             cases.append({"case": i, "truth": "none", "strength": 0.0})
         else:
             cases.append({"case": i, "truth": str(rng.choice(effects)),
@@ -68,27 +73,33 @@ def case_file(folder, case: dict, tests, seed: int, conditions=None) -> Path:
     return Path(folder, f"case{case['case']:03d}_{hashlib.sha256(made.encode()).hexdigest()[:12]}.csv")
 
 
+def case_seed(case: dict, seed: int) -> int:
+    """The synth seed of a drawn case's file."""
+    return 1000 * seed + case["case"]
+
+
 def run_case(case: dict, tests, quick: bool, workers, cache_dir, seed: int, conditions=None,
              synth_seed: int | None = None, files=None) -> dict:
     """Write the case's file with zbgym synth (`conditions`: synth's, default its defaults)
-    and diagnose it without telling; `synth_seed` defaults to 1000 seed + case. With
+    and diagnose it without telling; `synth_seed` defaults to case_seed's. With
     `files` (a folder) the file is kept there and read back on a rerun instead of written
     again (a repose file takes minutes), so that the cases can be scored again cheaply."""
     effects = {} if case["truth"] == "none" else {case["truth"]: case["strength"]}
-    synth_seed = 1000 * seed + case["case"] if synth_seed is None else synth_seed
+    synth_seed = case_seed(case, seed) if synth_seed is None else synth_seed
     path = None if files is None else case_file(files, case, tests, synth_seed, conditions)
     if path is not None and path.exists():
-        return score(case, load_measurements(path), tests, quick, workers, cache_dir)
+        return {**score(case, load_measurements(path), tests, quick, workers, cache_dir), "synth_seed": synth_seed}
     try:
         table = synthesize(effects, tests, conditions=conditions, repeats=5, seed=synth_seed, workers=workers,
                            progress=False)
     except RuntimeError as err:  # a bench run of the file failed (synth says which and why)
-        return {**case, "verdict": FAILED, "right": False, "error": str(err), "tests": ",".join(tests)}
+        return {**case, "verdict": FAILED, "right": False, "error": str(err), "tests": ",".join(tests),
+                "synth_seed": synth_seed}
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
         write_measurements(table, path)
         table = load_measurements(path)  # diagnosed as read back, as a rerun will
-    return score(case, table, tests, quick, workers, cache_dir)
+    return {**score(case, table, tests, quick, workers, cache_dir), "synth_seed": synth_seed}
 
 
 def score(case: dict, table, tests, quick: bool, workers, cache_dir, candidates=None) -> dict:
@@ -149,6 +160,17 @@ def detection_threshold(results: pd.DataFrame, effect: str) -> float | None:
     return None
 
 
+def share_interval(k: int, n: int) -> list[float] | None:
+    """The exact (Clopper-Pearson) 95 % interval of a share seen k times in n cases: how far a
+    rate found on a few cases can be trusted (1 false alarm in 13 allows anything up to 36 %)."""
+    if n == 0:
+        return None
+    from scipy.stats import binomtest
+
+    ci = binomtest(int(k), int(n)).proportion_ci(confidence_level=0.95, method="exact")
+    return [float(ci.low), float(ci.high)]
+
+
 def _holds(interval, strength: float) -> bool:
     """Whether an interval (a list, or its text as cases.csv keeps it) holds `strength`."""
     lo, hi = json.loads(interval) if isinstance(interval, str) else interval
@@ -168,6 +190,7 @@ def summarise(results: pd.DataFrame) -> dict:
     above = results[[t != "none" and thresholds[t] is not None and s >= thresholds[t]
                      for t, s in zip(results["truth"], results["strength"])]]
     none = results[results["truth"] == "none"]
+    alarms = none["verdict"] != "none"
     right = results[(results["truth"] != "none") & results["right"]]
     held = [_holds(interval, truth) for interval, truth in zip(right["strength_interval"], right["strength"])]
     labels = ["none", *effects]
@@ -181,9 +204,14 @@ def summarise(results: pd.DataFrame) -> dict:
         "per_effect_threshold": thresholds,
         "undetectable": undetectable,
         "accuracy_above_threshold": float(above["right"].mean()) if len(above) else None,
+        "accuracy_interval": share_interval(above["right"].sum(), len(above)),
         "cases_above_threshold": int(len(above)),
-        "false_alarm_rate": float((none["verdict"] != "none").mean()) if len(none) else None,
+        "false_alarm_rate": float(alarms.mean()) if len(none) else None,
+        "false_alarm_interval": share_interval(alarms.sum(), len(none)),
         "none_cases": int(len(none)),
+        # Which candidates the false alarms named: one that dominates is one whose statistic the
+        # bootstrap under the sphere model understates.
+        "false_alarms_named": {v: int(n) for v, n in none.loc[alarms, "verdict"].value_counts().items()},
         "median_gap_reduction": float(right["gap_reduction"].median()) if len(right) else None,
         # Where named right: the share whose 95 % strength interval holds the true strength.
         "interval_coverage": float(np.mean(held)) if len(held) else None,
@@ -197,12 +225,14 @@ def summarise(results: pd.DataFrame) -> dict:
 
 
 def blind_study(cases: int, seed: int = 0, tests=("drop", "roll"), quick: bool = True, workers=1,
-                scratch=None, progress: bool = True, conditions=None, rescore: bool = False) -> tuple[pd.DataFrame, dict]:
+                scratch=None, progress: bool = True, conditions=None, rescore: bool = False,
+                none_share: float = NONE_SHARE) -> tuple[pd.DataFrame, dict]:
     """Run the blind check; with `scratch`, every finished case is kept in scratch/cases.csv
     (a rerun resumes), its file in scratch/files and the runs in scratch/runs. `rescore`
     diagnoses every case again (from its kept file, where there is one) instead of resuming.
-    `conditions` (study_conditions) are the files' conditions, synth's defaults when None."""
-    plan = draw_cases(cases, seed)
+    `conditions` (study_conditions) are the files' conditions, synth's defaults when None;
+    `none_share` the chance that a case is none (draw_cases)."""
+    plan = draw_cases(cases, seed, none_share=none_share)
     done = {}
     out = None
     if scratch is not None:
@@ -221,7 +251,11 @@ def blind_study(cases: int, seed: int = 0, tests=("drop", "roll"), quick: bool =
     rows = []
     with pool_for(workers) as pool:  # one pool for every case's synth and diagnosis
         for case in plan:
-            if case["case"] in done and done[case["case"]]["truth"] == case["truth"]:
+            # A kept row is this case's only if it was drawn alike and written with the same seed
+            # (a scratch folder reused with another --seed or --none-share holds other cases).
+            kept = done.get(case["case"])
+            if (kept is not None and kept["truth"] == case["truth"] and float(kept["strength"]) == case["strength"]
+                    and kept.get("synth_seed") == case_seed(case, seed)):
                 rows.append(done[case["case"]])
                 continue
             row = run_case(case, tests, quick, pool, None if scratch is None else Path(scratch, "runs"), seed,
