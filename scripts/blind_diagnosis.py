@@ -73,6 +73,11 @@ def main(argv=None):
           f"false alarms on none: {summary['false_alarm_rate']} ({summary['none_cases']} cases, "
           f"95 % interval {summary['false_alarm_interval']}; named {summary['false_alarms_named']}); "
           f"median gap reduction: {summary['median_gap_reduction']}")
+    if summary["none_p_values"]:
+        q = summary["none_p_values"]
+        print(f"none cases' family-wise bootstrap p-values: {q['below_0.05']} of {q['cases']} below 0.05 "
+              f"(95 % interval {q['below_0.05_interval']}), median {q['median']:.2f}, "
+              f"Kolmogorov-Smirnov against the uniform p = {q['ks_uniform_p_value']:.2g}")
     print(f"strength intervals holding the truth where named right: {summary['interval_coverage']} "
           f"(per effect, held of named: {summary['interval_coverage_per_effect']})")
     for f in summary["failed_cases"]:

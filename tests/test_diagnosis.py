@@ -413,12 +413,16 @@ def test_diagnose_names_a_strong_effect_and_its_strength(runs_cache):
     assert r["gap_before"]["tests"]["drop"]["passes_lack_of_fit"] is False
     assert r["gap_after"]["tests"]["drop"]["passes_lack_of_fit"] is True
     assert r["located"] and all(abs(x["residual"]) > 2 for x in r["located"])
+    assert r["p_value_any"] <= 0.05  # beyond the threshold: in the bootstrap's 5 % tail
 
 
 def test_diagnose_says_none_for_the_sphere_model(runs_cache):
     table = synthesize({}, ("drop",), repeats=5, seed=4)
     r = diagnose(table, effects=EFFECTS, quick=True, cache_dir=runs_cache, progress=False)
     assert r["verdict"] == "none"
+    # Below the threshold, the family-wise p is at least the level's 5 % (the threshold is that
+    # quantile of the same draws).
+    assert r["ranking"][0]["statistic"] <= r["threshold"] and r["p_value_any"] >= 0.05
     assert r["where"]["tests"]["drop"]["value"] == pytest.approx(0.437, abs=0.01)  # e_pw found again
     assert r["gap_before"]["tests"]["drop"]["passes_lack_of_fit"]
 
@@ -561,6 +565,8 @@ def test_a_rescore_diagnoses_each_cases_kept_file_again(monkeypatch, tmp_path):
 
 def test_a_false_alarm_study_draws_only_none_and_gives_each_rate_an_exact_interval(monkeypatch, tmp_path):
     import subprocess
+
+    import pandas as pd
     import sys
     from pathlib import Path
 
@@ -590,12 +596,27 @@ def test_a_false_alarm_study_draws_only_none_and_gives_each_rate_an_exact_interv
 
     monkeypatch.setattr(blind, "synthesize", synthesize)
     monkeypatch.setattr(blind, "score", score)
+    # A cases.csv kept from before the seed column: its case is not known to be this seed's.
+    old = [c for c in blind.CASE_COLUMNS if c != "synth_seed"]
+    pd.DataFrame([{**score({"case": 0, "truth": "none", "strength": 0.0}, None, ("drop",))}]).reindex(
+        columns=old).to_csv(tmp_path / "cases.csv", index=False)
     _, summary = blind.blind_study(4, 0, ("drop",), scratch=tmp_path, progress=False, none_share=1.0)
+    assert written == [blind.case_seed({"case": k}, 0) for k in range(4)]
+    assert list(pd.read_csv(tmp_path / "cases.csv", nrows=0).columns) == old + ["synth_seed"]  # the column added
     assert summary["none_cases"] == 4 and summary["false_alarm_rate"] == 0.25
     assert summary["false_alarm_interval"] == blind.share_interval(1, 4) and summary["false_alarms_named"] == {"shape": 1}
     assert summary["accuracy_interval"] is None  # no effect drawn
+    assert summary["none_p_values"] is None  # the scores above carry no p-values
+    # Calibrated p-values are uniform; a bootstrap that understates the tail gives too many small ones.
+    even = pd.DataFrame({"truth": "none", "verdict": "none", "p_value_any": (np.arange(200) + 0.5) / 200})
+    q = blind.null_p_values(even)
+    assert q["below_0.05"] == 10 and q["median"] == pytest.approx(0.5) and q["ks_uniform_p_value"] > 0.99
+    skewed = blind.null_p_values(even.assign(p_value_any=even["p_value_any"] ** 2))
+    assert skewed["below_0.05"] == 45 and skewed["ks_uniform_p_value"] < 1e-6
     # The same scratch folder with another seed: the kept none cases are not this seed's files.
     written.clear()
+    blind.blind_study(4, 0, ("drop",), scratch=tmp_path, progress=False, none_share=1.0)
+    assert written == []  # resumed
     blind.blind_study(4, 1, ("drop",), scratch=tmp_path, progress=False, none_share=1.0)
     assert written == [blind.case_seed({"case": k}, 1) for k in range(4)]
     written.clear()

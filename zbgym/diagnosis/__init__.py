@@ -169,6 +169,10 @@ def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, 
             ranking.append({"effect": m.effect, "statistic": lr, "p_value": float((boot[k] >= lr).mean()),
                             **_scored(m, f, data, before, gap0)})
         ranking.sort(key=lambda r: -r["statistic"])
+        # The family-wise p of the largest statistic: the share of bootstrap draws whose largest
+        # statistic over all candidates reaches it. Under the sphere model it is uniform, which
+        # is what a study of none files checks (scripts/blind_diagnosis.py --none-share 1).
+        p_any = float((boot.max(axis=0) >= ranking[0]["statistic"]).mean()) if ranking else None
         winner = next((r for r in ranking if r["statistic"] > threshold and r["heldout_better"] is not False), None)
         refinement_runs = 0
         if winner is not None:
@@ -197,7 +201,7 @@ def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, 
         result = {
             "file": name,
             "verdict": winner["effect"] if winner else "none",
-            "threshold": threshold, "level": LEVEL, "bootstrap_draws": draws,
+            "threshold": threshold, "level": LEVEL, "bootstrap_draws": draws, "p_value_any": p_any,
             "ranking": [{k: v for k, v in r.items() if not k.startswith("_") and k != "after"} for r in ranking],
             "located": before["located"],
             "gap_before": _gap_summary(before, gap0, sphere_heldout, data),

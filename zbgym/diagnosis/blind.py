@@ -32,7 +32,7 @@ TARGET = 0.90  # share named right above the detection threshold
 FAILED = "failed"
 CASE_COLUMNS = ("case", "truth", "strength", "verdict", "right", "statistic", "threshold", "named_statistic",
                 "truth_statistic", "strength_found", "strength_interval", "gap_reduction", "seconds", "tests", "error",
-                "synth_seed")
+                "synth_seed", "p_value_any")
 
 
 def study_conditions(tests, repose_diameters=None) -> list[tuple[str, dict]]:
@@ -109,7 +109,7 @@ def score(case: dict, table, tests, quick: bool, workers, cache_dir, candidates=
                  progress=False, tests=list(tests))
     named = next((x for x in r["ranking"] if x["effect"] == r["verdict"]), None)
     return {**case, "verdict": r["verdict"], "right": r["verdict"] == case["truth"],
-            "statistic": r["ranking"][0]["statistic"], "threshold": r["threshold"],
+            "statistic": r["ranking"][0]["statistic"], "threshold": r["threshold"], "p_value_any": r["p_value_any"],
             "named_statistic": named["statistic"] if named else None,
             "truth_statistic": next((x["statistic"] for x in r["ranking"] if x["effect"] == case["truth"]), None),
             "strength_found": named["strength"] if named else 0.0,
@@ -171,6 +171,24 @@ def share_interval(k: int, n: int) -> list[float] | None:
     return [float(ci.low), float(ci.high)]
 
 
+def null_p_values(none: pd.DataFrame) -> dict | None:
+    """Whether the bootstrap is calibrated, from the none cases' family-wise p-values (the
+    diagnosis's `p_value_any`): under the sphere model they are uniform, so about 5 % lie below
+    0.05 (before the held-out check, which can only lower the false alarms) and a
+    Kolmogorov-Smirnov test against the uniform does not reject. The p-values are multiples of
+    1 / draws, which makes the test slightly conservative."""
+    if "p_value_any" not in none:
+        return None
+    p = pd.to_numeric(none["p_value_any"], errors="coerce").dropna().to_numpy()
+    if not len(p):
+        return None
+    from scipy.stats import kstest
+
+    below = int((p < 0.05).sum())
+    return {"cases": int(len(p)), "below_0.05": below, "below_0.05_interval": share_interval(below, len(p)),
+            "median": float(np.median(p)), "ks_uniform_p_value": float(kstest(p, "uniform").pvalue)}
+
+
 def _holds(interval, strength: float) -> bool:
     """Whether an interval (a list, or its text as cases.csv keeps it) holds `strength`."""
     lo, hi = json.loads(interval) if isinstance(interval, str) else interval
@@ -209,9 +227,10 @@ def summarise(results: pd.DataFrame) -> dict:
         "false_alarm_rate": float(alarms.mean()) if len(none) else None,
         "false_alarm_interval": share_interval(alarms.sum(), len(none)),
         "none_cases": int(len(none)),
-        # Which candidates the false alarms named: one that dominates is one whose statistic the
-        # bootstrap under the sphere model understates.
+        # Which candidates the false alarms named: one that dominates is the most flexible fit to
+        # noise, since the threshold holds for the largest statistic over all of them.
         "false_alarms_named": {v: int(n) for v, n in none.loc[alarms, "verdict"].value_counts().items()},
+        "none_p_values": null_p_values(none),
         "median_gap_reduction": float(right["gap_reduction"].median()) if len(right) else None,
         # Where named right: the share whose 95 % strength interval holds the true strength.
         "interval_coverage": float(np.mean(held)) if len(held) else None,
@@ -222,6 +241,21 @@ def summarise(results: pd.DataFrame) -> dict:
         "failed_cases": [{"case": int(r["case"]), "truth": r["truth"], "strength": float(r["strength"]),
                           "error": r["error"]} for r in failed.to_dict("records")],
     }
+
+
+def _keep_row(out: Path, row: dict):
+    """Append a case's row to cases.csv, in the file's own columns (a failed case's row has
+    fewer); a file written before a column existed is rewritten with it, so that the column is
+    not dropped from every later row."""
+    if not out.exists():
+        pd.DataFrame([row]).reindex(columns=list(CASE_COLUMNS)).to_csv(out, index=False)
+        return
+    columns = list(pd.read_csv(out, nrows=0).columns)
+    new = [c for c in CASE_COLUMNS if c in row and c not in columns]
+    if new:
+        pd.concat([pd.read_csv(out), pd.DataFrame([row])]).reindex(columns=columns + new).to_csv(out, index=False)
+    else:
+        pd.DataFrame([row]).reindex(columns=columns).to_csv(out, mode="a", header=False, index=False)
 
 
 def blind_study(cases: int, seed: int = 0, tests=("drop", "roll"), quick: bool = True, workers=1,
@@ -262,10 +296,7 @@ def blind_study(cases: int, seed: int = 0, tests=("drop", "roll"), quick: bool =
                            conditions=conditions, files=None if scratch is None else Path(scratch, "files"))
             rows.append(row)
             if out is not None:
-                # In the file's own columns (a failed case's row has fewer; an error column is
-                # written only by a file that has one).
-                columns = list(pd.read_csv(out, nrows=0).columns) if out.exists() else list(CASE_COLUMNS)
-                pd.DataFrame([row]).reindex(columns=columns).to_csv(out, mode="a", header=not out.exists(), index=False)
+                _keep_row(out, row)
             if bar is not None:
                 bar.update(1)
     if bar is not None:

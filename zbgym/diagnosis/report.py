@@ -137,7 +137,10 @@ def markdown(result, figures) -> str:
     lines += ["## Which: the candidates", "",
               f"Threshold for any effect at all: {result['threshold']:.2f} (the {result['level']:.0%} quantile of the "
               f"largest statistic over all candidates, {result['bootstrap_draws']} parametric-bootstrap draws under "
-              f"the fitted sphere model).", "",
+              f"the fitted sphere model)."
+              + (f" The largest statistic here has a family-wise bootstrap p of {result['p_value_any']:.3f} (the "
+                 f"share of draws whose largest statistic reaches it)." if result.get("p_value_any") is not None else ""),
+              "",
               "| effect | statistic | bootstrap p | held-out gap | gap reduction | strength [95 % interval] |",
               "|---|---|---|---|---|---|"]
     for r in result["ranking"]:
