@@ -75,9 +75,9 @@ def main(argv=None):
           f"median gap reduction: {summary['median_gap_reduction']}")
     if summary["none_p_values"]:
         q = summary["none_p_values"]
-        print(f"none cases' family-wise bootstrap p-values: {q['below_0.05']} of {q['cases']} below 0.05 "
-              f"(95 % interval {q['below_0.05_interval']}), median {q['median']:.2f}, "
-              f"Kolmogorov-Smirnov against the uniform p = {q['ks_uniform_p_value']:.2g}")
+        print(f"none cases' family-wise bootstrap p-values ({q['cases']}; {q['at_one']} at 1, no candidate better "
+              "than the sphere): at or below " + ", ".join(f"{lv}: {n} (95 % interval {lo:.3f}-{hi:.3f})"
+                                                           for lv, (n, (lo, hi)) in q["at_or_below"].items()))
     print(f"strength intervals holding the truth where named right: {summary['interval_coverage']} "
           f"(per effect, held of named: {summary['interval_coverage_per_effect']})")
     for f in summary["failed_cases"]:

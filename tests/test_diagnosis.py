@@ -607,12 +607,16 @@ def test_a_false_alarm_study_draws_only_none_and_gives_each_rate_an_exact_interv
     assert summary["false_alarm_interval"] == blind.share_interval(1, 4) and summary["false_alarms_named"] == {"shape": 1}
     assert summary["accuracy_interval"] is None  # no effect drawn
     assert summary["none_p_values"] is None  # the scores above carry no p-values
-    # Calibrated p-values are uniform; a bootstrap that understates the tail gives too many small ones.
-    even = pd.DataFrame({"truth": "none", "verdict": "none", "p_value_any": (np.arange(200) + 0.5) / 200})
+    # Calibrated p-values lie at or below each level in that share; an atom at 1 where nothing fits
+    # better than the sphere. A bootstrap that understates the tail gives too many small ones.
+    even = pd.DataFrame({"truth": "none", "verdict": "none",
+                         "p_value_any": np.r_[(np.arange(140) + 0.5) / 200, np.ones(60)]})
     q = blind.null_p_values(even)
-    assert q["below_0.05"] == 10 and q["median"] == pytest.approx(0.5) and q["ks_uniform_p_value"] > 0.99
+    assert q["cases"] == 200 and q["at_one"] == 60
+    assert [q["at_or_below"][k][0] for k in ("0.01", "0.05", "0.1", "0.25", "0.5")] == [2, 10, 20, 50, 100]
+    assert q["at_or_below"]["0.05"][1] == blind.share_interval(10, 200)
     skewed = blind.null_p_values(even.assign(p_value_any=even["p_value_any"] ** 2))
-    assert skewed["below_0.05"] == 45 and skewed["ks_uniform_p_value"] < 1e-6
+    assert skewed["at_or_below"]["0.05"][0] == 45
     # The same scratch folder with another seed: the kept none cases are not this seed's files.
     written.clear()
     blind.blind_study(4, 0, ("drop",), scratch=tmp_path, progress=False, none_share=1.0)
@@ -625,6 +629,28 @@ def test_a_false_alarm_study_draws_only_none_and_gives_each_rate_an_exact_interv
     script = Path(__file__).resolve().parents[1] / "scripts" / "blind_diagnosis.py"
     done = subprocess.run([sys.executable, str(script), "--none-share", "1.5"], capture_output=True, text=True)
     assert done.returncode == 2 and "--none-share must be in [0, 1]" in done.stderr and "Traceback" not in done.stderr
+
+
+@pytest.mark.parametrize("quick", [True, False])
+@pytest.mark.parametrize("effect", list(ALL_EFFECTS))
+def test_a_verdict_the_blind_checks_cannot_trust_is_flagged(effect, quick):
+    from zbgym.diagnosis import NEEDS_REPOSE, verdict_notes
+    from zbgym.diagnosis.surface import strength_nodes
+
+    assert set(NEEDS_REPOSE) <= set(ALL_EFFECTS) and verdict_notes(None, ["drop"], quick) == []
+    strong = {"effect": effect, "strength": 0.9}
+    flagged = verdict_notes(strong, ["drop", "roll"], quick)
+    assert len(flagged) == (effect in NEEDS_REPOSE)
+    if flagged:
+        assert effect in flagged[0] and "--tests drop,roll,repose" in flagged[0]
+    assert verdict_notes(strong, ["drop", "roll", "repose"], quick) == []
+    # At the lowest node of an effect that is not nested the interval is cut by the grid.
+    low = min(strength_nodes(effect, quick))
+    at_edge = verdict_notes({"effect": effect, "strength": low}, ["drop", "repose"], quick)
+    assert len(at_edge) == (not ALL_EFFECTS[effect].nested)
+    if at_edge:
+        assert f"lowest node ({low:g})" in at_edge[0]
+        assert ("full grid's lowest node" in at_edge[0]) == (min(strength_nodes(effect, False)) < low)
 
 
 def test_the_strength_interval_is_resolved_below_the_grids_step():

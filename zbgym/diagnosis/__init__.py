@@ -37,7 +37,8 @@ from ..study import STUDY_SWEEP_RANGES
 from ..synth import NOISE_SD, REPOSE_FIDELITY
 from . import stats
 from .stats import LEVEL, TIE_MARGIN, Model, fit, heldout, lack_of_fit, pool, predictions, standardized
-from .surface import CALIBRATION, DEFAULT_TESTS, SUPPORTED_TESTS, Plan, Surface, run_plan, simulated_conditions
+from .surface import (CALIBRATION, DEFAULT_TESTS, SUPPORTED_TESTS, Plan, Surface, run_plan, simulated_conditions,
+                      strength_nodes)
 
 BOOTSTRAP_DRAWS = 400
 QUICK_BOOTSTRAP_DRAWS = 200
@@ -48,6 +49,11 @@ QUICK_SURFACE_DRAWS = 100
 # strength nodes, on this grid (no two nodes closer).
 REFINE_ROUNDS = 3
 REFINE_STEP = 0.01
+# Effects the blind checks could not tell from noise without the repose: from drop, roll and
+# slip, type C rolling was never found and a size spread only near S = 1 (a recalibrated
+# sphere absorbs them), and the two named 18 of the 20 false alarms on 500 files of the sphere
+# model (docs/diagnosis.md, "False alarms"). Such a verdict without the repose is flagged.
+NEEDS_REPOSE = ("rolling_type_c", "size_spread")
 
 
 def check_inputs(table, effects=None, noise_sd=None, budget=None, quick=False, tests=None,
@@ -91,6 +97,27 @@ def check_inputs(table, effects=None, noise_sd=None, budget=None, quick=False, t
                          f"raise the budget, use --quick ({Plan(plan.tests, effects, True, fidelity).runs()} runs) "
                          f"or name fewer effects")
     return tests, skipped, effects, noise, data, plan
+
+
+def verdict_notes(winner: dict | None, tests, quick: bool) -> list[str]:
+    """What to bear in mind about the winner (a ranking entry, None for the verdict none): an
+    effect the blind checks cannot trust without the repose (NEEDS_REPOSE), and a strength at
+    the lowest node of an effect that is not nested (no weaker one was simulated, so its
+    interval is cut there: every type C false alarm of the study sat at the quick grid's 0.5)."""
+    if winner is None:
+        return []
+    effect, notes = winner["effect"], []
+    if effect in NEEDS_REPOSE and "repose" not in tests:
+        notes.append(f"{effect}: without the repose the blind checks found it rarely or never, and it named most "
+                     f"false alarms on files of the sphere model (docs/diagnosis.md, \"False alarms\"); a repose "
+                     f"measurement (--tests {','.join(tests)},repose) would confirm or reject it")
+    if not EFFECTS[effect].nested:
+        low, full_low = min(strength_nodes(effect, quick)), min(strength_nodes(effect, False))
+        if winner["strength"] <= low + REFINE_STEP:
+            notes.append(f"{effect}: the strength found, {winner['strength']:.2f}, is the grid's lowest node ({low:g}), "
+                         f"and its interval is cut there: no weaker {effect} was simulated"
+                         + (f" (the full grid's lowest node is {full_low:g})" if full_low < low else ""))
+    return notes
 
 
 def candidate_effects(effects=None) -> tuple:
@@ -197,6 +224,7 @@ def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, 
             winner["strength_interval"] = list(interval)
             winner["surface_refits"] = len(refits)
         ties = _ties(winner, ranking, threshold, sphere, sphere_fit, data, plan) if winner else []
+        notes += verdict_notes(winner, tests, quick)
         after = winner["after"] if winner else before
         result = {
             "file": name,

@@ -171,22 +171,24 @@ def share_interval(k: int, n: int) -> list[float] | None:
     return [float(ci.low), float(ci.high)]
 
 
+# The levels at which the none cases' p-values are held against their nominal share.
+P_LEVELS = (0.01, 0.05, 0.1, 0.25, 0.5)
+
+
 def null_p_values(none: pd.DataFrame) -> dict | None:
     """Whether the bootstrap is calibrated, from the none cases' family-wise p-values (the
-    diagnosis's `p_value_any`): under the sphere model they are uniform, so about 5 % lie below
-    0.05 (before the held-out check, which can only lower the false alarms) and a
-    Kolmogorov-Smirnov test against the uniform does not reject. The p-values are multiples of
-    1 / draws, which makes the test slightly conservative."""
+    diagnosis's `p_value_any`): under the sphere model a share of about `level` of them lies at
+    or below each level (before the held-out check, which can only lower the false alarms).
+    They are not uniform over [0, 1]: where no candidate fits better than the sphere (each
+    nested one at S = 0, each other worse) the largest statistic is 0, as in every bootstrap
+    draw, and p = 1, so `at_one` holds that atom."""
     if "p_value_any" not in none:
         return None
     p = pd.to_numeric(none["p_value_any"], errors="coerce").dropna().to_numpy()
     if not len(p):
         return None
-    from scipy.stats import kstest
-
-    below = int((p < 0.05).sum())
-    return {"cases": int(len(p)), "below_0.05": below, "below_0.05_interval": share_interval(below, len(p)),
-            "median": float(np.median(p)), "ks_uniform_p_value": float(kstest(p, "uniform").pvalue)}
+    at = {f"{level:g}": [int((p <= level).sum()), share_interval((p <= level).sum(), len(p))] for level in P_LEVELS}
+    return {"cases": int(len(p)), "at_or_below": at, "at_one": int((p >= 1.0).sum())}
 
 
 def _holds(interval, strength: float) -> bool:
