@@ -138,8 +138,7 @@ def markdown(result, figures) -> str:
               f"Threshold for any effect at all: {result['threshold']:.2f} (the {result['level']:.0%} quantile of the "
               f"largest statistic over all candidates, {result['bootstrap_draws']} parametric-bootstrap draws under "
               f"the fitted sphere model)."
-              + (f" The largest statistic here has a family-wise bootstrap p of {result['p_value_any']:.3f} (the "
-                 f"share of draws whose largest statistic reaches it)." if result.get("p_value_any") is not None else ""),
+              + _p_any(result),
               "",
               "| effect | statistic | bootstrap p | held-out gap | gap reduction | strength [95 % interval] |",
               "|---|---|---|---|---|---|"]
@@ -185,6 +184,15 @@ def markdown(result, figures) -> str:
 
 def _cond(c):
     return ", ".join(f"{k} {v:g}" for k, v in c.items())
+
+
+def _p_any(result) -> str:
+    """The family-wise p of the largest statistic, in words (none when no candidate was scored)."""
+    p, draws = result.get("p_value_any"), result["bootstrap_draws"]
+    if p is None:
+        return ""
+    said = f"below {1 / draws:.2g} (no draw reaches it)" if p == 0 else f"{p:.3f} (the share of draws reaching it)"
+    return f" The largest statistic here has a family-wise bootstrap p {said}."
 
 
 def write_report(result, out_dir, sphere, sphere_fit, winner, data, plan):
