@@ -653,6 +653,33 @@ def test_a_verdict_the_blind_checks_cannot_trust_is_flagged(effect, quick):
         assert ("full grid's lowest node" in at_edge[0]) == (min(strength_nodes(effect, False)) < low)
 
 
+def test_the_detection_table_counts_each_cases_files_with_exact_intervals(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import pandas as pd
+
+    from zbgym.diagnosis import blind
+
+    verdicts = {("air_drag", 0.02): ["none", "air_drag", "none", "cohesion"],
+                ("air_drag", 0.06): ["air_drag"] * 4, ("none", 0.0): ["none", "none", "shape", "none"]}
+    rows = pd.DataFrame([{"tests": "drop,roll", "truth": t, "strength": s, "verdict": v, "right": v == t}
+                         for (t, s), vs in verdicts.items() for v in vs])
+    table = blind.detection_table(rows).set_index(["truth", "strength"])
+    weak, strong, none = table.loc[("air_drag", 0.02)], table.loc[("air_drag", 0.06)], table.loc[("none", 0.0)]
+    assert (weak["files"], weak["detected"], weak["right"]) == (4, 2, 1)
+    assert weak["right_interval"] == blind.share_interval(1, 4) and weak["detected_interval"] == blind.share_interval(2, 4)
+    assert (strong["right"], strong["right_share"]) == (4, 1.0) and strong["right_interval"][1] == 1.0
+    assert (none["detected"], none["right"]) == (1, 3)  # a none file detected is a false alarm
+    png = tmp_path / "power.png"
+    blind.plot_detection(blind.detection_table(rows), png)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    script = Path(__file__).resolve().parents[1] / "scripts" / "diagnose_cases.py"
+    done = subprocess.run([sys.executable, str(script), "--case", "none", "--repeat", "0"], capture_output=True, text=True)
+    assert done.returncode == 2 and "--repeat must be >= 1" in done.stderr and "Traceback" not in done.stderr
+
+
 def test_the_strength_interval_is_resolved_below_the_grids_step():
     # A profile pinned far more tightly than the grid's step: the interval's ends lie where
     # the profile crosses the cut between grid points, not on the grid (which gave a width of 0).

@@ -148,6 +148,43 @@ def listed_study(effects: list[tuple[str, float]], tests, compare_tests=None, co
     return pd.DataFrame(rows)
 
 
+def detection_table(results: pd.DataFrame) -> pd.DataFrame:
+    """Per tests, truth and strength of named cases (listed_study's rows): how many files, how
+    many detected (a verdict other than none) and named right, each share with its exact 95 %
+    interval: the power of the diagnosis at that strength (its false-alarm rate for none)."""
+    rows = []
+    for (tests, truth, strength), g in results.groupby(["tests", "truth", "strength"], sort=True):
+        n, detected, right = len(g), int((g["verdict"] != "none").sum()), int(g["right"].sum())
+        rows.append({"tests": tests, "truth": truth, "strength": float(strength), "files": n,
+                     "detected": detected, "detected_share": detected / n,
+                     "detected_interval": share_interval(detected, n),
+                     "right": right, "right_share": right / n, "right_interval": share_interval(right, n)})
+    return pd.DataFrame(rows)
+
+
+def plot_detection(table: pd.DataFrame, path) -> None:
+    """The share named right against strength, per effect and tests, with exact 95 % intervals
+    (detection_table), and the blind check's 90 % bar."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for (tests, truth), g in table[table["truth"] != "none"].groupby(["tests", "truth"]):
+        lo, hi = (np.array([iv[k] for iv in g["right_interval"]]) for k in (0, 1))
+        y = g["right_share"].to_numpy()
+        ax.errorbar(g["strength"], y, yerr=[y - lo, hi - y], marker="o", capsize=3, label=f"{truth} ({tests})")
+    ax.axhline(TARGET, color="grey", ls="--", lw=1, label=f"{TARGET:.0%}")
+    ax.set_xlabel("strength S")
+    ax.set_ylabel("share of files named right")
+    ax.set_ylim(-0.03, 1.03)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def detection_threshold(results: pd.DataFrame, effect: str) -> float | None:
     """The least strength above which at least TARGET of `effect`'s cases are detected (a
     verdict other than none, right or wrong); None when no strength in the cases reaches it."""
