@@ -23,7 +23,8 @@ measurement's conditions, a node's contact parameter).
 
 --host asks what a second thread gains on this host without the engine: a compute-bound
 chain and a load-bound gather over --megabytes of arrays (the bed's footprint by default),
-as numba parallel loops, 1 and 2 threads paired.
+as numba parallel loops, 1 and 2 threads paired; and, on one thread, the time per square root
+and per division at full throughput (the contact law's floor).
 
     python scripts/profile_engine.py --host [--megabytes 4.8] [--repeats 5] [--json]
 """
@@ -31,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 
@@ -144,6 +146,48 @@ def _gather(src, idx, out, rounds):
             out[i] = acc
 
 
+@numba.njit(cache=True)
+def _roots(a, n):
+    """Throughput of square roots: four independent ones per element, summed."""
+    s0 = s1 = s2 = s3 = 0.0
+    for i in range(n):
+        x = a[i & 1023]
+        s0 += math.sqrt(x)
+        s1 += math.sqrt(x + 1.0)
+        s2 += math.sqrt(x + 2.0)
+        s3 += math.sqrt(x + 3.0)
+    return s0 + s1 + s2 + s3
+
+
+@numba.njit(cache=True)
+def _quotients(a, n):
+    """Throughput of divisions: four independent ones per element, summed."""
+    s0 = s1 = s2 = s3 = 0.0
+    for i in range(n):
+        x = a[i & 1023]
+        s0 += 1.0 / x
+        s1 += 2.0 / x
+        s2 += 3.0 / x
+        s3 += 5.0 / x
+    return s0 + s1 + s2 + s3
+
+
+def _divider() -> dict:
+    """ns per square root and per division when nothing else waits on them (one thread): the
+    contact law's floor, since the bed's law needs 8 and 7 of them per contact (Hertz,
+    restitution dashpot, Mindlin with its spring's rotation, type A)."""
+    a = np.random.default_rng(0).random(1024) + 1.0
+    n = 20_000_000
+    out = {}
+    for name, fn in (("sqrt", _roots), ("division", _quotients)):
+        fn(a, 10)
+        t = time.perf_counter()
+        fn(a, n)
+        out[f"ns_per_{name}"] = (time.perf_counter() - t) / (4 * n) * 1e9
+    out["ns_per_contact_floor"] = 8 * out["ns_per_sqrt"] + 7 * out["ns_per_division"]
+    return out
+
+
 def _host(megabytes: float, repeats: int) -> dict:
     """What a second thread gains on this host for loops of known kind (no engine code): the
     compute-bound chain, and the gather over `megabytes` of arrays (the bed's are 4.8 MB), as
@@ -169,7 +213,7 @@ def _host(megabytes: float, repeats: int) -> dict:
             times[threads] = (timed(_chain, chain, 2000), timed(_gather, src, idx, out, rounds))
         gains["compute-bound chain"].append(times[1][0] / times[2][0])
         gains["gather"].append(times[1][1] / times[2][1])
-    return {"megabytes": megabytes, "repeats": repeats, "gain_of_second_thread": gains}
+    return {"megabytes": megabytes, "repeats": repeats, "gain_of_second_thread": gains, "divider": _divider()}
 
 
 def _pairs(items, option) -> dict:
@@ -211,6 +255,9 @@ def main(argv=None) -> int:
             print(f"gain of the second thread, {a.repeats} paired timings, gather over {a.megabytes:g} MB:")
             for k, v in result["gain_of_second_thread"].items():
                 print(f"  {k:28s} median {np.median(v):.2f}x  ({', '.join(f'{g:.2f}' for g in v)})")
+            d = result["divider"]
+            print(f"one thread: {d['ns_per_sqrt']:.2f} ns per square root, {d['ns_per_division']:.2f} ns per division "
+                  f"at full throughput; the bed's 8 + 7 per contact: {d['ns_per_contact_floor']:.1f} ns per contact")
         return 0
     if a.threads:
         numba.set_num_threads(a.threads)
