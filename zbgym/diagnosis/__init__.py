@@ -197,8 +197,9 @@ def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, 
                             **_scored(m, f, data, before, gap0)})
         ranking.sort(key=lambda r: -r["statistic"])
         # The family-wise p of the largest statistic: the share of bootstrap draws whose largest
-        # statistic over all candidates reaches it. Under the sphere model it is uniform, which
-        # is what a study of none files checks (scripts/blind_diagnosis.py --none-share 1).
+        # statistic over all candidates reaches it. Under the sphere model about a share `level`
+        # of files lie at or below any level (with an atom at 1 where no candidate beats the
+        # sphere), which a study of none files checks (scripts/blind_diagnosis.py --none-share 1).
         p_any = float((boot.max(axis=0) >= ranking[0]["statistic"]).mean()) if ranking else None
         winner = next((r for r in ranking if r["statistic"] > threshold and r["heldout_better"] is not False), None)
         refinement_runs = 0
