@@ -217,8 +217,8 @@ def null_p_values(none: pd.DataFrame) -> dict | None:
     diagnosis's `p_value_any`): under the sphere model a share of about `level` of them lies at
     or below each level (before the held-out check, which can only lower the false alarms).
     They are not uniform over [0, 1]: where no candidate fits better than the sphere (each
-    nested one at S = 0, each other worse) the largest statistic is 0, as in every bootstrap
-    draw, and p = 1, so `at_one` holds that atom."""
+    nested one at S = 0, each other worse) the largest statistic is 0, every bootstrap draw
+    reaches it and p = 1; `at_one` counts that atom."""
     if "p_value_any" not in none:
         return None
     p = pd.to_numeric(none["p_value_any"], errors="coerce").dropna().to_numpy()
@@ -329,7 +329,7 @@ def blind_study(cases: int, seed: int = 0, tests=("drop", "roll"), quick: bool =
             kept = done.get(case["case"])
             if (kept is not None and kept["truth"] == case["truth"] and float(kept["strength"]) == case["strength"]
                     and kept.get("synth_seed") == case_seed(case, seed)):
-                rows.append(done[case["case"]])
+                rows.append(kept)
                 continue
             row = run_case(case, tests, quick, pool, None if scratch is None else Path(scratch, "runs"), seed,
                            conditions=conditions, files=None if scratch is None else Path(scratch, "files"))
