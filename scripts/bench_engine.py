@@ -186,12 +186,12 @@ def bench_times(seeds: int, log) -> dict:
 
     from zbgym.benches import BENCHES
 
-    from zbgym.benches.drop import CONVERGED_TIME_STEP_FRACTION
-    from zbgym.dem import EngineConfig
+    from zbgym.benches import drop
 
-    # The drops the diagnosis runs too: at its converged step, a clump and a granule under
-    # drag, whose flights are watched step by step to their apex (Simulation.run_until_apex).
-    converged = EngineConfig(time_step_fraction=CONVERGED_TIME_STEP_FRACTION)
+    # The drops the diagnosis runs too: at its numerics (the impact at a finer step), a clump
+    # and a granule under drag, whose flights are watched step by step to their apex
+    # (Simulation.run_until_apex).
+    converged = drop.CONVERGED
     cases = {"drop": ("drop", {}), "slip": ("slip", {}), "roll": ("roll", {}),
              "drop_shape": ("drop", {"effects": {"shape": 0.5}, "config": converged}),
              "drop_air_drag": ("drop", {"effects": {"air_drag": 0.5}, "config": converged})}

@@ -47,9 +47,9 @@ def test_drop_rebound_follows_restitution(e):
 def test_drop_looks_only_where_a_look_can_decide(monkeypatch, effects, height):
     # The fall is taken in one compiled call up to a chunk before the sheet could be reached
     # (drop._falling_chunks); a look after every chunk must give the same result, bit for bit.
-    config = EngineConfig(time_step_fraction=drop.CONVERGED_TIME_STEP_FRACTION)
+    config = drop.CONVERGED
     fast = drop.run({"e_pw": 0.3}, {"drop_height_mm": height}, seed=2, effects=effects, config=config)
-    monkeypatch.setattr(drop, "_falling_chunks", lambda z, vz, g, dt: 1)
+    monkeypatch.setattr(drop, "_falling_chunks", lambda z, vz, g, dt, chunk=drop._CHUNK: 1)
     slow = drop.run({"e_pw": 0.3}, {"drop_height_mm": height}, seed=2, effects=effects, config=config)
     assert fast.value == slow.value and fast.details == slow.details
 

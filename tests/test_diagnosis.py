@@ -17,25 +17,66 @@ from zbgym.dem import EngineConfig
 from zbgym.effects import EFFECTS as ALL_EFFECTS
 from zbgym.measurements import read_measurements
 from zbgym.synth import NOISE_SD, synthesize
+from zbgym.verify.numerics import jitter
 
 
 # ---------------------------------------------------------------- numerics below the noise
 
-def test_the_diagnosis_drop_step_puts_its_error_well_below_the_noise():
-    """At the diagnosis's step every rebound from 10 to 320 mm is within 0.3 standard errors of
-    a 5-repeat mean (default noise) of its value at a quarter of that step; at the default
-    step it is not (measured: 0.14 % at most, against 0.8 %)."""
-    se = NOISE_SD["drop"] / math.sqrt(5)
-    worst_converged, worst_default = 0.0, 0.0
-    for height in (10.0, 20.0, 40.0, 80.0, 160.0, 320.0):
-        def rebound(fraction):
-            return drop.run(conditions={"drop_height_mm": height},
-                            config=EngineConfig(time_step_fraction=fraction)).value
+def _se(test):
+    return NOISE_SD[test] / math.sqrt(5)  # of a 5-repeat mean at the default noise
 
-        fine = rebound(drop.CONVERGED_TIME_STEP_FRACTION / 4)
-        worst_converged = max(worst_converged, abs(rebound(drop.CONVERGED_TIME_STEP_FRACTION) - fine) / se)
-        worst_default = max(worst_default, abs(rebound(0.2) - fine) / se)
-    assert worst_converged < 0.3 < worst_default
+
+def test_the_diagnosis_drop_numerics_put_the_step_error_well_below_the_noise():
+    """At the diagnosis's numerics (the impact at 0.5 % of Rayleigh) every rebound from 10 to
+    320 mm, over e_pw, is within 0.15 standard errors of a 5-repeat mean of its value with the
+    impact at a quarter of that step; at one step of 5 % it is not (measured 0.14 at most,
+    against 0.69 at 320 mm)."""
+    worst_new = worst_old = 0.0
+    reference = EngineConfig(impact_time_step_fraction=drop.IMPACT_TIME_STEP_FRACTION / 4)
+    for e in (0.2, 0.437, 0.8):
+        for height in (10.0, 40.0, 160.0, 320.0):
+            def rebound(config):
+                return drop.run({"e_pw": e}, {"drop_height_mm": height}, config=config).value
+
+            fine = rebound(reference)
+            worst_new = max(worst_new, abs(rebound(drop.CONVERGED) - fine) / _se("drop"))
+            worst_old = max(worst_old, abs(rebound(EngineConfig(time_step_fraction=0.05)) - fine) / _se("drop"))
+    assert worst_new < 0.15 < 0.3 < worst_old
+
+
+def test_the_diagnosis_drop_numerics_are_smooth_in_the_parameter():
+    """A contact that ends within a step errs by where in the step it ends, so at one coarse
+    step the rebound jitters with e_pw, and the sphere's surface, interpolated between its
+    nodes, then misses its own bench (docs/diagnosis.md, "False alarms"). Measured from 320 mm
+    over e_pw 0.42-0.46: 0.06 standard errors at most at the diagnosis's numerics, 0.44 at one
+    step of 5 %."""
+    es = np.linspace(0.42, 0.46, 21)
+
+    def scanned(config):
+        return jitter(es, [drop.run({"e_pw": float(e)}, {"drop_height_mm": 320.0}, config=config).value
+                            for e in es]) / _se("drop")
+
+    assert scanned(drop.CONVERGED) < 0.1 < 0.3 < scanned(EngineConfig(time_step_fraction=0.05))
+
+
+def test_the_diagnosis_roll_numerics_are_smooth_in_the_parameter_and_converged():
+    """The roll's hops at the slope's foot at a finer step (roll.CONVERGED): over mu_r_pw the
+    120 mm distance jitters by 0.02 standard errors at most, against 0.37 at the default step
+    throughout, and lies within 0.1 of its value with the foot at a quarter of that step."""
+    from zbgym.benches import roll
+
+    mus = np.exp(np.linspace(math.log(0.0125), math.log(0.0148), 15))
+
+    def distances(config, length=120.0, mu=mus):
+        return [roll.run({"mu_r_pw": float(m)}, {"slope_length_mm": length}, config=config).value for m in mu]
+
+    new, old = distances(roll.CONVERGED), distances(None)
+    assert jitter(np.log(mus), new, log=True) / _se("roll") < 0.1
+    assert jitter(np.log(mus), old, log=True) / _se("roll") > 0.25
+    reference = EngineConfig(impact_time_step_fraction=roll.IMPACT_TIME_STEP_FRACTION / 4)
+    for length in (40.0, 120.0):
+        ours, fine = distances(roll.CONVERGED, length, mus[::7]), distances(reference, length, mus[::7])
+        assert np.max(np.abs(np.subtract(ours, fine))) / _se("roll") < 0.1
 
 
 # ---------------------------------------------------------------- statistics

@@ -433,3 +433,39 @@ def test_a_new_simulation_runs_the_machine_code_of_an_earlier_ones_argument_type
     kinds = [np.zeros(3), np.zeros(3, dtype=np.int64), readonly, np.zeros((3, 1)), np.zeros((3, 3))[:, 0],
              np.zeros((3, 3), order="F"), 1.0, 1, True]
     assert len({sim_module._argument_types((k,)) for k in kinds}) == len(kinds)
+
+
+def test_a_step_changed_between_calls_keeps_a_free_fall_exact():
+    # Velocity Verlet with a variable step (Simulation.use_time_step) still places a body under
+    # a constant force exactly: z0 - g t^2 / 2 and -g t after steps of 2e-5, then 1e-6, then 3e-5 s.
+    ball = make_sphere((0.0, 0.0, 0.5), R, 0, RHO)
+    sim = Simulation([ball], [], [GRANULE], {(0, 0): Interaction(0.5, 0.5)}, ((-1,) * 3, (1,) * 3), engine_config())
+    g = -sim.gravity[2]
+    t = 0.0
+    for dt, n in ((2e-5, 1000), (1e-6, 777), (3e-5, 500)):
+        sim.use_time_step(dt)
+        sim.run(n)
+        t += n * dt
+    assert sim.time == pytest.approx(t, rel=1e-12)
+    assert sim.b_pos[0, 2] == pytest.approx(0.5 - 0.5 * g * t * t, rel=1e-12)
+    assert sim.b_vel[0, 2] == pytest.approx(-g * t, rel=1e-12)
+    for bad in (0.0, -1e-6, math.nan, math.inf):
+        with pytest.raises(ValueError, match="time step"):
+            sim.use_time_step(bad)
+
+
+def test_the_impact_step_is_the_configured_fraction_where_finer():
+    ball = make_sphere((0.0, 0.0, 0.5), R, 0, RHO)
+
+    def sim(**config):
+        return Simulation([ball], [], [GRANULE], {(0, 0): Interaction(0.5, 0.5)}, ((-1,) * 3, (1,) * 3),
+                          EngineConfig(**config))
+
+    s = sim(impact_time_step_fraction=0.01)
+    assert s.impact_time_step() == pytest.approx(0.01 * s.rayleigh_time_step, rel=1e-15)
+    assert s.dt == pytest.approx(0.2 * s.rayleigh_time_step, rel=1e-15)  # the step itself unchanged
+    assert sim().impact_time_step() is None
+    assert sim(time_step_fraction=0.01, impact_time_step_fraction=0.05).impact_time_step() is None
+    for bad in (0.0, 1.5, -0.1):
+        with pytest.raises(ValueError, match="impact_time_step_fraction"):
+            EngineConfig(impact_time_step_fraction=bad)

@@ -180,8 +180,9 @@ def test_clump_drop_rebound_matches_lammps_fix_rigid(height):
     from dataclasses import replace
 
     from zbgym.benches import drop
-    from zbgym.benches.drop import CONVERGED_TIME_STEP_FRACTION
     from zbgym.study import STUDY_GRANULE
+
+    fraction = 0.05  # one step throughout, in both engines
 
     granule = replace(STUDY_GRANULE, aspect_ratio=1.5, spheres=3)
     for seed in (0, 2):
@@ -189,10 +190,9 @@ def test_clump_drop_rebound_matches_lammps_fix_rigid(height):
         granule.draw_diameters(rng, 1)
         q = granule.orientation(rng)
         ours = drop.run(conditions={"drop_height_mm": height}, seed=seed, effects={"shape": 0.5},
-                        config=EngineConfig(time_step_fraction=CONVERGED_TIME_STEP_FRACTION)).value
-        assert ours == pytest.approx(lmp.clump_drop_rebound_mm(height, 1.5, q), rel=5e-3)
-    sphere = drop.run(conditions={"drop_height_mm": height},
-                      config=EngineConfig(time_step_fraction=CONVERGED_TIME_STEP_FRACTION)).value
+                        config=EngineConfig(time_step_fraction=fraction)).value
+        assert ours == pytest.approx(lmp.clump_drop_rebound_mm(height, 1.5, q, time_step_fraction=fraction), rel=5e-3)
+    sphere = drop.run(conditions={"drop_height_mm": height}, config=EngineConfig(time_step_fraction=fraction)).value
     assert abs(ours - sphere) > 0.2 * sphere  # the shape, not the sphere, set the rebound
 
 

@@ -17,9 +17,8 @@ import numpy as np
 import pandas as pd
 
 from .benches import BENCHES
-from .benches.drop import CONVERGED_TIME_STEP_FRACTION
+from .benches import drop, roll
 from .benches.repose import conditions_for
-from .dem import EngineConfig
 from .measurements import condition_columns, experiment_conditions
 from .sweep import grid, sweep
 
@@ -43,9 +42,9 @@ REPOSE_FIDELITY = "fast"
 # (docs/measurements.md), at about five times the cost.
 REPOSE_STIFFNESS_SCALE = 0.1
 MAX_REPEATS = 100
-# Numerics of the synthetic laboratory: the drop at its converged step (the others converge
-# at their defaults), so that what the data show is physics, not the engine's step.
-NUMERICS = {"drop": EngineConfig(time_step_fraction=CONVERGED_TIME_STEP_FRACTION)}
+# Numerics of the synthetic laboratory: the drop's and the roll's impacts at their finer steps
+# (the others converge at their defaults), so that what the data show is physics, not the step.
+NUMERICS = {"drop": drop.CONVERGED, "roll": roll.CONVERGED}
 
 
 def repeat_seeds(seed: int, repeats: int) -> list[int]:

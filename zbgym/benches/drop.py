@@ -29,9 +29,15 @@ CONDITIONS = {
 }
 _CHUNK = 20  # steps between looks at the state
 _APEX_CALL_STEPS = 100_000  # steps per compiled call while the flight is watched
-# The time-step fraction at which a rebound is converged to 0.1 % (tests/test_diagnosis.py);
-# the default 20 % of Rayleigh leaves it 0.4-1.3 % low. Synthetic data and the diagnosis use it.
-CONVERGED_TIME_STEP_FRACTION = 0.05
+# The numerics of synthetic data and the diagnosis: the impact at 0.5 % of the Rayleigh step,
+# the flights at the default 20 % (EngineConfig.impact_time_step_fraction). A rebound is then
+# within 0.1 standard errors of a 5-repeat mean (default noise) of its value at 0.25 % throughout,
+# and smooth in e_pw to 0.03 (tests/test_diagnosis.py). At one step of 5 % it jittered with e_pw by
+# up to 0.44 of them (a contact ends somewhere within a step), and the default step leaves a
+# rebound 0.4-1.3 % low. The flights cost less at the coarse step: a sphere's drop 2.4 ms against
+# 3.4 ms at 5 % (docs/engine.md, "Impacts at a finer step").
+IMPACT_TIME_STEP_FRACTION = 0.005
+CONVERGED = EngineConfig(impact_time_step_fraction=IMPACT_TIME_STEP_FRACTION)
 
 
 def run(parameters: dict | None = None, conditions: dict | None = None, seed: int = 0,
@@ -65,15 +71,29 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
     fall_time = np.sqrt(2 * h0 / g)
     limit = sim.time + 4 * fall_time + 1.0
     touched = False
+    # The impact at its own step where the config asks for a finer one (EngineConfig.
+    # impact_time_step_fraction): from within two looks of the sheet until the granule is
+    # clear of it (past the reach of a cohesive contact too), the flights at the configured
+    # step. Under gravity alone velocity Verlet places a falling granule exactly at any step.
+    flight_dt, impact_dt = sim.dt, sim.impact_time_step()
+    # Looks through the impact as far apart in time as at the flight's step.
+    impact_chunk = _CHUNK if impact_dt is None else _CHUNK * max(1, round(flight_dt / impact_dt))
     details = {"diameter_mm": d * 1e3, "time_step_s": sim.dt}
+    if impact_dt is not None:
+        details["impact_time_step_s"] = impact_dt
     while sim.time < limit:
+        if impact_dt is not None and sim.dt != impact_dt and (
+                touched or _time_to_sheet(lowest(), float(sim.b_vel[0, 2]), g) < 2 * _CHUNK * flight_dt):
+            sim.use_time_step(impact_dt)
+        chunk = _CHUNK if sim.dt == flight_dt else impact_chunk
         # The fall in one call, except while recorded (zbgym.vtk): the same steps either way.
         falling = not touched and not observed()
-        sim.run(_CHUNK * (_falling_chunks(lowest(), float(sim.b_vel[0, 2]), g, sim.dt) if falling else 1))
+        sim.run(chunk * (_falling_chunks(lowest(), float(sim.b_vel[0, 2]), g, sim.dt, chunk) if falling else 1))
         z, vz = lowest(), float(sim.b_vel[0, 2])
         if z < 0.0:
             touched = True
-        elif touched and vz > 0.0:
+        elif touched and vz > 0.0 and z > sim.reach:  # clear of the sheet, a cohesive contact's reach too
+            sim.use_time_step(flight_dt)
             if ballistic:
                 rebound = z + vz * vz / (2 * g)
             else:
@@ -83,8 +103,9 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
                                 "rebound_speed_m_s": float(np.sqrt(2 * g * rebound)),
                                 "contact_time_s": _contact_time_estimate(sim, h0, rebound)})
             return BenchResult(NAME, OBSERVABLE, rebound * 1e3, p, c, seed, details)
-        elif touched and vz <= 0.0:
-            # Left the sheet and already falling: the granule did not bounce at all.
+        elif touched and vz <= 0.0 and z > 0.0:
+            # Left the sheet and already falling (or, cohesive, falling back within its
+            # contact's reach): the granule did not bounce at all.
             return BenchResult(NAME, OBSERVABLE, 0.0, p, c, seed, details)
     if touched and float(np.linalg.norm(sim.b_vel[0])) < 1e-3:
         details["stuck"] = True  # held by adhesion: no rebound
@@ -92,19 +113,24 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
     raise RuntimeError("drop bench: the granule neither hit nor left the sheet in the time allowed")
 
 
-def _falling_chunks(z, vz, g, dt) -> int:
-    """Chunks of _CHUNK steps the granule can fall, from lowest-point height z (m) at vertical
+def _falling_chunks(z, vz, g, dt, chunk: int = _CHUNK) -> int:
+    """Chunks of `chunk` steps the granule can fall, from lowest-point height z (m) at vertical
     speed vz, before it could reach the sheet, less one; at least 1. A look at the state
     between them would find it still in the air and change nothing, so one compiled call
     takes them all, and every later look falls on the same step as with a look per chunk (the
     same result, bit for bit: tests/test_benches.py). No falling granule can be faster:
     released at rest, it meets only gravity and drag (at the centre: no torque, so a clump does
     not turn), and velocity Verlet places it exactly under a constant force."""
-    u = max(0.0, -vz)
     if z <= 0.0:
         return 1
-    t_touch = (np.sqrt(u * u + 2.0 * g * z) - u) / g
-    return max(1, int(t_touch / dt) // _CHUNK - 1)
+    return max(1, int(_time_to_sheet(z, vz, g) / dt) // chunk - 1)
+
+
+def _time_to_sheet(z, vz, g) -> float:
+    """Time (s) before the lowest point, at height z > 0 moving at vz, could reach the sheet
+    in a fall under gravity alone (drag only slows it)."""
+    u = max(0.0, -vz)
+    return float((np.sqrt(u * u + 2.0 * g * z) - u) / g)
 
 
 def _apex_by_stepping(sim, reach):

@@ -39,6 +39,19 @@ MAX_TIME = 120.0  # s
 REST_SPEED = 1e-4  # m/s
 REST_TIME = 0.05  # s
 _CHUNK = 200
+# The foot at the impact step (_foot_at_impact_step): from FOOT_ZONE bounding radii before it
+# until FOOT_SETTLE on the sheet without a hop (a sphere's hops there last about 0.12 s), at
+# most FOOT_MAX_TIME (a clump's lobes meet the sheet all along its roll).
+FOOT_ZONE = 3.0
+FOOT_SETTLE = 0.02  # s
+FOOT_MAX_TIME = 0.3  # s
+# The numerics of synthetic data and the diagnosis: the foot at 1 % of the Rayleigh step, the
+# rest at the default 20 %. At one step of 20 % the distance jitters with mu_r_pw by up to 0.37
+# standard errors of a 5-repeat mean (default noise) at 120 mm; with the foot at 1 % by 0.02,
+# within 0.01 of the foot at 0.25 %, for 40-50 % more steps (docs/engine.md, "Impacts at a finer
+# step").
+IMPACT_TIME_STEP_FRACTION = 0.01
+CONVERGED = EngineConfig(impact_time_step_fraction=IMPACT_TIME_STEP_FRACTION)
 
 
 def loss_free_distance_mm(slope_angle_deg: float, slope_length_mm: float, mu_r: float) -> float:
@@ -46,6 +59,33 @@ def loss_free_distance_mm(slope_angle_deg: float, slope_length_mm: float, mu_r: 
     rolling friction and no loss at the foot."""
     b = math.radians(slope_angle_deg)
     return slope_length_mm * math.sin(b) / mu_r - slope_length_mm * math.cos(b)
+
+
+def _foot_at_impact_step(sim, reach: float, impact_dt: float):
+    """The granule's passage of the foot at the impact step (EngineConfig.
+    impact_time_step_fraction): it meets the sheet there at v sin(b) and hops, and each hop's
+    end errs by where in a step it falls, which at the rolling step makes the distance jitter
+    with mu_r by a third of the noise's standard error (docs/engine.md). From when its centre
+    comes within FOOT_ZONE bounding radii of the foot until it has been off the slope and on
+    the sheet for FOOT_SETTLE (every look of _CHUNK steps), or FOOT_MAX_TIME has passed, or it
+    lies still; then back at the configured step. Looks in Python: a few dozen per roll."""
+    flight_dt = sim.dt
+    while sim.b_pos[0, 0] < -FOOT_ZONE * reach and sim.time < MAX_TIME:
+        sim.run(_CHUNK)
+        if np.linalg.norm(sim.b_vel[0]) < REST_SPEED:
+            return  # still on the slope (held, or wedged): run_until_rest decides
+    sim.use_time_step(impact_dt)
+    start, since = sim.time, None
+    while sim.time - start < FOOT_MAX_TIME:
+        sim.run(_CHUNK)
+        on_sheet = bool((sim.s_pos[:, 0] > sim.s_radius).all()
+                        and (sim.s_pos[:, 2] - sim.s_radius < 0.0).any())
+        since = (since if since is not None else sim.time) if on_sheet else None
+        if since is not None and sim.time - since >= FOOT_SETTLE:
+            break
+        if np.linalg.norm(sim.b_vel[0]) < REST_SPEED:
+            break
+    sim.use_time_step(flight_dt)
 
 
 def run(parameters: dict | None = None, conditions: dict | None = None, seed: int = 0,
@@ -81,6 +121,9 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
     sim = Simulation([body], [slope, sheet], [granule.material, SILICONE], interactions(p, granule.work_of_adhesion), domain,
                      engine_config(cfg))
 
+    impact_dt = sim.impact_time_step()
+    if impact_dt is not None:
+        _foot_at_impact_step(sim, r, impact_dt)
     # Looked at every _CHUNK steps, inside the compiled call (Simulation.run_until_rest).
     still_since = sim.run_until_rest(0, r, REST_SPEED, REST_TIME, _CHUNK, MAX_TIME)
     if still_since is not None:
@@ -90,6 +133,8 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
         details = {"time_to_rest_s": still_since, "diameter_mm": d * 1e3, "time_step_s": sim.dt,
                    "loss_free_distance_mm": loss_free_distance_mm(
                        c["slope_angle_deg"], c["slope_length_mm"], p["mu_r_pw"])}
+        if impact_dt is not None:
+            details["impact_time_step_s"] = impact_dt
         if not on_sheet:
             # At rest on the slope or wedged in the foot's corner (a clump, or held by
             # adhesion): it travelled no distance on the sheet.

@@ -33,6 +33,13 @@ class EngineConfig:
     body_forces: BodyForces = field(default_factory=BodyForces)
     time_step_fraction: float = 0.2
     time_step: float | None = None  # seconds; overrides time_step_fraction when given
+    # The step, as a fraction of Rayleigh's, through the impacts a bench knows of (the drop's
+    # contact with the sheet, the roll's hops at the slope's foot), where it is finer than the
+    # step above; None: one step throughout. A contact that ends within a step errs by an
+    # amount that depends on where in the step it ends, so at a coarse step the result jitters
+    # with every parameter the contact's duration depends on (docs/engine.md, "Impacts at a
+    # finer step"). The engine keeps one step per call (Simulation.use_time_step).
+    impact_time_step_fraction: float | None = None
     skin: float | None = None  # Verlet skin in metres; default 0.3 x smallest radius
     max_overlap_fraction: float = 0.5  # overlap / radius beyond which the run is stopped
     parallel: bool | None = None  # None: parallel when there are 200 spheres or more
@@ -47,6 +54,9 @@ class EngineConfig:
             raise ValueError(f"time_step_fraction must lie in (0, 1], got {self.time_step_fraction}")
         if self.time_step is not None and not (self.time_step > 0 and math.isfinite(self.time_step)):
             raise ValueError(f"time_step must be a positive number of seconds, got {self.time_step}")
+        if self.impact_time_step_fraction is not None and not (0.0 < self.impact_time_step_fraction <= 1.0):
+            raise ValueError(f"impact_time_step_fraction must lie in (0, 1] or be None, "
+                             f"got {self.impact_time_step_fraction}")
         if not isinstance(self.law, ContactLaw) or not isinstance(self.body_forces, BodyForces):
             raise ValueError("law must be a ContactLaw and body_forces a BodyForces")
         if not (0.0 < self.max_overlap_fraction < 1.0):
@@ -163,8 +173,8 @@ class Simulation:
         particle_materials = sorted(set(int(m) for m in self.s_material))
         self.rayleigh_time_step = min(rayleigh_time_step(float(self.s_radius[self.s_material == m].min()),
                                                          self.materials[m]) for m in particle_materials)
-        self.dt = (self.config.time_step if self.config.time_step is not None
-                   else self.config.time_step_fraction * self.rayleigh_time_step)
+        self.dt = self.configured_time_step = (self.config.time_step if self.config.time_step is not None
+                                               else self.config.time_step_fraction * self.rayleigh_time_step)
         self.skin = self.config.skin if self.config.skin is not None else 0.3 * float(self.s_radius.min())
         # A JKR contact acts until its (negative) breaking overlap: the pair list reaches that
         # much further, so no acting pair is missing from it.
@@ -352,6 +362,24 @@ class Simulation:
         # The kernel indexes the watched body unchecked: a bad index would read other memory.
         if not 0 <= body < self.n_bodies:
             raise ValueError(f"body {body} is not one of 0..{self.n_bodies - 1}")
+
+    def use_time_step(self, dt: float):
+        """Step at dt seconds from the next call on. A call ends on a whole step (positions,
+        velocities and forces of one instant), so the steps before and after form velocity
+        Verlet with a variable step: exact under a constant force, second order otherwise."""
+        dt = float(dt)
+        if not (dt > 0.0 and math.isfinite(dt)):
+            raise ValueError(f"the time step must be a positive number of seconds, got {dt}")
+        self.dt = dt
+
+    def impact_time_step(self) -> float | None:
+        """The step through a bench's impacts (EngineConfig.impact_time_step_fraction of the
+        Rayleigh step), or None where it is not finer than the configured step."""
+        fraction = self.config.impact_time_step_fraction
+        if fraction is None:
+            return None
+        dt = fraction * self.rayleigh_time_step
+        return dt if dt < self.configured_time_step else None
 
     def run_for(self, seconds: float):
         self.run(int(round(seconds / self.dt)))

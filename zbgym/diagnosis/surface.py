@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 
-from ..benches.drop import CONVERGED_TIME_STEP_FRACTION
+from ..benches import drop, roll
 from ..benches.repose import conditions_for
 from ..dem import EngineConfig
 from ..effects import EFFECTS
@@ -66,12 +66,14 @@ class Calibrated:
         return self.from_axis(np.linspace(self.to_axis(self.low), self.to_axis(self.high), n))
 
 
-# The drop runs at a converged step: at the default 20 % of Rayleigh a rebound is 0.4-1.3 %
-# low, as large as the noise of a 5-repeat mean (tests/test_diagnosis.py checks the step).
+# The drop and the roll take their impacts at a finer step (drop.CONVERGED, roll.CONVERGED): at
+# one coarse step a rebound or a distance jitters with the parameter by up to 0.4 standard errors
+# of a 5-repeat mean, which no grid can interpolate, and the sphere's surface then missed its own
+# bench at the truth by a fixed pattern that the candidates fitted (docs/diagnosis.md, "False
+# alarms"; tests/test_diagnosis.py checks both numerics).
 CALIBRATION = {
-    "drop": Calibrated("e_pw", 0.15, 0.85, "linear", 13, 9, False,
-                       EngineConfig(time_step_fraction=CONVERGED_TIME_STEP_FRACTION)),
-    "roll": Calibrated("mu_r_pw", 0.01, 0.3, "log", 13, 9, True),
+    "drop": Calibrated("e_pw", 0.15, 0.85, "linear", 13, 9, False, drop.CONVERGED),
+    "roll": Calibrated("mu_r_pw", 0.01, 0.3, "log", 13, 9, True, roll.CONVERGED),
     # A board's angle is Coulomb's whatever its granules' shapes or sizes: over 12 seeds of a
     # clump or a size spread its runs scatter by 0.0001-0.004 deg (s.d. per node, measured on
     # the quick grid), against synth's 0.3 deg per repeat, so 4 runs per node pin the mean

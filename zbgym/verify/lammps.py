@@ -206,8 +206,16 @@ def drop_measurements(damping: str = "coeff_restitution", coefficient: float = 0
     default s.d.)."""
     from ..synth import DEFAULT_CONDITIONS, NOISE_SD
 
+    from ..benches.drop import IMPACT_TIME_STEP_FRACTION
+    from ..dem.materials import rayleigh_time_step
+    from ..study import GRANULE, GRANULE_DIAMETER
+
     heights = [c["drop_height_mm"] for c in DEFAULT_CONDITIONS["drop"]] if heights_mm is None else heights_mm
-    values = [({"drop_height_mm": float(h)}, drop_rebound_mm(h, damping, coefficient)) for h in heights]
+    # At the diagnosis's impact step throughout (LAMMPS keeps one step), so that the data hold
+    # the law's physics, not a step's error: at 5e-6 s a rebound errs by up to half a standard
+    # error of a 5-repeat mean.
+    dt = IMPACT_TIME_STEP_FRACTION * rayleigh_time_step(GRANULE_DIAMETER / 2, GRANULE)
+    values = [({"drop_height_mm": float(h)}, drop_rebound_mm(h, damping, coefficient, dt=dt)) for h in heights]
     return _repeat_table("drop", "rebound_height_mm", values, NOISE_SD["drop"] if noise_sd is None else noise_sd,
                          repeats, np.random.default_rng([seed, 5]))
 
@@ -241,10 +249,10 @@ def clump_drop_rebound_mm(height_mm: float, aspect_ratio: float, quaternion, sph
     those of the union of its spheres (`infile`: LAMMPS would count the overlaps twice),
     gravity on the body through `fix rigid ... gravity`, the sheet `fix wall/gran` with the
     drop's law (e_pw = e, no friction). Time step: the fraction of the sphere's Rayleigh step
-    (default: the drop's converged one)."""
+    (default: the drop's impact step, drop.IMPACT_TIME_STEP_FRACTION, throughout)."""
     from dataclasses import replace
 
-    from ..benches.drop import CONVERGED_TIME_STEP_FRACTION
+    from ..benches.drop import IMPACT_TIME_STEP_FRACTION
     from ..dem.materials import effective_shear_modulus, effective_youngs_modulus, rayleigh_time_step
     from ..granule import rotation_matrix
     from ..study import GRANULE, SILICONE, STUDY_GRANULE
@@ -267,7 +275,7 @@ def clump_drop_rebound_mm(height_mm: float, aspect_ratio: float, quaternion, sph
     e_wall, nu_wall = equivalent_wall(e_star, g_star)
     law = (f"hertz/material {e_wall:.10g} {e:.10g} {nu_wall:.10g} tangential mindlin NULL "
            f"{tangential_damping_ratio(e_star, g_star):.10g} 0.0 damping coeff_restitution")
-    fraction = CONVERGED_TIME_STEP_FRACTION if time_step_fraction is None else time_step_fraction
+    fraction = IMPACT_TIME_STEP_FRACTION if time_step_fraction is None else time_step_fraction
     dt = fraction * rayleigh_time_step(r, GRANULE)
     g = 9.81
     every = 10  # steps between samples; the apex of the lowest point moves < 1 um between them
