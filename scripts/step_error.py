@@ -3,7 +3,11 @@ jitter of the result over the calibrated parameter near the study's value and it
 distance from the same runs with the impact at a quarter of the diagnosis's step, in
 standard errors of a 5-repeat mean at synth's default noise; and the seconds per run.
 
-    python scripts/step_error.py [--points 21] [--json]
+--flights holds the diagnosis's drop (the flights at the default step) against the same drop at
+the impact step throughout, for every effect at strength 0.5 (a clump's flight turns it, drag
+bends it), from 10, 40 and 320 mm over 3 seeds.
+
+    python scripts/step_error.py [--points 21] [--flights] [--json]
 """
 from __future__ import annotations
 
@@ -22,6 +26,7 @@ from zbgym.verify.numerics import step_error
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--points", type=int, default=21, help="parameter values per scan (default 21)")
+    ap.add_argument("--flights", action="store_true", help="also the drop's flights at the default step, per effect")
     ap.add_argument("--json", action="store_true", help="one JSON object on the last line of stdout")
     args = ap.parse_args(argv)
     if args.points < 5:
@@ -50,9 +55,43 @@ def main(argv=None) -> int:
                 print(f"{test:4s} {json.dumps(c):28s} {name:30s} jitter {r['jitter_se']:.3f} se, "
                       f"from the finer step {r['from_reference_se']:.3f} se, {1e3 * r['seconds_per_run']:.1f} ms a run",
                       flush=True)
+    flights = flight_errors() if args.flights else []
     if args.json:
-        print(json.dumps({"rows": rows}))
+        print(json.dumps({"rows": rows, "flights": flights}))
     return 0
+
+
+def flight_errors() -> list[dict]:
+    """Per effect: the largest distance of the diagnosis's drop from the same drop at the impact
+    step throughout (in standard errors), and the seconds per run of each."""
+    import time
+
+    from zbgym.effects import EFFECTS
+
+    throughout = EngineConfig(time_step_fraction=drop.IMPACT_TIME_STEP_FRACTION)
+    se = NOISE_SD["drop"] / math.sqrt(5)
+    out = []
+    for effect in (None, *EFFECTS):
+        effects = None if effect is None else {effect: 0.5}
+        for config in (drop.CONVERGED, throughout):  # compiled before timing
+            drop.run(config=config, effects=effects)
+        gaps, times = [], {0: 0.0, 1: 0.0}
+        for height in (10.0, 40.0, 320.0):
+            for seed in (1, 2, 3):
+                values = []
+                for k, config in enumerate((drop.CONVERGED, throughout)):
+                    t0 = time.perf_counter()
+                    values.append(drop.run(conditions={"drop_height_mm": height}, seed=seed, config=config,
+                                           effects=effects).value)
+                    times[k] += time.perf_counter() - t0
+                gaps.append(abs(values[0] - values[1]) / se)
+        row = {"effect": effect or "none", "largest_gap_se": max(gaps), "seconds_per_run": times[0] / len(gaps),
+               "seconds_per_run_throughout": times[1] / len(gaps)}
+        out.append(row)
+        print(f"flights, {row['effect']:18s}: {row['largest_gap_se']:.3f} se from the impact step throughout; "
+              f"{1e3 * row['seconds_per_run']:.1f} ms a run against {1e3 * row['seconds_per_run_throughout']:.1f} ms",
+              flush=True)
+    return out
 
 
 if __name__ == "__main__":

@@ -59,6 +59,18 @@ def test_the_diagnosis_drop_numerics_are_smooth_in_the_parameter():
     assert scanned(drop.CONVERGED) < 0.1 < 0.3 < scanned(EngineConfig(time_step_fraction=0.05))
 
 
+@pytest.mark.parametrize("effect", ["shape", "air_drag"])
+def test_the_drops_flights_at_the_default_step_lose_nothing(effect):
+    """The diagnosis's drop flies at the default step and takes the impact at a finer one; a
+    clump's flight turns it and drag bends it, so its apex is stepped: within 0.05 standard
+    errors of the same drop at the impact step throughout (measured 0.02 at most)."""
+    throughout = EngineConfig(time_step_fraction=drop.IMPACT_TIME_STEP_FRACTION)
+    for seed in (1, 2):
+        ours, fine = (drop.run(conditions={"drop_height_mm": 320.0}, seed=seed, effects={effect: 0.5}, config=c).value
+                      for c in (drop.CONVERGED, throughout))
+        assert abs(ours - fine) / _se("drop") < 0.05
+
+
 def test_the_diagnosis_roll_numerics_are_smooth_in_the_parameter_and_converged():
     """The roll's hops at the slope's foot at a finer step (roll.CONVERGED): over mu_r_pw the
     120 mm distance jitters by 0.02 standard errors at most, against 0.37 at the default step
@@ -828,3 +840,29 @@ def test_a_diagnosis_on_a_dask_cluster_gives_the_local_result(tmp_path):
     assert local["verdict"] == remote["verdict"] == "air_drag"
     for key in ("statistic", "strength", "strength_interval", "strength_nodes_added"):
         assert remote["ranking"][0][key] == local["ranking"][0][key]
+
+
+@pytest.mark.parametrize("source", ["bench", "surface"])
+def test_the_null_check_draws_reproducible_p_values(runs_cache, source):
+    from zbgym.diagnosis.nullcheck import null_check
+
+    kw = dict(tests=("drop",), cache_dir=runs_cache, progress=False, effects=EFFECTS)
+    results, summary = null_check(4, source, **kw)
+    again, _ = null_check(4, source, **kw)
+    assert results["p_value_any"].between(0, 1).all() and len(results) == 4
+    assert results["p_value_any"].tolist() == again["p_value_any"].tolist()
+    assert summary["none_p_values"]["cases"] == 4
+    # The quick sphere surface at the study's e_pw against direct runs there: interpolation only,
+    # on the rebound's root (0.03 standard errors at most; on the rebound itself 0.26).
+    assert np.all(np.abs(summary["surface_minus_bench_se"]["drop"]) < 0.1)
+
+
+def test_the_null_check_refuses_what_it_cannot_draw():
+    from zbgym.diagnosis.nullcheck import null_check
+
+    with pytest.raises(ValueError, match="source"):
+        null_check(2, "lab")
+    with pytest.raises(ValueError, match="deterministic"):
+        null_check(2, "bench", tests=("repose",))
+    with pytest.raises(ValueError, match="files"):
+        null_check(0)

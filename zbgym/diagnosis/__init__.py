@@ -178,14 +178,8 @@ def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, 
                              f"{', '.join(broken)} failed to simulate")
             else:
                 usable.append(e)
-        sphere = Model.build("none", surfaces["none"], data)
-        sphere_fit = fit(sphere)
-        numerical = sphere.numerical  # every candidate carries the sphere's interpolation error
-        models = [Model.build(e, surfaces[e], data, numerical) for e in usable]
-        fits = [fit(m) for m in models]
-        rng = np.random.default_rng([seed, 3])
-        draws = QUICK_BOOTSTRAP_DRAWS if quick else BOOTSTRAP_DRAWS
-        threshold, boot = stats.bootstrap_threshold(sphere, sphere_fit, models, data, draws, rng)
+        sphere, sphere_fit, models, fits, threshold, boot, draws = screen(surfaces, data, usable, quick, seed)
+        numerical = sphere.numerical
 
         before = _assess(sphere, sphere_fit, data, fitted=1)
         sphere_heldout = heldout(sphere, data)
@@ -200,7 +194,7 @@ def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, 
         # statistic over all candidates reaches it. Under the sphere model about a share `level`
         # of files lie at or below any level (with an atom at 1 where no candidate beats the
         # sphere), which a study of none files checks (scripts/blind_diagnosis.py --none-share 1).
-        p_any = float((boot.max(axis=0) >= ranking[0]["statistic"]).mean()) if ranking else None
+        p_any = p_value_any(boot, ranking[0]["statistic"]) if ranking else None
         winner = next((r for r in ranking if r["statistic"] > threshold and r["heldout_better"] is not False), None)
         refinement_runs = 0
         if winner is not None:
@@ -249,6 +243,27 @@ def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, 
 
             write_report(result, out_dir, sphere, sphere_fit, winner, data, plan)
         return result
+
+
+def screen(surfaces: dict, data: dict, effects, quick: bool, seed: int):
+    """The screening: the sphere and every candidate fitted on the data, and the bootstrap of
+    the largest statistic under the fitted sphere. Returns (sphere, its fit, models, fits,
+    threshold, bootstrap statistics (candidates, draws), draws)."""
+    sphere = Model.build("none", surfaces["none"], data)
+    sphere_fit = fit(sphere)
+    numerical = sphere.numerical  # every candidate carries the sphere's interpolation error
+    models = [Model.build(e, surfaces[e], data, numerical) for e in effects]
+    fits = [fit(m) for m in models]
+    draws = QUICK_BOOTSTRAP_DRAWS if quick else BOOTSTRAP_DRAWS
+    threshold, boot = stats.bootstrap_threshold(sphere, sphere_fit, models, data, draws,
+                                                np.random.default_rng([seed, 3]))
+    return sphere, sphere_fit, models, fits, threshold, boot, draws
+
+
+def p_value_any(boot, statistic: float) -> float:
+    """The family-wise p of the largest statistic: the share of bootstrap draws whose largest
+    statistic over all candidates reaches it."""
+    return float((boot.max(axis=0) >= statistic).mean())
 
 
 def _scored(m: Model, f, data: dict, before: dict, gap0) -> dict:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,7 +37,11 @@ class Calibrated:
     scale: str  # "linear", "log" or "atan": the axis on which nodes are evenly spaced
     nodes: int  # full grid
     quick_nodes: int
-    log_output: bool  # interpolate log(observable): rolling distance ~ 1 / mu_r
+    # The observable's scale for interpolation, on which it is nearly linear in the parameter's
+    # axis: "log" for a rolling distance (~ 1 / mu_r), "sqrt" for a rebound height (~ e^2 h, so
+    # its root ~ e: on the observable itself the quick grid's surface missed its bench at the
+    # study's e_pw by 0.26 standard errors from 320 mm, on its root by 0.01), "identity".
+    output: str
     config: EngineConfig | None = None  # numerics (None: the bench's defaults)
     # Runs per node of a model without a random effect: 1 where the bench is deterministic;
     # more where the bench's own set-up scatters (a repose fill's packing is seeded).
@@ -61,6 +64,14 @@ class Calibrated:
         x = np.asarray(x, dtype=float)
         return {"linear": x, "log": np.exp(x), "atan": np.tan(x)}[self.scale]
 
+    def to_output(self, value):
+        v = np.asarray(value, dtype=float)
+        return {"identity": v, "log": np.log(np.maximum(v, 1e-9)), "sqrt": np.sqrt(np.maximum(v, 0.0))}[self.output]
+
+    def from_output(self, y):
+        y = np.asarray(y, dtype=float)
+        return {"identity": y, "log": np.exp(y), "sqrt": np.square(np.maximum(y, 0.0))}[self.output]
+
     def grid(self, quick: bool) -> np.ndarray:
         n = self.quick_nodes if quick else self.nodes
         return self.from_axis(np.linspace(self.to_axis(self.low), self.to_axis(self.high), n))
@@ -72,18 +83,18 @@ class Calibrated:
 # bench at the truth by a fixed pattern that the candidates fitted (docs/diagnosis.md, "False
 # alarms"; tests/test_diagnosis.py checks both numerics).
 CALIBRATION = {
-    "drop": Calibrated("e_pw", 0.15, 0.85, "linear", 13, 9, False, drop.CONVERGED),
-    "roll": Calibrated("mu_r_pw", 0.01, 0.3, "log", 13, 9, True, roll.CONVERGED),
+    "drop": Calibrated("e_pw", 0.15, 0.85, "linear", 13, 9, "sqrt", drop.CONVERGED),
+    "roll": Calibrated("mu_r_pw", 0.01, 0.3, "log", 13, 9, "log", roll.CONVERGED),
     # A board's angle is Coulomb's whatever its granules' shapes or sizes: over 12 seeds of a
     # clump or a size spread its runs scatter by 0.0001-0.004 deg (s.d. per node, measured on
     # the quick grid), against synth's 0.3 deg per repeat, so 4 runs per node pin the mean
     # (the rare board that tips, about 1 deg early at mu_s_pw 1.6, enters the surfaces' Monte
     # Carlo error as at 12). 12 made the clump boards three quarters of a slip file's cost.
-    "slip": Calibrated("mu_s_pw", 0.3, 1.6, "atan", 5, 4, False, random_seeds=4),
+    "slip": Calibrated("mu_s_pw", 0.3, 1.6, "atan", 5, 4, "identity", random_seeds=4),
     # The pile's angle against its rolling friction, the parameter the sphere model has to
     # absorb a shape or a size spread into. 3 runs per node for every model: the fill's
     # packing is seeded, and a pile averages over its granules' shapes and sizes.
-    "repose": Calibrated("mu_r_pp", 0.005, 0.3, "log", 4, 3, False, seeds=3, random_seeds=3,
+    "repose": Calibrated("mu_r_pp", 0.005, 0.3, "log", 4, 3, "identity", seeds=3, random_seeds=3,
                          pooled_scatter=True, costly=True),
 }
 SUPPORTED_TESTS = tuple(CALIBRATION)
@@ -312,8 +323,8 @@ class Surface:
         mean, sd, count = np.full(shape, np.nan), np.zeros(shape), np.zeros(shape, dtype=int)
         self.kurtosis = pooled_excess_kurtosis(groups.values())
         for (i, j, m), v in groups.items():
-            # The arithmetic mean (what repeats average to), on the log axis for a rolling distance.
-            mean[i, j, m] = math.log(max(v.mean(), 1e-9)) if cal.log_output else v.mean()
+            # The arithmetic mean (what repeats average to), on the output's scale (Calibrated.output).
+            mean[i, j, m] = float(cal.to_output(v.mean()))
             sd[i, j, m] = v.std(ddof=1) if len(v) > 1 else 0.0
             count[i, j, m] = len(v)
         if cal.pooled_scatter:
@@ -375,9 +386,7 @@ class Surface:
             keep = [i for i in range(n) if i != j]
             guess = PchipInterpolator(self.theta_nodes[keep], self.node_mean[:, keep, :], axis=1)(self.theta_nodes[j])
             truth = self.node_mean[:, j, :]
-            if self.cal.log_output:
-                guess, truth = np.exp(guess), np.exp(truth)
-            err.append(guess - truth)
+            err.append(self.cal.from_output(guess) - self.cal.from_output(truth))
         return np.mean(np.square(err), axis=0) / LOO_INFLATION  # (conditions, strength nodes)
 
     def evaluate(self, theta, strengths):
@@ -388,8 +397,7 @@ class Surface:
         strengths = np.asarray(strengths, dtype=float)
         mean = self._interp(self.node_mean, theta, strengths)
         sd = np.maximum(0.0, self._interp(self.node_sd, theta, strengths))
-        if self.cal.log_output:
-            mean = np.exp(mean)
+        mean = self.cal.from_output(mean)
         k = max(1, int(self.node_count.max()))
         return mean, sd, sd**2 / k
 
