@@ -51,7 +51,7 @@ REFINE_ROUNDS = 3
 REFINE_STEP = 0.01
 # Effects the blind checks could not tell from noise without the repose: from drop, roll and
 # slip, type C rolling was never found and a size spread only near S = 1 (a recalibrated
-# sphere absorbs them), and the two named 18 of the 20 false alarms on 500 files of the sphere
+# sphere absorbs them), and the two named 10 of the 15 false alarms on 500 files of the sphere
 # model (docs/diagnosis.md, "False alarms"). Such a verdict without the repose is flagged.
 NEEDS_REPOSE = ("rolling_type_c", "size_spread")
 
