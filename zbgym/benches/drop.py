@@ -37,6 +37,11 @@ _APEX_CALL_STEPS = 100_000  # steps per compiled call while the flight is watche
 # rebound 0.4-1.3 % low. The flights cost less at the coarse step: a sphere's drop 2.4 ms against
 # 3.4 ms at 5 % (docs/engine.md, "Impacts at a finer step").
 IMPACT_TIME_STEP_FRACTION = 0.005
+# The impact step for at most this long after the touch (a sphere's contact lasts about 2.5 ms):
+# a clump that rocks on the sheet without bouncing took 0.9 s a run at the impact step.
+IMPACT_MAX_TIME = 0.02  # s
+# Cached runs of an earlier drop are not reused (sweep._key).
+REVISION = 2
 CONVERGED = EngineConfig(impact_time_step_fraction=IMPACT_TIME_STEP_FRACTION)
 
 
@@ -70,7 +75,7 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
 
     fall_time = np.sqrt(2 * h0 / g)
     limit = sim.time + 4 * fall_time + 1.0
-    touched = False
+    touched, impact_over, t_touch = False, False, 0.0
     # The impact at its own step where the config asks for a finer one (EngineConfig.
     # impact_time_step_fraction): from within two looks of the sheet until the granule is
     # clear of it (past the reach of a cohesive contact too), the flights at the configured
@@ -82,15 +87,22 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
     if impact_dt is not None:
         details["impact_time_step_s"] = impact_dt
     while sim.time < limit:
-        if impact_dt is not None and sim.dt != impact_dt and (
-                touched or _time_to_sheet(lowest(), float(sim.b_vel[0, 2]), g) < 2 * _CHUNK * flight_dt):
-            sim.use_time_step(impact_dt)
+        if impact_dt is not None and not impact_over:
+            if sim.dt != impact_dt and (
+                    touched or _time_to_sheet(lowest(), float(sim.b_vel[0, 2]), g) < 2 * _CHUNK * flight_dt):
+                sim.use_time_step(impact_dt)
+            elif sim.dt == impact_dt and touched and sim.time - t_touch > IMPACT_MAX_TIME:
+                # Still on the sheet: a granule that does not bounce (a clump rocking at low
+                # e_pw, one held by adhesion) settles at the flight's step.
+                sim.use_time_step(flight_dt)
+                impact_over = True
         chunk = _CHUNK if sim.dt == flight_dt else impact_chunk
         # The fall in one call, except while recorded (zbgym.vtk): the same steps either way.
         falling = not touched and not observed()
         sim.run(chunk * (_falling_chunks(lowest(), float(sim.b_vel[0, 2]), g, sim.dt, chunk) if falling else 1))
         z, vz = lowest(), float(sim.b_vel[0, 2])
         if z < 0.0:
+            t_touch = t_touch if touched else sim.time
             touched = True
         elif touched and vz > 0.0 and z > sim.reach:  # clear of the sheet, a cohesive contact's reach too
             sim.use_time_step(flight_dt)
