@@ -78,8 +78,9 @@ def run(parameters: dict | None = None, conditions: dict | None = None, seed: in
     touched, impact_over, t_touch = False, False, 0.0
     # The impact at its own step where the config asks for a finer one (EngineConfig.
     # impact_time_step_fraction): from within two looks of the sheet until the granule is
-    # clear of it (past the reach of a cohesive contact too), the flights at the configured
-    # step. Under gravity alone velocity Verlet places a falling granule exactly at any step.
+    # clear of it (past the reach of a cohesive contact too), or IMPACT_MAX_TIME after the
+    # touch; the flights at the configured step. Under gravity alone velocity Verlet places a
+    # falling granule exactly at any step.
     flight_dt, impact_dt = sim.dt, sim.impact_time_step()
     # Looks through the impact as far apart in time as at the flight's step.
     impact_chunk = _CHUNK if impact_dt is None else _CHUNK * max(1, round(flight_dt / impact_dt))
