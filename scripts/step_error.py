@@ -14,13 +14,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 
 import numpy as np
 
 from zbgym.benches import BENCHES, drop, roll
 from zbgym.dem import EngineConfig
 from zbgym.synth import NOISE_SD
-from zbgym.verify.numerics import step_error
+from zbgym.verify.numerics import flight_errors, step_error
 
 
 def main(argv=None) -> int:
@@ -30,7 +31,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", action="store_true", help="one JSON object on the last line of stdout")
     args = ap.parse_args(argv)
     if args.points < 5:
-        print("error: --points must be at least 5 (a cubic is fitted through them)")
+        print("error: --points must be at least 5 (a cubic is fitted through them)", file=sys.stderr)
         return 2
     cases = {
         "drop": ("e_pw", np.linspace(0.42, 0.46, args.points), [{"drop_height_mm": 160.0}, {"drop_height_mm": 320.0}],
@@ -59,39 +60,6 @@ def main(argv=None) -> int:
     if args.json:
         print(json.dumps({"rows": rows, "flights": flights}))
     return 0
-
-
-def flight_errors() -> list[dict]:
-    """Per effect: the largest distance of the diagnosis's drop from the same drop at the impact
-    step throughout (in standard errors), and the seconds per run of each."""
-    import time
-
-    from zbgym.effects import EFFECTS
-
-    throughout = EngineConfig(time_step_fraction=drop.IMPACT_TIME_STEP_FRACTION)
-    se = NOISE_SD["drop"] / math.sqrt(5)
-    out = []
-    for effect in (None, *EFFECTS):
-        effects = None if effect is None else {effect: 0.5}
-        for config in (drop.CONVERGED, throughout):  # compiled before timing
-            drop.run(config=config, effects=effects)
-        gaps, times = [], {0: 0.0, 1: 0.0}
-        for height in (10.0, 40.0, 320.0):
-            for seed in (1, 2, 3):
-                values = []
-                for k, config in enumerate((drop.CONVERGED, throughout)):
-                    t0 = time.perf_counter()
-                    values.append(drop.run(conditions={"drop_height_mm": height}, seed=seed, config=config,
-                                           effects=effects).value)
-                    times[k] += time.perf_counter() - t0
-                gaps.append(abs(values[0] - values[1]) / se)
-        row = {"effect": effect or "none", "largest_gap_se": max(gaps), "seconds_per_run": times[0] / len(gaps),
-               "seconds_per_run_throughout": times[1] / len(gaps)}
-        out.append(row)
-        print(f"flights, {row['effect']:18s}: {row['largest_gap_se']:.3f} se from the impact step throughout; "
-              f"{1e3 * row['seconds_per_run']:.1f} ms a run against {1e3 * row['seconds_per_run_throughout']:.1f} ms",
-              flush=True)
-    return out
 
 
 if __name__ == "__main__":

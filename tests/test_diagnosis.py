@@ -29,8 +29,8 @@ def _se(test):
 def test_the_diagnosis_drop_numerics_put_the_step_error_well_below_the_noise():
     """At the diagnosis's numerics (the impact at 0.5 % of Rayleigh) every rebound from 10 to
     320 mm, over e_pw, is within 0.15 standard errors of a 5-repeat mean of its value with the
-    impact at a quarter of that step; at one step of 5 % it is not (measured 0.14 at most,
-    against 0.69 at 320 mm)."""
+    impact at a quarter of that step; at one step of 5 % it is not (measured 0.11 at most,
+    against 0.64)."""
     worst_new = worst_old = 0.0
     reference = EngineConfig(impact_time_step_fraction=drop.IMPACT_TIME_STEP_FRACTION / 4)
     for e in (0.2, 0.437, 0.8):
