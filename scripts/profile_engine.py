@@ -1,5 +1,7 @@
 """Where the engine's time goes on the standard settled bed (scripts/bench_engine.py's).
 
+The measurements are zbgym.verify.profile's; this script parses the options and prints them.
+
 Measured, not modelled: the bed's S steps are timed as a whole, with the time in the
 compiled step kernel, in neighbour-list rebuilds (Python + numba, between kernel calls)
 and the rest (Python between calls) accumulated by wrapping the simulation's own methods.
@@ -32,188 +34,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
-import time
 
 import numba
 import numpy as np
 
-from zbgym.dem import BodyForces, EngineConfig, Simulation, make_sphere
-from zbgym.dem.scenes import BED_DIAMETER, BED_INTERACTION, BED_MATERIAL, bed_simulation
-from zbgym.dem.walls import Plane
-
-
-def _timed(sim):
-    spent = {"kernel": 0.0, "rebuild": 0.0}
-    kernel, rebuild = sim._kernel_call, sim._rebuild
-
-    def k(*args):
-        t = time.perf_counter()
-        try:
-            return kernel(*args)
-        finally:
-            spent["kernel"] += time.perf_counter() - t
-
-    def r():
-        t = time.perf_counter()
-        try:
-            return rebuild()
-        finally:
-            spent["rebuild"] += time.perf_counter() - t
-
-    sim._kernel_call, sim._rebuild = k, r
-    return spent
-
-
-def _spread(n, walls: bool):
-    """n spheres 3 diameters apart, at rest, no gravity: no contact ever forms."""
-    side = int(np.ceil(n ** (1 / 3)))
-    idx = np.arange(n)
-    pos = np.stack([idx % side, (idx // side) % side, idx // side**2], axis=1) * 3 * BED_DIAMETER + 0.01
-    span = side * 3 * BED_DIAMETER + 0.02
-    w = ([Plane((0, 0, 0), (0, 0, 1), 0), Plane((0, 0, 0), (1, 0, 0), 0), Plane((span, 0, 0), (-1, 0, 0), 0),
-          Plane((0, 0, 0), (0, 1, 0), 0), Plane((0, span, 0), (0, -1, 0), 0)] if walls else [])
-    cfg = EngineConfig(body_forces=BodyForces(gravity=(0.0, 0.0, 0.0)))
-    sim = Simulation([make_sphere(p, BED_DIAMETER / 2, 0, BED_MATERIAL.density) for p in pos], w, [BED_MATERIAL],
-                     {(0, 0): BED_INTERACTION}, ((-0.01,) * 3, (span + 0.01,) * 3), cfg)
-    return sim
-
-
-def _repose(seed: int, fidelity: str = "paper", effects: dict | None = None, conditions: dict | None = None,
-            parameters: dict | None = None) -> dict:
-    from zbgym.benches import repose
-    from zbgym.dem import neighbors, simulation
-
-    repose.run(fidelity="tiny", effects=effects)  # compile or load the kernels outside the timing
-    repose.prepare(fidelity=fidelity, seed=seed, effects=effects, conditions=conditions).sim.run(1)  # parallel too
-    spent = {"kernel": 0.0, "rebuild": 0.0, "search": 0.0, "calls": 0, "rebuilds": 0}
-    cls = simulation.Simulation
-    kernel, rebuild, search = cls._kernel_call, cls._rebuild, neighbors.build_pairs
-
-    def timed(fn, key, count=None):
-        def call(*args):
-            t = time.perf_counter()
-            try:
-                return fn(*args)
-            finally:
-                spent[key] += time.perf_counter() - t
-                if count:
-                    spent[count] += 1
-        return call
-
-    cls._kernel_call, cls._rebuild = timed(kernel, "kernel", "calls"), timed(rebuild, "rebuild", "rebuilds")
-    simulation.build_pairs = timed(search, "search")
-    try:
-        t0 = time.perf_counter()
-        r = repose.run(parameters, fidelity=fidelity, seed=seed, effects=effects, conditions=conditions)
-        total = time.perf_counter() - t0
-    finally:
-        cls._kernel_call, cls._rebuild, simulation.build_pairs = kernel, rebuild, search
-    steps, n, spheres = r.details["steps"], r.conditions["n_granules"], len(r.extra["radii"])
-    rows = {"step kernel": spent["kernel"],
-            "neighbour-list rebuilds: cell-list search": spent["search"],
-            "neighbour-list rebuilds: history, pair tables": spent["rebuild"] - spent["search"],
-            "Python (procedure, silhouette)": total - spent["kernel"] - spent["rebuild"]}
-    return {"seed": seed, "fidelity": fidelity, "effects": effects or {}, "conditions": conditions or {},
-            "parameters": parameters or {},
-            "seconds": total, "spheres": spheres, "kernel_ns_per_sphere_step": spent["kernel"] / (steps * spheres) * 1e9, "steps": steps, "granules": n, "angle_deg": r.value,
-            "kernel_calls": spent["calls"], "rebuilds": spent["rebuilds"], "breakdown_s": rows,
-            "kernel_ns_per_particle_step": spent["kernel"] / (steps * n) * 1e9,
-            "ms_per_rebuild": spent["rebuild"] / max(1, spent["rebuilds"]) * 1e3}
-
-
-@numba.njit(parallel=True, cache=True)
-def _chain(a, rounds):
-    """Compute-bound: a latency-bound multiply-add chain per element, no memory traffic."""
-    for _ in range(rounds):
-        for i in numba.prange(a.shape[0]):
-            x = a[i]
-            for _k in range(40):
-                x = x * 0.999999 + 1e-7
-            a[i] = x
-
-
-@numba.njit(parallel=True, cache=True)
-def _gather(src, idx, out, rounds):
-    """Load-bound, as the pair loop: each element sums 8 rows of `src` near its own index."""
-    for _ in range(rounds):
-        for i in numba.prange(out.shape[0]):
-            acc = 0.0
-            for q in range(8):
-                j = idx[i * 8 + q]
-                acc += src[j, 0] * src[j, 1] + src[j, 2]
-            out[i] = acc
-
-
-@numba.njit(cache=True)
-def _roots(a, n):
-    """Throughput of square roots: four independent ones per element, summed."""
-    s0 = s1 = s2 = s3 = 0.0
-    for i in range(n):
-        x = a[i & 1023]
-        s0 += math.sqrt(x)
-        s1 += math.sqrt(x + 1.0)
-        s2 += math.sqrt(x + 2.0)
-        s3 += math.sqrt(x + 3.0)
-    return s0 + s1 + s2 + s3
-
-
-@numba.njit(cache=True)
-def _quotients(a, n):
-    """Throughput of divisions: four independent ones per element, summed."""
-    s0 = s1 = s2 = s3 = 0.0
-    for i in range(n):
-        x = a[i & 1023]
-        s0 += 1.0 / x
-        s1 += 2.0 / x
-        s2 += 3.0 / x
-        s3 += 5.0 / x
-    return s0 + s1 + s2 + s3
-
-
-def _divider() -> dict:
-    """ns per square root and per division when nothing else waits on them (one thread): the
-    contact law's floor, since the bed's law needs 8 and 7 of them per contact (Hertz,
-    restitution dashpot, Mindlin with its spring's rotation, type A)."""
-    a = np.random.default_rng(0).random(1024) + 1.0
-    n = 20_000_000
-    out = {}
-    for name, fn in (("sqrt", _roots), ("division", _quotients)):
-        fn(a, 10)
-        t = time.perf_counter()
-        fn(a, n)
-        out[f"ns_per_{name}"] = (time.perf_counter() - t) / (4 * n) * 1e9
-    out["ns_per_contact_floor"] = 8 * out["ns_per_sqrt"] + 7 * out["ns_per_division"]
-    return out
-
-
-def _host(megabytes: float, repeats: int) -> dict:
-    """What a second thread gains on this host for loops of known kind (no engine code): the
-    compute-bound chain, and the gather over `megabytes` of arrays (the bed's are 4.8 MB), as
-    numba parallel loops. Each repeat times 1 and then 2 threads, so the gains are paired."""
-    n = max(1000, int(megabytes * 1e6 / 88))  # 24 B of src and 64 B of indices per element
-    rng = np.random.default_rng(0)
-    src = rng.random((n, 3))
-    idx = (np.repeat(np.arange(n), 8) + rng.integers(-64, 65, n * 8)) % n
-    out, chain = np.zeros(n), np.ones(4000)
-    rounds = max(2, int(100 / megabytes))
-
-    def timed(fn, *args):
-        fn(*args[:-1], 1)  # compiled and warm
-        t = time.perf_counter()
-        fn(*args)
-        return time.perf_counter() - t
-
-    gains = {"compute-bound chain": [], "gather": []}
-    for _ in range(repeats):
-        times = {}
-        for threads in (1, 2):
-            numba.set_num_threads(threads)
-            times[threads] = (timed(_chain, chain, 2000), timed(_gather, src, idx, out, rounds))
-        gains["compute-bound chain"].append(times[1][0] / times[2][0])
-        gains["gather"].append(times[1][1] / times[2][1])
-    return {"megabytes": megabytes, "repeats": repeats, "gain_of_second_thread": gains, "divider": _divider()}
+from zbgym.verify import profile
 
 
 def _pairs(items, option) -> dict:
@@ -248,7 +74,7 @@ def main(argv=None) -> int:
         if not (a.megabytes > 0 and a.repeats >= 1):
             print("error: --megabytes must be > 0 and --repeats >= 1", file=sys.stderr)
             return 2
-        result = _host(a.megabytes, a.repeats)
+        result = profile.host(a.megabytes, a.repeats)
         if a.json:
             print(json.dumps(result))
         else:
@@ -264,7 +90,7 @@ def main(argv=None) -> int:
     if a.repose:
         try:
             effects, conditions = (_pairs(a.effect, "--effect"), _pairs(a.condition, "--condition"))
-            result = _repose(a.seed, a.fidelity, effects, conditions, _pairs(a.parameter, "--parameter"))
+            result = profile.repose_breakdown(a.seed, a.fidelity, effects, conditions, _pairs(a.parameter, "--parameter"))
         except ValueError as err:
             print(f"error: {err}", file=sys.stderr)
             return 2
@@ -282,40 +108,14 @@ def main(argv=None) -> int:
     if a.particles < 8 or a.steps < 100:
         print("error: --particles must be >= 8 and --steps >= 100", file=sys.stderr)
         return 2
-    sim = bed_simulation(a.particles)
-    sim.run_for(0.7)  # settle (as the speed benchmark does)
-    spent = _timed(sim)
-    r0 = sim.n_rebuilds
-    t0 = time.perf_counter()
-    sim.run(a.steps)
-    total = time.perf_counter() - t0
-    rebuilds = sim.n_rebuilds - r0
-    contacts = sim.mean_contacts()
-    free = {}
-    for walls in (True, False):
-        s = _spread(a.particles, walls)
-        s.run(10)  # compile this path's variant, if any
-        t = time.perf_counter()
-        s.run(a.steps)
-        free[walls] = time.perf_counter() - t
-    ns = a.particles * a.steps * 1e-9
-    rows = {
-        "kick, drift, body update (no contacts, no walls)": free[False],
-        "wall tests of spheres away from the walls": free[True] - free[False],
-        "pair forces, wall contacts, history and gather": spent["kernel"] - free[True],
-        "neighbour-list rebuilds": spent["rebuild"],
-        "Python between kernel calls": total - spent["kernel"] - spent["rebuild"],
-    }
-    result = {"particles": a.particles, "steps": a.steps, "threads": numba.get_num_threads(),
-              "seconds": total, "particle_steps_per_s": a.particles * a.steps / total,
-              "mean_contacts": contacts, "rebuilds": rebuilds,
-              "breakdown_s": rows, "breakdown_ns_per_particle_step": {k: v / ns for k, v in rows.items()}}
+    result = profile.bed_breakdown(a.particles, a.steps)
+    rows, total, ns = result["breakdown_s"], result["seconds"], a.particles * a.steps * 1e-9
     if a.json:
         print(json.dumps(result))
     else:
         print(f"{a.particles} granules, {a.steps} steps, {result['threads']} threads: {total:.2f} s, "
-              f"{result['particle_steps_per_s']:.3e} particle-steps/s, {contacts:.2f} contacts per granule, "
-              f"{rebuilds} rebuilds")
+              f"{result['particle_steps_per_s']:.3e} particle-steps/s, {result['mean_contacts']:.2f} contacts per granule, "
+              f"{result['rebuilds']} rebuilds")
         for k, v in rows.items():
             print(f"  {k:48s} {v:7.2f} s  {100 * v / total:5.1f} %  {v / ns:6.1f} ns per particle-step")
     return 0

@@ -1,7 +1,6 @@
 """One contract for every calibrator, and the response-surface statistics."""
 import subprocess
 import sys
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -10,6 +9,7 @@ import pytest
 
 import zbgym  # noqa: F401
 from calibrators import CALIBRATORS, CCDRSM, GPBO, calibrate, central_composite, fit_quadratic, space_of
+from .helpers import SCRIPTS
 
 SPACE_1D = {"e_pw": (0.3, 0.7)}
 SPACE_2D = {"a": (0.0, 1.0), "b": (10.0, 20.0)}
@@ -366,7 +366,7 @@ def test_compete_rejects_bad_input(tmp_path, args, message):
 
 
 def _surrogate(args):
-    script = Path(__file__).resolve().parents[1] / "scripts" / "surrogate_repose.py"
+    script = SCRIPTS / "surrogate_repose.py"
     return subprocess.run([sys.executable, str(script), *args], capture_output=True, text=True,
                           timeout=600, cwd=script.parents[1])
 

@@ -18,6 +18,7 @@ from zbgym.effects import EFFECTS as ALL_EFFECTS
 from zbgym.measurements import read_measurements
 from zbgym.synth import NOISE_SD, synthesize
 from zbgym.verify.numerics import jitter
+from .helpers import SCRIPTS
 
 
 # ---------------------------------------------------------------- numerics below the noise
@@ -621,7 +622,6 @@ def test_a_false_alarm_study_draws_only_none_and_gives_each_rate_an_exact_interv
 
     import pandas as pd
     import sys
-    from pathlib import Path
 
     from zbgym.diagnosis import blind
 
@@ -679,7 +679,7 @@ def test_a_false_alarm_study_draws_only_none_and_gives_each_rate_an_exact_interv
     written.clear()
     blind.blind_study(4, 1, ("drop",), scratch=tmp_path, progress=False, none_share=1.0)
     assert written == []  # and a rerun of that seed resumes
-    script = Path(__file__).resolve().parents[1] / "scripts" / "blind_diagnosis.py"
+    script = SCRIPTS / "blind_diagnosis.py"
     done = subprocess.run([sys.executable, str(script), "--none-share", "1.5"], capture_output=True, text=True)
     assert done.returncode == 2 and "--none-share must be in [0, 1]" in done.stderr and "Traceback" not in done.stderr
 
@@ -709,7 +709,6 @@ def test_a_verdict_the_blind_checks_cannot_trust_is_flagged(effect, quick):
 def test_the_detection_table_counts_each_cases_files_with_exact_intervals(tmp_path):
     import subprocess
     import sys
-    from pathlib import Path
 
     import pandas as pd
 
@@ -728,7 +727,7 @@ def test_the_detection_table_counts_each_cases_files_with_exact_intervals(tmp_pa
     png = tmp_path / "power.png"
     blind.plot_detection(blind.detection_table(rows), png)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    script = Path(__file__).resolve().parents[1] / "scripts" / "diagnose_cases.py"
+    script = SCRIPTS / "diagnose_cases.py"
     done = subprocess.run([sys.executable, str(script), "--case", "none", "--repeat", "0"], capture_output=True, text=True)
     assert done.returncode == 2 and "--repeat must be >= 1" in done.stderr and "Traceback" not in done.stderr
 

@@ -8,6 +8,7 @@ from zbgym.benches import repose, silhouette
 from zbgym.dem import EngineConfig, Interaction, Plane, Simulation, SimulationError, make_sphere
 from zbgym.study import GRANULE, SILICONE, STUDY_GRANULE
 from zbgym.dem.model import M_WIDTH
+from .helpers import load_script
 
 R = 2.5635e-3
 
@@ -165,14 +166,7 @@ def test_strongly_damped_corner_of_the_box_runs():
 
 
 def _scatter_script():
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "scripts" / "repose_scatter.py"
-    spec = importlib.util.spec_from_file_location("repose_scatter", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("repose_scatter")
 
 
 def test_scatter_script_fits_the_power_law_it_is_given():

@@ -242,3 +242,20 @@ def test_repose_procedure_runs_the_same_in_lammps():
     assert run["lifted_mm"] == pytest.approx(z.details["lifted_mm"], abs=2.0)
     assert run["lifted_mm"] < setup.tube_height * 1e3 - 10
     assert 0.2 * z.details["granules"] < run["granules"] <= len(setup.sim.b_pos)
+
+
+def test_speed_race_runs_the_same_bed_in_lammps():
+    """The race's LAMMPS deck (verify.lammps.bed_run, as scripts/bench_engine.py --vs-lammps
+    runs it) is the same settled bed: two ranks split it side by side (grid 2 by 1 by 1), every
+    granule kept, and after the deck's 500 + 300 steps its granules lie where zbgym's do (median
+    0.0002 R apart, mean height 3e-5 relative; without gravity or a wall the bed would move by
+    more than these bounds)."""
+    sim = bed_simulation(800)
+    sim.run_for(0.3)
+    run = lmp.bed_run(sim, 300, ranks=2)
+    assert run["grid"] == "2 by 1 by 1" and run["atoms"] == 800 and run["steps"] == 300
+    assert any(line.startswith("processors * * 1") for line in run["deck"].splitlines())
+    sim.run(500 + 300)
+    apart = np.linalg.norm(run["positions"] - sim.b_pos, axis=1) / R
+    assert np.median(apart) < 0.005
+    assert abs(run["positions"][:, 2].mean() / sim.b_pos[:, 2].mean() - 1) < 1e-4

@@ -342,6 +342,67 @@ def clump_drop_measurements(aspect_ratio: float = 1.5, spheres: int = 3, e: floa
                          repeats, np.random.default_rng([seed, 5]))
 
 
+def bed_deck(sim, steps: int, newton: str = "on") -> tuple[str, str]:
+    """(deck, data file name) of the speed race's settled bed (zbgym.dem.scenes.bed_simulation)
+    as a LAMMPS user would set it up: the same law (sds rolling at type A's steady torque),
+    skin and time step, the bed's floor and side walls as `wall/gran` planes, ranks side by
+    side (`processors * * 1`: a split in z would give the upper rank an almost empty half),
+    `newton` pair on (LAMMPS's default) or off; 500 warm-up steps, then `steps` timed ones."""
+    from ..dem.materials import effective_shear_modulus, effective_youngs_modulus
+    from ..dem.scenes import BED_INTERACTION, BED_MATERIAL
+
+    side = float(sim.w_geom0[2, 0])  # the +x wall
+    m = BED_MATERIAL
+    xt = tangential_damping_ratio(effective_youngs_modulus(m, m), effective_shear_modulus(m, m))
+    e, mu, mu_r = BED_INTERACTION.restitution, BED_INTERACTION.static_friction, BED_INTERACTION.rolling_friction
+    # sds saturates at mu_roll R_eff F_n: R_eff = R/2 between equal spheres, R on a wall.
+    law_pp = granular_law(m.youngs_modulus, e, m.poisson_ratio, xt, mu, 2 * mu_r, 1000.0, 0.0)
+    law_w = granular_law(m.youngs_modulus, e, m.poisson_ratio, xt, mu, mu_r, 1000.0, 0.0)
+    data = "bed.data"
+    deck = granular_deck(law_pp, sim.dt, sim.skin, f"""fix wz all wall/gran granular {law_w} zplane 0.0 NULL
+fix wx all wall/gran granular {law_w} xplane 0.0 {side}
+fix wy all wall/gran granular {law_w} yplane 0.0 {side}
+fix g all gravity 9.81 vector 0 0 -1
+thermo 1000
+run 500
+run {steps}""", data_file=data, newton=newton)
+    # ranks side by side: the processor grid is set before the box is read
+    deck = deck.replace("read_data", "processors * * 1\nread_data", 1)
+    return deck, data
+
+
+def bed_box(sim):
+    """The bed's walls in x and y, and z from just below the floor to 3 diameters above the
+    highest granule: the box a LAMMPS user would give a settled bed (not the zbgym domain's
+    empty headroom, which would leave a rank split in z nearly idle)."""
+    from ..dem.scenes import BED_DIAMETER
+
+    side = float(sim.w_geom0[2, 0])
+    pad = 0.5 * BED_DIAMETER
+    top = float(sim.b_pos[:, 2].max()) + 3 * BED_DIAMETER
+    return (-pad, -pad, -pad), (side + pad, side + pad, top)
+
+
+def bed_run(sim, steps: int, ranks: int, newton: str = "on") -> dict:
+    """bed_deck(sim) run in LAMMPS from the bed's positions and velocities: particle-steps per
+    second of the timed run (LAMMPS's own "Loop time"), its version, atoms, processor grid,
+    box and deck, and the granules' positions at the end (id-sorted, as zbgym's)."""
+    from ..dem.scenes import BED_DIAMETER, BED_MATERIAL
+
+    deck, data = bed_deck(sim, steps, newton)
+    deck += "\nwrite_dump all custom final.dump id x y z modify format float %.12g\n"
+    lo, hi = bed_box(sim)
+    log, out = run_deck(deck, {data: data_text(sim.b_pos, sim.b_vel, BED_DIAMETER, BED_MATERIAL.density, lo, hi)},
+                        ranks=ranks)
+    seconds, n = loop_time(log)
+    version = next((line.strip() for line in log.splitlines() if line.startswith("LAMMPS (")), "LAMMPS (unknown)")
+    atoms = re.findall(r"(\d+) atoms", log)
+    grid = re.findall(r"(\d+ by \d+ by \d+) MPI processor grid", log)
+    return {"rate": len(sim.b_pos) * n / seconds, "steps": n, "version": version,
+            "atoms": int(atoms[-1]) if atoms else None, "grid": grid[-1] if grid else None,
+            "box": [list(lo), list(hi)], "deck": deck, "positions": read_dump(out["final.dump"])[:, 1:4]}
+
+
 def repose_deck(setup, ranks_side_by_side: bool = True, newton: str = "off") -> tuple[str, dict[str, str]]:
     """The repose test of `setup` (zbgym.benches.repose.prepare) as a LAMMPS deck and its data
     file: the same granules at the same places, the same laws (particle-particle and

@@ -1,0 +1,75 @@
+"""zbgym.verify.speed's helpers and scripts/bench_engine.py's refusals (the timings themselves
+are measurements, run by the script, never by a test)."""
+import numpy as np
+import pytest
+
+from zbgym.dem.scenes import bed_simulation
+from zbgym.verify import profile, speed
+
+from .helpers import load_script
+
+
+def test_cost_exponent_recovers_a_power_law():
+    n = np.array([1000, 4000, 16000, 64000])
+    assert speed.cost_exponent(n, 3e-9 * n) == pytest.approx(1.0, abs=1e-12)
+    assert speed.cost_exponent(n, 2e-12 * n**1.3) == pytest.approx(1.3, abs=1e-12)
+    assert speed.cost_exponent([4000], [1e-3]) is None
+
+
+def test_morton_order_follows_the_z_curve():
+    # The 8 cells of a 2 x 2 x 2 block in Z order: x is the fastest bit, then y, then z.
+    cells = np.array([[x, y, z] for z in (0, 1) for y in (0, 1) for x in (0, 1)], dtype=float)
+    shuffled = np.random.default_rng(1).permutation(8)
+    order = speed.morton_order(cells[shuffled] + 0.5, 1.0)
+    assert np.array_equal(cells[shuffled][order], cells)
+    # A second block further along x comes after the whole first one.
+    far = np.vstack([cells + [2, 0, 0], cells])
+    assert np.array_equal(speed.morton_order(far, 1.0)[:8], np.arange(8, 16))
+
+
+def test_engine_bytes_grow_with_the_bed():
+    small, large = bed_simulation(400), bed_simulation(1600)
+    assert 0 < speed.engine_bytes(small) < speed.engine_bytes(large)
+    assert speed.engine_bytes(large) / 1600 == pytest.approx(speed.engine_bytes(small) / 400, rel=0.3)
+
+
+@pytest.fixture(scope="module")
+def bench_engine():
+    return load_script("bench_engine")
+
+
+@pytest.mark.parametrize("argv, names", [
+    (["--steps", "0"], "--steps"),
+    (["--ranks", "1,x"], "--ranks"),
+    (["--ranks", "0"], "--ranks"),
+    (["--scaling", "1000,lots"], "--scaling"),
+    (["--storage-order", "-5"], "--storage-order"),
+    (["--repose", "--seeds", "0"], "--seeds"),
+])
+def test_bench_engine_refuses_bad_input(bench_engine, capsys, argv, names):
+    assert bench_engine.main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error:") and names in err
+
+
+def test_the_profiles_lattice_has_no_contacts():
+    """The bed's kernel is split by running the same spheres without contacts: the lattice
+    must stay contact-free, walls or not."""
+    for walls in (True, False):
+        sim = profile.spread_lattice(300, walls)
+        sim.run(200)
+        assert sim.mean_contacts() == 0.0
+        assert np.array_equal(sim.b_vel, np.zeros_like(sim.b_vel))
+
+
+def test_repose_profile_times_the_same_evaluation():
+    """Timing a repose evaluation by wrapping the simulation's methods leaves its result as it
+    is, bit for bit, and the parts add up to the whole."""
+    from zbgym.benches import repose
+
+    cond = {"fill_height_mm": 20}
+    plain = repose.run(fidelity="tiny", seed=3, conditions=cond)
+    timed = profile.repose_breakdown(3, "tiny", conditions=cond)
+    assert timed["angle_deg"] == plain.value and timed["steps"] == plain.details["steps"]
+    assert sum(timed["breakdown_s"].values()) == pytest.approx(timed["seconds"], rel=1e-9)
+    assert timed["kernel_calls"] > 0 and timed["rebuilds"] > 0

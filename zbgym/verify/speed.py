@@ -1,0 +1,228 @@
+"""The engine's speed measurements: the settled bed against LAMMPS, the cost against the number
+of granules, the cost of the order granules are stored in, the single-granule benches and the
+`paper` angle of repose against LAMMPS. `scripts/bench_engine.py` prints them; docs/engine.md
+holds the figures.
+
+Every function takes `log` (a print-like callable) for its progress lines and returns a dict
+of measured numbers. Timings are wall-clock after compilation (each function runs its kernels
+once before it times them).
+"""
+from __future__ import annotations
+
+import math
+import statistics
+import time
+
+import numpy as np
+
+from ..dem import Simulation, make_sphere
+from ..dem.scenes import BED_DIAMETER, BED_INTERACTION, BED_MATERIAL, bed_simulation
+
+# The deck lines printed beside the race's figures (what a reader needs to judge the set-up).
+KEY_LINES = ("processors", "pair_style", "pair_coeff", "timestep", "neighbor", "neigh_modify", "fix wz", "newton",
+             "comm_modify")
+BED_SETTLE_S = 0.7
+
+
+def engine_bytes(sim) -> int:
+    """Bytes of every array the simulation holds (state, pair list, history, walls)."""
+    return int(sum(v.nbytes for v in vars(sim).values() if isinstance(v, np.ndarray)))
+
+
+def cost_exponent(particles, seconds_per_step) -> float | None:
+    """The slope of log(cost per step) against log(N), least squares: 1 is linear; None for
+    fewer than two sizes."""
+    if len(particles) < 2:
+        return None
+    return float(np.polyfit(np.log(particles), np.log(seconds_per_step), 1)[0])
+
+
+def _wide_bed(n: int):
+    # The bed grows sideways (10 layers at every size), as a wider bin would, so that every
+    # size settles alike and the contacts per granule stay the same.
+    return bed_simulation(n, per_side=max(1, int(round((n / 10) ** 0.5))))
+
+
+def bed_race(particles: int, steps: int, ranks=(1, 2), lammps: bool = True, log=print) -> dict:
+    """zbgym on the settled bed (particles granules, settled BED_SETTLE_S, then `steps` timed
+    steps) and, with `lammps`, LAMMPS from the same state (zbgym.verify.lammps.bed_run) on each
+    rank count with newton pair on and off; the best LAMMPS figure is the one compared."""
+    t0 = time.perf_counter()
+    sim = bed_simulation(particles)
+    log(f"set-up and compilation (cached after the first run): {time.perf_counter() - t0:.1f} s")
+    t0 = time.perf_counter()
+    sim.run_for(BED_SETTLE_S)
+    log(f"settled {BED_SETTLE_S} s ({sim.steps} steps) in {time.perf_counter() - t0:.1f} s")
+    r0 = sim.n_rebuilds
+    t0 = time.perf_counter()
+    sim.run(steps)
+    elapsed = time.perf_counter() - t0
+    result = {"particle_steps_per_s": particles * steps / elapsed, "mean_contacts": sim.mean_contacts(),
+              "particles": particles, "steps": steps, "seconds": elapsed, "rebuilds": sim.n_rebuilds - r0,
+              "time_step_s": sim.dt}
+    log(f"zbgym: {result['particle_steps_per_s']:.3e} particle-steps/s, "
+        f"mean contacts per particle {result['mean_contacts']:.2f}")
+    if not lammps:
+        return result
+    from . import lammps as lmp
+
+    best = None
+    for n in ranks:
+        # Both newton settings (pair forces across ranks computed once or on both sides):
+        # which is faster depends on the machine, so each is timed and the best one counts.
+        runs = {m: lmp.bed_run(sim, steps, n, m) for m in ("on", "off")}
+        for m, run in runs.items():
+            result[f"lammps_{n}_rank_newton_{m}_particle_steps_per_s"] = run["rate"]
+            log(f"LAMMPS {n} rank(s), newton {m}, processor grid {run['grid']}: {run['rate']:.3e} "
+                f"particle-steps/s; zbgym/LAMMPS = {result['particle_steps_per_s'] / run['rate']:.2f}")
+        newton = max(runs, key=lambda m: runs[m]["rate"])
+        run = runs[newton]
+        result[f"lammps_{n}_rank_particle_steps_per_s"] = run["rate"]
+        result[f"speedup_vs_lammps_{n}_rank"] = result["particle_steps_per_s"] / run["rate"]
+        if best is None or run["rate"] > best[1]:
+            best = (n, run["rate"], newton)
+            result["lammps_deck_key_lines"] = [line for line in run["deck"].splitlines() if line.startswith(KEY_LINES)]
+        result["lammps_version"] = run["version"]
+        result["lammps_box"] = run["box"]
+    result["lammps_best_ranks"], result["lammps_best_particle_steps_per_s"], result["lammps_best_newton"] = best
+    result["speedup_vs_best_lammps"] = result["particle_steps_per_s"] / best[1]
+    log(f"{result['lammps_version']}; box {result['lammps_box']}; deck:")
+    for line in result["lammps_deck_key_lines"]:
+        log(f"    {line}")
+    log(f"zbgym / best LAMMPS ({best[0]} rank(s), newton {best[2]}) = {result['speedup_vs_best_lammps']:.2f}")
+    return result
+
+
+def scaling(sizes, settle: float, steps: int, log=print) -> dict:
+    """Particle-steps per second, bytes per granule and contacts per granule of the bed at each
+    size (settled `settle` s, then `steps` timed steps), and the fitted exponent of the cost
+    per step against N."""
+    rows = []
+    for n in sizes:
+        sim = _wide_bed(n)
+        sim.run_for(settle)
+        t0 = time.perf_counter()
+        sim.run(steps)
+        dt = time.perf_counter() - t0
+        rows.append({"particles": n, "particle_steps_per_s": n * steps / dt, "seconds_per_step": dt / steps,
+                     "bytes_per_granule": engine_bytes(sim) / n, "mean_contacts": sim.mean_contacts()})
+        log(f"{n:6d} granules: {rows[-1]['particle_steps_per_s']:.3e} particle-steps/s, "
+            f"{rows[-1]['bytes_per_granule']:.0f} bytes per granule, {rows[-1]['mean_contacts']:.2f} contacts")
+    exponent = cost_exponent([r["particles"] for r in rows], [r["seconds_per_step"] for r in rows])
+    log(f"cost per step ~ N^{exponent:.3f}" if exponent is not None else "one size: no exponent")
+    return {"scaling": rows, "exponent": exponent, "settle_s": settle, "steps": steps}
+
+
+def morton_order(pos, cell):
+    """Indices sorting positions along a Morton (Z-order) curve through cells of size `cell`."""
+    c = np.floor((pos - pos.min(axis=0)) / cell).astype(np.int64)
+    key = np.zeros(len(pos), dtype=np.int64)
+    for bit in range(20):
+        for axis in range(3):
+            key |= ((c[:, axis] >> bit) & 1) << (3 * bit + axis)
+    return np.argsort(key, kind="stable")
+
+
+def storage_order(sizes, settle: float, steps: int, log=print) -> dict:
+    """The bed at each size settled as scaling's, then rebuilt from its settled positions and
+    velocities (no contact history) with its granules stored in lattice order (as built), in
+    Morton order (a spatial sort) and at random (as a mixing flow leaves them); the best of two
+    timings of `steps` steps each."""
+    rows = []
+    for n in sizes:
+        bed = _wide_bed(n)
+        bed.run_for(settle)
+        orders = {"lattice": np.arange(n), "morton": morton_order(bed.b_pos, BED_DIAMETER),
+                  "random": np.random.default_rng(0).permutation(n)}
+        for name, order in orders.items():
+            best = math.inf
+            for _ in range(2):
+                sim = Simulation([make_sphere(p, BED_DIAMETER / 2, 0, BED_MATERIAL.density) for p in bed.b_pos[order]],
+                                 bed.walls, [BED_MATERIAL], {(0, 0): BED_INTERACTION}, (bed.lo, bed.hi))
+                sim.set_body_velocity(slice(None), bed.b_vel[order])
+                sim.run(100)
+                t0 = time.perf_counter()
+                sim.run(steps)
+                best = min(best, time.perf_counter() - t0)
+            rows.append({"particles": n, "order": name, "particle_steps_per_s": n * steps / best,
+                         "mean_contacts": sim.mean_contacts()})
+            log(f"{n:6d} granules, {name:7s} order: {rows[-1]['particle_steps_per_s']:.3e} particle-steps/s")
+    return {"storage_order": rows, "settle_s": settle, "steps": steps}
+
+
+def bench_times(seeds: int, log=print) -> dict:
+    """Seconds per evaluation of each single-granule bench at its defaults, and of the drop as
+    the diagnosis runs it (drop.CONVERGED) for a clump (shape 0.5) and under air drag (0.5),
+    whose flights are watched step by step to their apex: the median over `seeds` seeds, after
+    one untimed run."""
+    from ..benches import BENCHES, drop
+
+    converged = drop.CONVERGED
+    cases = {"drop": ("drop", {}), "slip": ("slip", {}), "roll": ("roll", {}),
+             "drop_shape": ("drop", {"effects": {"shape": 0.5}, "config": converged}),
+             "drop_air_drag": ("drop", {"effects": {"air_drag": 0.5}, "config": converged})}
+    out = {}
+    for name, (test, kw) in cases.items():
+        bench = BENCHES[test]
+        bench.run(**kw)  # compile or load the kernels outside the timings
+        times = []
+        for seed in range(seeds):
+            t0 = time.perf_counter()
+            bench.run(seed=seed, **kw)
+            times.append(time.perf_counter() - t0)
+        out[name] = {"seconds_median": statistics.median(times), "seconds": times}
+        log(f"{name}: {out[name]['seconds_median']:.3f} s per evaluation (median of {seeds})")
+    return out
+
+
+def repose_race(seeds: int, lammps_seeds: int, ranks, log=print) -> dict:
+    """The `paper` repose evaluation per seed (seconds, steps, angle) and, on the first
+    `lammps_seeds` seeds, the same test in LAMMPS (zbgym.verify.lammps.repose_run) on each rank
+    count with newton on and off, the faster counting; the ratio of the median times over the
+    seeds both ran."""
+    from ..benches import repose
+    from . import lammps as lmp
+
+    # Compile or load the kernels outside the timings: the serial ones (tiny's 150 granules)
+    # and the parallel ones (a paper fill, one step).
+    repose.run(fidelity="tiny")
+    repose.prepare(fidelity="paper", seed=0).sim.run(1)
+    rows = []
+    for seed in range(seeds):
+        t0 = time.perf_counter()
+        r = repose.run(fidelity="paper", seed=seed)
+        seconds = time.perf_counter() - t0
+        row = {"seed": seed, "zbgym_seconds": seconds, "zbgym_angle_deg": r.value, "zbgym_steps": r.details["steps"],
+               "zbgym_simulated_s": r.details["simulated_time_s"], "granules": r.details["granules"]}
+        log(f"seed {seed}: zbgym {seconds:.1f} s, {r.details['steps']} steps ({r.details['simulated_time_s']:.2f} s "
+            f"simulated), angle {r.value:.2f} deg")
+        if seed < lammps_seeds:
+            for n in ranks:
+                runs = {m: lmp.repose_run(repose.prepare(fidelity="paper", seed=seed), ranks=n, newton=m)
+                        for m in ("on", "off")}
+                for m, run in runs.items():
+                    row[f"lammps_{n}_newton_{m}_seconds"] = run["seconds"]
+                    log(f"        LAMMPS {n} rank(s), newton {m}: {run['seconds']:.1f} s")
+                newton = min(runs, key=lambda m: runs[m]["seconds"])
+                run = runs[newton]
+                row[f"lammps_{n}_newton"] = newton
+                row[f"lammps_{n}_seconds"] = run["seconds"]
+                row[f"lammps_{n}_steps"] = run["steps"]
+                row[f"lammps_{n}_angle_deg"] = run["angle_deg"]
+                row[f"lammps_{n}_particle_steps_per_s"] = run["particle_steps"] / run["seconds"]
+                row["lammps_version"] = run["version"]
+                log(f"        LAMMPS {n} rank(s), newton {newton}: {run['seconds']:.1f} s, {run['steps']} steps, "
+                    f"{run['particle_steps'] / run['seconds']:.3e} particle-steps/s, angle {run['angle_deg']:.2f} deg")
+        rows.append(row)
+    out = {"rows": rows, "zbgym_median_seconds": statistics.median(r["zbgym_seconds"] for r in rows)}
+    log(f"zbgym paper evaluation: median {out['zbgym_median_seconds']:.1f} s over {seeds} seeds")
+    timed = [r for r in rows if any(k.startswith("lammps_") for k in r)]
+    if timed:
+        best = {n: statistics.median(r[f"lammps_{n}_seconds"] for r in timed) for n in ranks}
+        n_best = min(best, key=best.get)
+        zb = statistics.median(r["zbgym_seconds"] for r in timed)
+        out.update({"lammps_best_ranks": n_best, "lammps_median_seconds": best[n_best],
+                    "zbgym_median_seconds_same_seeds": zb, "speedup_vs_best_lammps": best[n_best] / zb})
+        log(f"LAMMPS ({n_best} rank(s)) median {best[n_best]:.1f} s on the same seeds against zbgym's {zb:.1f} s: "
+            f"zbgym is {best[n_best] / zb:.2f}x as fast")
+    return out
