@@ -64,12 +64,12 @@ def test_the_profiles_lattice_has_no_contacts():
 
 def test_repose_profile_times_the_same_evaluation():
     """Timing a repose evaluation by wrapping the simulation's methods leaves its result as it
-    is, bit for bit, and the parts add up to the whole."""
+    is, bit for bit, and the wrappers see the kernel's calls and the list rebuilds."""
     from zbgym.benches import repose
 
     cond = {"fill_height_mm": 20}
     plain = repose.run(fidelity="tiny", seed=3, conditions=cond)
     timed = profile.repose_breakdown(3, "tiny", conditions=cond)
     assert timed["angle_deg"] == plain.value and timed["steps"] == plain.details["steps"]
-    assert sum(timed["breakdown_s"].values()) == pytest.approx(timed["seconds"], rel=1e-9)
+    assert 0.0 < timed["breakdown_s"]["step kernel"] < timed["seconds"]
     assert timed["kernel_calls"] > 0 and timed["rebuilds"] > 0

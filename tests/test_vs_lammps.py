@@ -248,8 +248,9 @@ def test_speed_race_runs_the_same_bed_in_lammps():
     """The race's LAMMPS deck (verify.lammps.bed_run, as scripts/bench_engine.py --vs-lammps
     runs it) is the same settled bed: two ranks split it side by side (grid 2 by 1 by 1), every
     granule kept, and after the deck's 500 + 300 steps its granules lie where zbgym's do (median
-    0.0002 R apart, mean height 3e-5 relative; without gravity or a wall the bed would move by
-    more than these bounds)."""
+    0.0002 R apart, mean height 3e-5 relative). The bounds catch a broken deck: without its
+    gravity the granules lie a median 0.019 R from zbgym's and the mean height 1.2e-2 higher;
+    without its x walls the mean height is 1.7e-3 lower."""
     sim = bed_simulation(800)
     sim.run_for(0.3)
     run = lmp.bed_run(sim, 300, ranks=2)
