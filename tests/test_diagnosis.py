@@ -15,7 +15,7 @@ from zbgym.diagnosis import diagnose, stats
 from zbgym.diagnosis.stats import Model, fit, heldout, lack_of_fit, pool
 from zbgym.dem import EngineConfig
 from zbgym.effects import EFFECTS as ALL_EFFECTS
-from zbgym.measurements import read_measurements
+from zbgym.measurements import read_measurements, write_measurements
 from zbgym.synth import NOISE_SD, synthesize
 from zbgym.verify.numerics import jitter
 from .helpers import SCRIPTS
@@ -839,6 +839,52 @@ def test_a_diagnosis_on_a_dask_cluster_gives_the_local_result(tmp_path):
     assert local["verdict"] == remote["verdict"] == "air_drag"
     for key in ("statistic", "strength", "strength_interval", "strength_nodes_added"):
         assert remote["ranking"][0][key] == local["ranking"][0][key]
+
+
+def test_the_plan_counts_a_diagnosiss_runs_and_prices_the_missing_ones_from_the_cache(tmp_path, capsys):
+    import pandas as pd
+
+    from zbgym.diagnosis import plan_diagnosis
+
+    table = synthesize({}, ("drop",), repeats=5, seed=4)
+    kw = dict(effects=["air_drag", "size_spread"], quick=True)
+    cold = plan_diagnosis(table, cache_dir=tmp_path / "absent", **kw)
+    assert cold["cached"] == 0 and cold["unpriced_runs"] == cold["to_run"] == cold["runs"]
+    assert cold["costs"]["core_seconds"].isna().all()
+    r = diagnose(table, cache_dir=tmp_path, progress=False, **kw)
+    assert r["verdict"] == "none"  # no refinement: the diagnosis made exactly the plan's runs
+    done = pd.read_csv(tmp_path / "drop.csv")
+    warm = plan_diagnosis(table, cache_dir=tmp_path, workers=2, **kw)
+    assert warm["runs"] == r["runs"] == len(done) and warm["cached"] == warm["runs"] and warm["to_run"] == 0
+    assert warm["spent_core_seconds"] == pytest.approx(done["seconds"].sum(), rel=1e-12)
+    assert warm["estimated_core_seconds"] == 0.0
+
+    # Take out every other run, and all of size spread's at one height: each missing run is
+    # priced at the median time of the runs left of its effect at its height, or failing that
+    # of its effect at any height.
+    gone = (np.arange(len(done)) % 2 == 1) | (done["effects"].str.contains("size_spread")
+                                              & (done["drop_height_mm"] == 40.0))
+    done[~gone].to_csv(tmp_path / "drop.csv", index=False)
+    left = done[~gone].assign(effect=done["effects"].map(lambda e: ",".join(json.loads(e)) or "none"))
+    expected = 0.0
+    for _, row in done[gone].iterrows():
+        effect = ",".join(json.loads(row["effects"])) or "none"
+        peers = left[(left["effect"] == effect) & (left["drop_height_mm"] == row["drop_height_mm"])]
+        expected += float((peers if len(peers) else left[left["effect"] == effect])["seconds"].median())
+    part = plan_diagnosis(table, cache_dir=tmp_path, workers=2, **kw)
+    assert part["cached"] == (~gone).sum() and part["to_run"] == gone.sum() and part["unpriced_runs"] == 0
+    assert part["estimated_core_seconds"] == pytest.approx(expected, rel=1e-9)
+    assert part["estimated_seconds_at_least"] == pytest.approx(expected / 2, rel=1e-9)
+
+    # The command: the same figures, nothing simulated, no folder made.
+    path = tmp_path / "m.csv"
+    write_measurements(table, path)
+    out = tmp_path / "fresh"
+    assert main(["diagnose", str(path), "--effects", "air_drag,size_spread", "--quick", "--plan", "--json",
+                 "--out", str(out)]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["runs"] == warm["runs"] and printed["cached"] == 0 and not out.exists()
+    assert {row["effect"] for row in printed["per_effect"]} == {"none", "air_drag", "size_spread"}
 
 
 @pytest.mark.parametrize("source", ["bench", "surface"])

@@ -7,7 +7,7 @@
           [--conditions FILE] [--repeats 5] [--noise-sd TEST=SD ...] [--seed N]
           [--fidelity fast] [--workers N] --out FILE [--json]
     zbgym diagnose FILE [--effects all|LIST] [--tests LIST] [--fidelity F] [--budget N] [--workers N]
-                   [--scheduler ADDRESS] [--out DIR] [--quick]
+                   [--scheduler ADDRESS] [--out DIR] [--quick] [--plan]
           [--noise-sd TEST=SD ...] [--seed N] [--json]
     zbgym calibrate [--data FILE] [--calibrator gpbo|rsm|grid|random] [--budget N]
           [--repose-budget FAST,PAPER] [--workers N] [--scheduler ADDRESS] [--out DIR] [--resume]
@@ -119,6 +119,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--noise-sd", action="append", metavar="TEST=SD",
                    help="measurement noise s.d. per repeat (default " + ", ".join(f"{k}={v:g}" for k, v in NOISE_SD.items()) + ")")
     d.add_argument("--seed", default="0", help="seed of the bootstrap (integer >= 0)")
+    d.add_argument("--plan", action="store_true",
+                   help="simulate nothing: print the bench runs it would make, how many DIR/runs holds, and the "
+                        "rest's cost estimated from the cached runs' times")
     d.add_argument("--json", action="store_true", help="print one JSON object")
 
     from calibrators import CALIBRATORS
@@ -292,6 +295,8 @@ def cmd_diagnose(a) -> int:
     seed = _whole(a.seed, "--seed", 0)
     noise = _numbers(_pairs(a.noise_sd, "--noise-sd"), "--noise-sd")
     tests = None if a.tests is None else [t.strip() for t in a.tests.split(",") if t.strip()]
+    if a.plan:
+        return _diagnosis_plan(a, table, effects, tests, budget, workers)
     try:
         result = diagnose(table, effects=effects, quick=a.quick, workers=workers, out_dir=a.out, noise_sd=noise,
                           budget=budget, seed=seed, progress=None, name=a.file, tests=tests, fidelity=a.fidelity,
@@ -309,6 +314,36 @@ def cmd_diagnose(a) -> int:
         b, w = result["gap_before"], result["gap_after"]
         print(f"gap (root mean deviance per condition): {b['deviance_gap']:.2f} before, {w['deviance_gap']:.2f} after")
         print(f"report: {a.out}/report.md ({result['seconds']:.0f} s, {result['runs']} bench runs)")
+    return 0
+
+
+def _diagnosis_plan(a, table, effects, tests, budget, workers) -> int:
+    from pathlib import Path
+
+    from .diagnosis import plan_diagnosis
+
+    cache = Path(a.out) / "runs"
+    try:
+        p = plan_diagnosis(table, effects=effects, quick=a.quick, tests=tests, fidelity=a.fidelity, budget=budget,
+                           cache_dir=cache if cache.is_dir() else None, workers=workers)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    costs = p.pop("costs")
+    if a.json:
+        print(json.dumps(p | {"cache": str(cache), "per_effect": costs.to_dict("records")}, default=float))
+        return 0
+    print(f"tests {', '.join(p['tests'])}; candidates {', '.join(p['effects'])}; "
+          f"{'quick' if p['quick'] else 'full'} grids; runs cached in {cache}")
+    print(costs.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    priced = p["to_run"] - p["unpriced_runs"]
+    cost = (f"the {priced} priced by cached runs about {p['estimated_core_seconds']:.0f} core-s, at least "
+            f"{p['estimated_seconds_at_least']:.0f} s on {workers} worker(s)" if priced else "")
+    if p["unpriced_runs"]:
+        cost += ("; " if cost else "") + (f"{p['unpriced_runs']} not priced (no cached run of their test and "
+                                          f"effect in {cache})")
+    print(f"{p['runs']} bench runs, {p['cached']} cached ({p['spent_core_seconds']:.0f} core-s when made), "
+          f"{p['to_run']} to run" + (f": {cost}" if p["to_run"] else "")
+          + "; a winner's strength refinement comes on top")
     return 0
 
 

@@ -166,6 +166,15 @@ def _read(out: Path, cols: list[str]) -> pd.DataFrame:
     return done
 
 
+def cached_runs(test: str, out) -> pd.DataFrame:
+    """The rows a sweep's output file already holds (every sweep's; an empty table where the
+    file does not exist yet), as sweep() reads them to resume."""
+    out = Path(out)
+    if not out.exists() or out.stat().st_size == 0:
+        return pd.DataFrame(columns=columns(test))
+    return _read(out, columns(test))
+
+
 def _cell(v):
     if isinstance(v, float):
         return "" if math.isnan(v) else repr(v)
@@ -188,7 +197,7 @@ def sweep(test: str, conditions=None, seeds=1, *, parameters: dict | None = None
             raise ValueError(f"{out}: its folder does not exist")
         if out.exists() and out.stat().st_size > 0:
             wanted = {t["key"] for t in tasks}
-            done = _read(out, cols)
+            done = cached_runs(test, out)
             for r in done[done["key"].isin(wanted)].to_dict("records"):  # rows of other sweeps left unread
                 rows[r["key"]] = r
         else:

@@ -235,17 +235,25 @@ class Plan:
         return sum(len(p) * len(e) * sum(map(len, s)) for _, p, e, s in (self.calls() if calls is None else calls))
 
 
+    def sweep_arguments(self, call) -> dict:
+        """The arguments of zbgym.sweep's sweep() and plan() for one of calls()'s sweep calls
+        (the one place both run_plan and the cost table take them from)."""
+        test, params, effect_sets, seeds = call
+        return {"test": test, "conditions": self.bench_conditions(test), "seeds": seeds, "parameters": params,
+                "effects": effect_sets, "fidelity": self.fidelity if test == "repose" else None,
+                "config": CALIBRATION[test].config}
+
+
 def run_plan(plan: Plan, workers=1, cache_dir=None, progress: bool | None = None, calls=None):
     """Every run of the plan (or of `calls`, as Plan.calls yields them), resumable from
     `cache_dir`, as {test: DataFrame}."""
     import pandas as pd
 
     out = {}
-    for test, params, effect_sets, seeds in (plan.calls() if calls is None else calls):
+    for call in (plan.calls() if calls is None else calls):
+        test = call[0]
         path = None if cache_dir is None else f"{cache_dir}/{test}.csv"
-        df = sweep(test, plan.bench_conditions(test), seeds, parameters=params, effects=effect_sets,
-                   fidelity=plan.fidelity if test == "repose" else None,
-                   config=CALIBRATION[test].config, workers=workers, out=path, progress=progress)
+        df = sweep(**plan.sweep_arguments(call), workers=workers, out=path, progress=progress)
         out[test] = pd.concat([out[test], df], ignore_index=True) if test in out else df
     return out
 

@@ -1,0 +1,101 @@
+"""What a diagnosis will simulate before it starts: its bench runs per test and candidate
+effect, how many a run cache already holds, and what the rest will cost, estimated from the
+times of the cached runs (`zbgym diagnose FILE --plan`).
+
+A repose run costs seconds to minutes and a drop a few milliseconds, and a pile's cost
+depends on its cylinder and its granules (a clump's sphere pairs), so each run still to make
+is priced at the median time of the cached runs of the same test, effect and condition set,
+or failing that of the same test and effect, on whatever machine made them. Runs with no
+cached peer are counted, not priced. The winner's strength refinement (added only once there
+is a winner, about 3000 cheap runs for a shape) is not in the plan.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..sweep import cached_runs, plan as sweep_plan
+from .surface import Plan
+
+COLUMNS = ["test", "effect", "runs", "cached", "to_run", "seconds_per_run", "spent_core_seconds", "core_seconds",
+           "unpriced"]
+
+
+def _effect(effects: dict) -> str:
+    return ",".join(sorted(effects)) or "none"
+
+
+def _conditions(conditions: dict, names) -> tuple:
+    return tuple(float(conditions[n]) for n in names)
+
+
+def plan_costs(plan: Plan, cache_dir=None) -> pd.DataFrame:
+    """One row per test and effect ("none": the sphere model) of the plan's runs: runs, those
+    `cache_dir` holds (cached), those still to run (to_run), the median time of the test's
+    cached runs of the effect (seconds_per_run), the time the cached ones took
+    (spent_core_seconds; with core_seconds, the diagnosis's cost from nothing), the estimated
+    core-seconds of those to run (core_seconds: NaN where none of them could be priced) and
+    how many of them had no cached peer (unpriced)."""
+    tasks = {}
+    for call in plan.calls():
+        for task in sweep_plan(**plan.sweep_arguments(call)):
+            tasks.setdefault(task["test"], {})[task["key"]] = task  # a run in two calls counts once
+    rows = []
+    for test, by_key in tasks.items():
+        done = cached_runs(test, Path(cache_dir) / f"{test}.csv") if cache_dir is not None else None
+        names = sorted({n for t in by_key.values() for n in t["conditions"]})
+        times_here, times_effect = {}, {}
+        cached_keys, spent = set(), {}
+        if done is not None and len(done):
+            cached_keys = set(done["key"]) & set(by_key)
+            mine = done[done["key"].isin(cached_keys)].drop_duplicates("key")
+            for eff, sec in mine["seconds"].groupby(mine["effects"].map(lambda s: _effect(json.loads(s)))):
+                spent[eff] = float(sec.sum())
+            # Every cached run of the test prices its peers, this plan's or another's (a file
+            # at other conditions, a run of another strength of the same effect).
+            ok = done[done["status"] == "ok"]
+            if len(ok):
+                effect_of = ok["effects"].map(lambda s: _effect(json.loads(s)))
+                condition_of = pd.Series([_conditions(r, names) for r in ok[names].to_dict("records")], index=ok.index)
+                for (eff, cond), sec in ok["seconds"].groupby([effect_of, condition_of]):
+                    times_here[(eff, cond)] = float(sec.median())
+                for eff, sec in ok["seconds"].groupby(effect_of):
+                    times_effect[eff] = float(sec.median())
+        groups = {}
+        for key, task in by_key.items():
+            eff = _effect(task["effects"])
+            g = groups.setdefault(eff, {"runs": 0, "cached": 0, "prices": [], "unpriced": 0, "done": []})
+            g["runs"] += 1
+            if key in cached_keys:
+                g["cached"] += 1
+                continue
+            price = times_here.get((eff, _conditions(task["conditions"], names)), times_effect.get(eff))
+            if price is None:
+                g["unpriced"] += 1
+            else:
+                g["prices"].append(price)
+        for eff, g in groups.items():
+            mine = times_effect.get(eff, math.nan)
+            rows.append({"test": test, "effect": eff, "runs": g["runs"], "cached": g["cached"],
+                         "to_run": g["runs"] - g["cached"], "seconds_per_run": mine,
+                         "spent_core_seconds": spent.get(eff, 0.0),
+                         "core_seconds": float(np.sum(g["prices"])) if g["prices"] else
+                         (0.0 if g["runs"] == g["cached"] else math.nan),
+                         "unpriced": g["unpriced"]})
+    return pd.DataFrame(rows, columns=COLUMNS)
+
+
+def summary(costs: pd.DataFrame, workers: int) -> dict:
+    """Totals of plan_costs's table: runs, cached, to run, the cached runs' time, the estimated core-seconds of the
+    priced ones, the unpriced count, and the wall time on `workers` cores if every worker
+    were busy throughout (a lower bound: the last runs leave workers idle)."""
+    core = float(costs["core_seconds"].fillna(0.0).sum())
+    return {"runs": int(costs["runs"].sum()), "cached": int(costs["cached"].sum()),
+            "to_run": int(costs["to_run"].sum()), "spent_core_seconds": float(costs["spent_core_seconds"].sum()),
+            "estimated_core_seconds": core,
+            "estimated_seconds_at_least": core / workers, "workers": workers,
+            "unpriced_runs": int(costs["unpriced"].sum())}
