@@ -52,8 +52,8 @@ def plan_costs(plan: Plan, cache_dir=None) -> pd.DataFrame:
         cached_keys, spent = set(), {}
         if done is not None and len(done):
             cached_keys = set(done["key"]) & set(by_key)
-            mine = done[done["key"].isin(cached_keys)].drop_duplicates("key")
-            for eff, sec in mine["seconds"].groupby(mine["effects"].map(lambda s: _effect(json.loads(s)))):
+            made = done[done["key"].isin(cached_keys)].drop_duplicates("key")
+            for eff, sec in made["seconds"].groupby(made["effects"].map(lambda s: _effect(json.loads(s)))):
                 spent[eff] = float(sec.sum())
             # Every cached run of the test prices its peers, this plan's or another's (a file
             # at other conditions, a run of another strength of the same effect).
@@ -68,7 +68,7 @@ def plan_costs(plan: Plan, cache_dir=None) -> pd.DataFrame:
         groups = {}
         for key, task in by_key.items():
             eff = _effect(task["effects"])
-            g = groups.setdefault(eff, {"runs": 0, "cached": 0, "prices": [], "unpriced": 0, "done": []})
+            g = groups.setdefault(eff, {"runs": 0, "cached": 0, "prices": [], "unpriced": 0})
             g["runs"] += 1
             if key in cached_keys:
                 g["cached"] += 1
@@ -79,9 +79,8 @@ def plan_costs(plan: Plan, cache_dir=None) -> pd.DataFrame:
             else:
                 g["prices"].append(price)
         for eff, g in groups.items():
-            mine = times_effect.get(eff, math.nan)
             rows.append({"test": test, "effect": eff, "runs": g["runs"], "cached": g["cached"],
-                         "to_run": g["runs"] - g["cached"], "seconds_per_run": mine,
+                         "to_run": g["runs"] - g["cached"], "seconds_per_run": times_effect.get(eff, math.nan),
                          "spent_core_seconds": spent.get(eff, 0.0),
                          "core_seconds": float(np.sum(g["prices"])) if g["prices"] else
                          (0.0 if g["runs"] == g["cached"] else math.nan),
@@ -90,9 +89,9 @@ def plan_costs(plan: Plan, cache_dir=None) -> pd.DataFrame:
 
 
 def summary(costs: pd.DataFrame, workers: int) -> dict:
-    """Totals of plan_costs's table: runs, cached, to run, the cached runs' time, the estimated core-seconds of the
-    priced ones, the unpriced count, and the wall time on `workers` cores if every worker
-    were busy throughout (a lower bound: the last runs leave workers idle)."""
+    """Totals of plan_costs's table: runs, cached, to run, the cached runs' time, the estimated
+    core-seconds of the priced ones, the unpriced count, and the wall time on `workers` cores
+    if every worker were busy throughout (a lower bound: the last runs leave workers idle)."""
     core = float(costs["core_seconds"].fillna(0.0).sum())
     return {"runs": int(costs["runs"].sum()), "cached": int(costs["cached"].sum()),
             "to_run": int(costs["to_run"].sum()), "spent_core_seconds": float(costs["spent_core_seconds"].sum()),
