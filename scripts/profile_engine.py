@@ -29,6 +29,12 @@ as numba parallel loops, 1 and 2 threads paired; and, on one thread, the time pe
 and per division at full throughput (the contact law's floor).
 
     python scripts/profile_engine.py --host [--megabytes 4.8] [--repeats 5] [--json]
+
+--processes times the settled bed on 1 thread, on 2 threads, and as 2 processes of 1 thread
+running their own beds at once (summed): what the second core gives threads against what it
+gives processes, as LAMMPS's ranks are, with no border exchange counted.
+
+    python scripts/profile_engine.py --processes [--particles 4000] [--steps 20000] [--repeats 5] [--json]
 """
 from __future__ import annotations
 
@@ -68,8 +74,23 @@ def main(argv=None) -> int:
     ap.add_argument("--host", action="store_true", help="what a second thread gains on this host, without the engine")
     ap.add_argument("--megabytes", type=float, default=4.8, help="--host: the gather's arrays (default %(default)s)")
     ap.add_argument("--repeats", type=int, default=5, help="--host: paired 1- and 2-thread timings (default %(default)s)")
+    ap.add_argument("--processes", action="store_true",
+                    help="the bed on 1 thread, 2 threads and 2 processes of 1 thread at once (--repeats times)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
+    if a.processes:
+        if not (a.particles >= 8 and a.steps >= 100 and a.repeats >= 1):
+            print("error: --particles must be >= 8, --steps >= 100 and --repeats >= 1", file=sys.stderr)
+            return 2
+        result = profile.processes(a.particles, a.steps, a.repeats)
+        if a.json:
+            print(json.dumps(result))
+        else:
+            print(f"the settled bed, {a.particles} granules, {a.steps} steps, {a.repeats} rounds:")
+            for k, v in result["particle_steps_per_s"].items():
+                print(f"  {k:12s} median {np.median(v) / 1e6:.2f} M particle-steps/s  "
+                      f"({', '.join(f'{x / 1e6:.2f}' for x in v)})")
+        return 0
     if a.host:
         if not (a.megabytes > 0 and a.repeats >= 1):
             print("error: --megabytes must be > 0 and --repeats >= 1", file=sys.stderr)

@@ -73,3 +73,12 @@ def test_repose_profile_times_the_same_evaluation():
     assert timed["angle_deg"] == plain.value and timed["steps"] == plain.details["steps"]
     assert 0.0 < timed["breakdown_s"]["step kernel"] < timed["seconds"]
     assert timed["kernel_calls"] > 0 and timed["rebuilds"] > 0
+
+
+def test_the_process_profile_runs_the_same_bed_in_each_process():
+    """Two spawned processes of one thread each run their own copy of the bed at once: the
+    same bed, so the same bits in both, and every figure a rate."""
+    r = profile.processes(64, 200, 1)
+    assert r["same_bed_in_every_process"] is True
+    assert set(r["particle_steps_per_s"]) == {"1 thread", "2 threads", "2 processes"}
+    assert all(len(v) == 1 and np.isfinite(v[0]) and v[0] > 0 for v in r["particle_steps_per_s"].values())

@@ -1,6 +1,6 @@
 """Where the engine's time goes: the settled bed's step split into its parts, a repose
-evaluation's kernel, rebuilds and Python, and what this host gives a second thread of loops of
-known kind (no engine code). `scripts/profile_engine.py` prints them; docs/engine.md holds the
+evaluation's kernel, rebuilds and Python, what this host gives a second thread of loops of
+known kind (no engine code), and what it gives a second process running its own bed. `scripts/profile_engine.py` prints them; docs/engine.md holds the
 figures. Measured, not modelled: the parts are timed by wrapping the simulation's own methods,
 or by running the same spheres without contacts.
 """
@@ -193,6 +193,51 @@ def host(megabytes: float, repeats: int) -> dict:
         gains["compute-bound chain"].append(times[1][0] / times[2][0])
         gains["gather"].append(times[1][1] / times[2][1])
     return {"megabytes": megabytes, "repeats": repeats, "gain_of_second_thread": gains, "divider": divider()}
+
+
+def _bed_in_a_process(particles: int, steps: int, barrier) -> tuple[float, str]:
+    # One thread, its own settled bed; every process starts its timed steps together. Returns
+    # the time and a hash of the final state (the same bed in every process: the same bits).
+    import hashlib
+
+    numba.set_num_threads(1)
+    sim = bed_simulation(particles)
+    sim.run_for(0.7)
+    sim.run(10)
+    barrier.wait()
+    t = time.perf_counter()
+    sim.run(steps)
+    elapsed = time.perf_counter() - t
+    return elapsed, hashlib.sha256(sim.b_pos.tobytes() + sim.b_vel.tobytes()).hexdigest()
+
+
+def processes(particles: int, steps: int, repeats: int) -> dict:
+    """The settled bed's particle-steps per second on 1 thread, on 2 threads, and summed over 2
+    processes of 1 thread each running their own bed at the same time (what a decomposition
+    into processes, as LAMMPS's ranks, would get from the second core at best: no border
+    exchange counted). Each repeat times the three one after the other."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    sim = bed_simulation(particles)
+    sim.run_for(0.7)
+    sim.run(10)
+    rates = {"1 thread": [], "2 threads": [], "2 processes": []}
+    states = set()
+    ctx = mp.get_context("spawn")
+    with mp.Manager() as manager, ProcessPoolExecutor(2, mp_context=ctx) as pool:
+        for _ in range(repeats):
+            for threads in (1, 2):
+                numba.set_num_threads(threads)
+                t = time.perf_counter()
+                sim.run(steps)
+                rates[f"{threads} thread{'s' if threads > 1 else ''}"].append(particles * steps / (time.perf_counter() - t))
+            barrier = manager.Barrier(2)
+            done = list(pool.map(_bed_in_a_process, [particles] * 2, [steps] * 2, [barrier] * 2))
+            rates["2 processes"].append(sum(particles * steps / t for t, _ in done))
+            states.update(h for _, h in done)
+    return {"particles": particles, "steps": steps, "repeats": repeats, "particle_steps_per_s": rates,
+            "same_bed_in_every_process": len(states) == 1}
 
 
 def bed_breakdown(particles: int, steps: int) -> dict:
