@@ -882,8 +882,9 @@ def test_the_plan_counts_a_diagnosiss_runs_and_prices_the_missing_ones_from_the_
     out = tmp_path / "fresh"
     assert main(["diagnose", str(path), "--effects", "air_drag,size_spread", "--quick", "--plan", "--json",
                  "--out", str(out)]) == 0
-    printed = json.loads(capsys.readouterr().out)
+    printed = json.loads(capsys.readouterr().out, parse_constant=lambda c: pytest.fail(f"{c} is not JSON"))
     assert printed["runs"] == warm["runs"] and printed["cached"] == 0 and not out.exists()
+    assert all(row["core_seconds"] is None and row["unpriced"] == row["runs"] for row in printed["per_effect"])
     assert {row["effect"] for row in printed["per_effect"]} == {"none", "air_drag", "size_spread"}
 
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 
 from .dem import SimulationError
@@ -330,7 +331,9 @@ def _diagnosis_plan(a, table, effects, tests, budget, workers) -> int:
         raise UsageError(str(exc)) from None
     costs = p.pop("costs")
     if a.json:
-        print(json.dumps(p | {"cache": str(cache), "per_effect": costs.to_dict("records")}, default=float))
+        rows = [{k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in r.items()}
+                for r in costs.to_dict("records")]  # unpriced: null, not NaN (not JSON)
+        print(json.dumps(p | {"cache": str(cache), "per_effect": rows}, default=float))
         return 0
     print(f"tests {', '.join(p['tests'])}; candidates {', '.join(p['effects'])}; "
           f"{'quick' if p['quick'] else 'full'} grids; runs cached in {cache}")
