@@ -234,7 +234,6 @@ class Plan:
         """Bench runs of `calls` (as calls() or refinement_calls() yield them; default every call)."""
         return sum(len(p) * len(e) * sum(map(len, s)) for _, p, e, s in (self.calls() if calls is None else calls))
 
-
     def sweep_arguments(self, call) -> dict:
         """The arguments of zbgym.sweep's sweep() and plan() for one of calls()'s sweep calls
         (the one place both run_plan and the cost table take them from)."""

@@ -1,8 +1,9 @@
 """Where the engine's time goes: the settled bed's step split into its parts, a repose
 evaluation's kernel, rebuilds and Python, what this host gives a second thread of loops of
-known kind (no engine code), and what it gives a second process running its own bed. `scripts/profile_engine.py` prints them; docs/engine.md holds the
-figures. Measured, not modelled: the parts are timed by wrapping the simulation's own methods,
-or by running the same spheres without contacts.
+known kind (no engine code), and what it gives a second process running its own bed.
+`scripts/profile_engine.py` prints them; docs/engine.md holds the figures. Measured, not
+modelled: the parts are timed by wrapping the simulation's own methods, or by running the
+same spheres without contacts.
 """
 from __future__ import annotations
 
