@@ -35,6 +35,12 @@ running their own beds at once (summed): what the second core gives threads agai
 gives processes, as LAMMPS's ranks are, with no border exchange counted.
 
     python scripts/profile_engine.py --processes [--particles 4000] [--steps 20000] [--repeats 5] [--json]
+
+--regions runs the settled bed on a copy of the kernel with cycle counters in its three
+parallel passes (zbgym.verify.regions): each pass's wall time and each thread's busy time in
+it, per step, on 1 and 2 threads; a thread's wall less busy is its wait for the other.
+
+    python scripts/profile_engine.py --regions [--particles 4000] [--steps 20000] [--repeats 5] [--json]
 """
 from __future__ import annotations
 
@@ -76,8 +82,29 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=5, help="--host: paired 1- and 2-thread timings (default %(default)s)")
     ap.add_argument("--processes", action="store_true",
                     help="the bed on 1 thread, 2 threads and 2 processes of 1 thread at once (--repeats times)")
+    ap.add_argument("--regions", action="store_true",
+                    help="each parallel pass's wall time and each thread's busy time in it, 1 and 2 threads "
+                         "(--repeats times; a counted copy of the kernel, compiled on start)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
+    if a.regions:
+        if not (a.particles >= 8 and a.steps >= 100 and a.repeats >= 1):
+            print("error: --particles must be >= 8, --steps >= 100 and --repeats >= 1", file=sys.stderr)
+            return 2
+        from zbgym.verify import regions
+        result = regions.regions(a.particles, a.steps, a.repeats)
+        if a.json:
+            print(json.dumps(result))
+        else:
+            print(f"the settled bed, {a.particles} granules, {a.steps} steps; us per step, "
+                  "each pass's wall time (each thread's busy time in it):")
+            for r in result["rounds"]:
+                cells = [f"{name} {v['wall_us']:.0f} ({'/'.join(f'{b:.0f}' for b in v['busy_us'])})"
+                         for name, v in r["passes"].items()]
+                print(f"  {r['threads']} thread{'s' if r['threads'] > 1 else ' '}  {r['particle_steps_per_s'] / 1e6:5.2f} M  "
+                      f"step {r['step_us']:5.0f}:  " + ",  ".join(cells) +
+                      f",  rest of kernel {r['kernel_outside_passes_us']:.0f},  outside it {r['outside_kernel_us']:.0f}")
+        return 0
     if a.processes:
         if not (a.particles >= 8 and a.steps >= 100 and a.repeats >= 1):
             print("error: --particles must be >= 8, --steps >= 100 and --repeats >= 1", file=sys.stderr)

@@ -82,3 +82,52 @@ def test_the_process_profile_runs_the_same_bed_in_each_process():
     assert r["same_bed_in_every_process"] is True
     assert set(r["particle_steps_per_s"]) == {"1 thread", "2 threads", "2 processes"}
     assert all(len(v) == 1 and np.isfinite(v[0]) and v[0] > 0 for v in r["particle_steps_per_s"].values())
+
+
+def test_the_counted_kernel_ends_on_the_kernels_bits_and_its_counters_add_up():
+    import numba
+
+    from zbgym.verify import regions
+
+    threads, before = min(2, numba.config.NUMBA_NUM_THREADS), numba.get_num_threads()
+    numba.set_num_threads(threads)
+    try:
+        plain, counted = bed_simulation(300), bed_simulation(300)
+        for sim in (plain, counted):
+            sim.run_for(0.02)
+        busy, wall = regions.count(counted)
+        plain.run(300)
+        counted.run(300)
+    finally:
+        numba.set_num_threads(before)
+    for name in ("b_pos", "b_vel", "b_angmom", "pair_hist", "pair_out"):
+        assert np.array_equal(getattr(plain, name), getattr(counted, name)), name
+    assert counted.steps == plain.steps and counted.n_rebuilds == plain.n_rebuilds
+    passes = wall[:len(regions.PASSES)]
+    assert (passes > 0).all() and passes.sum() < wall[regions.KERNEL]
+    # Each thread works within each pass; every thread that ran was counted, and no other.
+    assert (busy[:threads, :len(regions.PASSES)] > 0).all()
+    assert (busy[:threads, :len(regions.PASSES)] <= passes).all()
+    assert not busy[threads:].any()
+
+
+def test_the_counted_kernel_refuses_a_kernel_without_its_anchors(monkeypatch):
+    from zbgym.verify import regions
+
+    monkeypatch.setattr(regions, "_COUNTED", None)
+    monkeypatch.setattr(regions, "_EDITS", regions._EDITS + (("no such line in kernels.py\n", ""),))
+    with pytest.raises(RuntimeError, match="no such line"):
+        regions.counted_kernel()
+
+
+@pytest.mark.parametrize("argv, names", [
+    (["--regions", "--steps", "50"], "--steps"),
+    (["--regions", "--repeats", "0"], "--repeats"),
+    (["--processes", "--particles", "4"], "--particles"),
+    (["--host", "--megabytes", "0"], "--megabytes"),
+])
+def test_profile_engine_refuses_bad_input(capsys, argv, names):
+    script = load_script("profile_engine")
+    assert script.main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error:") and names in err
