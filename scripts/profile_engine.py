@@ -87,10 +87,10 @@ def main(argv=None) -> int:
                          "(--repeats times; a counted copy of the kernel, compiled on start)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
+    if (a.regions or a.processes) and not (a.particles >= 8 and a.steps >= 100 and a.repeats >= 1):
+        print("error: --particles must be >= 8, --steps >= 100 and --repeats >= 1", file=sys.stderr)
+        return 2
     if a.regions:
-        if not (a.particles >= 8 and a.steps >= 100 and a.repeats >= 1):
-            print("error: --particles must be >= 8, --steps >= 100 and --repeats >= 1", file=sys.stderr)
-            return 2
         from zbgym.verify import regions
         result = regions.regions(a.particles, a.steps, a.repeats)
         if a.json:
@@ -106,9 +106,6 @@ def main(argv=None) -> int:
                       f",  rest of kernel {r['kernel_outside_passes_us']:.0f},  outside it {r['outside_kernel_us']:.0f}")
         return 0
     if a.processes:
-        if not (a.particles >= 8 and a.steps >= 100 and a.repeats >= 1):
-            print("error: --particles must be >= 8, --steps >= 100 and --repeats >= 1", file=sys.stderr)
-            return 2
         result = profile.processes(a.particles, a.steps, a.repeats)
         if a.json:
             print(json.dumps(result))
