@@ -167,6 +167,29 @@ def test_deterministic_bits_and_thread_independence():
         np.testing.assert_array_equal(x, z)
 
 
+def test_the_pair_rows_cuts_move_and_change_no_bit(monkeypatch):
+    # Three parts whatever the cores, the first starting with 7 rows: balance_rows moves the
+    # cuts by measured time, and the run ends on the serial run's bits (a row dropped or
+    # taken twice at a cut would change them).
+    serial = bed_simulation(600, seed=3, config=EngineConfig(parallel=False))
+    cut = bed_simulation(600, seed=3, config=EngineConfig(parallel=True))
+    monkeypatch.setattr(cut, "_parts", lambda: 3)
+    cut.run(1)
+    ns = len(cut.s_radius)
+    cut.row_cut[:4] = (0, 7, ns // 2, ns)
+    cut.row_cut[-1] = 3
+    serial.run(1)
+    moved = set()
+    for _ in range(30):
+        cut.run(100)
+        serial.run(100)
+        moved.add(tuple(cut.row_cut[:4]))
+    assert cut.n_rebuilds == serial.n_rebuilds > 0
+    for name in ("b_pos", "b_vel", "b_angmom", "pair_hist"):
+        np.testing.assert_array_equal(getattr(cut, name), getattr(serial, name))
+    assert len(moved) > 5 and all(0 < a < b < c == ns for _, a, b, c in moved)
+
+
 @pytest.mark.parametrize("parallel", [True, False], ids=["parallel", "serial"])
 @pytest.mark.parametrize("orientation", [False, True], ids=["lone_spheres", "quaternions"])
 def test_steps_in_one_call_equal_one_call_per_step(parallel, orientation):

@@ -3,11 +3,12 @@ compiled call.
 
 Each step: half kick and drift of the bodies (and their spheres), wall poses, a check of the
 pair list (the call returns REBUILD once a sphere has moved half the skin; the caller
-rebuilds the list and resumes the step), pair forces (one thread per pair row), the sum per
-sphere in a fixed order plus its wall contacts, then the sum per body and the second half
-kick. Every loop writes only its own index, so the result does not depend on the number of
-threads. The same source is compiled twice: parallel (large systems) and serial (a lone
-granule, where thread start-up would cost more than the work).
+rebuilds the list and resumes the step), pair forces (row by row, the rows cut between the
+threads by measured time), the sum per sphere in a fixed order plus its wall contacts, then
+the sum per body and the second half kick. Every loop writes only its own index, so the
+result does not depend on the number of threads or on where the rows are cut. The same
+source is compiled twice: parallel (large systems) and serial (a lone granule, where thread
+start-up would cost more than the work).
 """
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ import types
 from numba import njit, prange
 
 from .contact import contact_force, jkr_holds, pair_coefficients
+from .cycles import cycles
 from .model import (M_H_NORMAL, M_H_ROLLING, M_H_TANGENTIAL, M_NORMAL, M_ROLLING, MODEL_LENGTH, NORMAL_JKR,
                     ROLLING_A, ROLLING_C)
 from .walls import PLANE, update_wall_poses, wall_closest_point, wall_distance, wall_point_velocity, wall_travel
@@ -218,6 +220,46 @@ def watched(b, watch, t, b_pos, b_vel, b_omega, b_sph_start, s_pos, s_radius):
     return b_vel[b, 2] < 0.0 and b_pos[b, 2] < watch[WATCH_CENTRE] - watch[WATCH_FALL]
 
 
+
+# The pair forces' rows are cut between the threads (row_cut[p]..row_cut[p + 1] for part p;
+# the last entry holds the number of parts the cuts are for) by measured time: on the EPYC
+# host one thread's share ran up to 1.5 times slower per row than the other's in some windows
+# (docs/engine.md, "Threads on the EPYC host"). Every row writes only its own pairs, so the
+# cuts change no result: the same bits with any cuts (tests/test_engine.py).
+BALANCE_STEPS = 20  # steps between moves of the cuts
+ROW_BUSY_WIDTH = 8  # row_busy[p, 0]: part p's cycles since the last move; a row per part,
+# 64 bytes, so that no two threads write one cache line; row_busy[0, 1]: steps since then
+
+
+@njit(cache=True)
+def even_rows(row_cut, row_busy, n_parts, n):
+    """Equal cuts of n rows into n_parts (a new simulation, another thread count, bodies removed)."""
+    for p in range(n_parts + 1):
+        row_cut[p] = p * n // n_parts
+    row_cut[row_cut.shape[0] - 1] = n_parts
+    row_busy[:, :] = 0
+
+
+@njit(cache=True)
+def balance_rows(row_cut, row_busy, n_parts, n):
+    """Move the cuts so that each part would take the same time at the rows per cycle it
+    measured since the last move, halfway there (the times are noisy); each part keeps a row."""
+    speed = 0.0  # rows per cycle, all parts
+    for p in range(n_parts):
+        if row_busy[p, 0] <= 0 or n < n_parts:
+            row_busy[:, :2] = 0
+            return
+        speed += (row_cut[p + 1] - row_cut[p]) / row_busy[p, 0]
+    cut = 0.0
+    lo = 0  # part p's first row before the move
+    for p in range(n_parts - 1):
+        size = row_cut[p + 1] - lo
+        lo = row_cut[p + 1]
+        cut += 0.5 * (size + n * (size / row_busy[p, 0]) / speed)
+        row_cut[p + 1] = min(max(int(cut), row_cut[p] + 1), n - (n_parts - 1 - p))
+    row_busy[:, :2] = 0
+
+
 def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                b_pos, b_vel, b_quat, b_angmom, b_omega, b_mass, b_inv_mass, b_inv_inertia, b_i_scalar,
                b_inv_i_scalar, b_inv_i_sphere, b_sph_start, b_force, b_torque, b_status, b_bad_value,
@@ -227,7 +269,8 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                w_type, w_geom0, w_motion, w_mparam, w_material, w_now, w_hist,
                w_speed, w_tau_build, sw_count, sw_wall,
                model, coef,
-               lo, hi, ncell, cell_size, skin, reach, use_pairs, max_overlap, watch_body, watch):
+               lo, hi, ncell, cell_size, skin, reach, use_pairs, max_overlap, watch_body, watch,
+               n_parts, row_cut, row_busy):
     """Advance up to n_steps; mode PRIME only computes the forces at the current state.
 
     `model` and `coef` are the contact law's tables (model.assemble); `gravity` and `b_drag`
@@ -272,6 +315,9 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
     pair_limit = 0.25 * skin * skin  # squared: half the skin
     wall_moved = 0.0
     n_iter = 1 if prime else n_steps
+    if row_cut[row_cut.shape[0] - 1] != n_parts or row_cut[n_parts] != ns:
+        even_rows(row_cut, row_busy, n_parts, ns)
+    timed = n_parts > 1  # one part has nothing to balance (a lone granule: 2 x 12 ns a step)
     half = 0.0 if prime else 0.5 * dt
     step_dt = 0.0 if prime else dt
     done = 0
@@ -356,63 +402,68 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
             if use_pairs and (moved_flags[PAIRS_MOVED] or 0.0 > pair_limit):
                 return REBUILD, done, -1, 0.0, t
 
-        # 3. Sphere-sphere contacts, one row (sphere i and its partners j > i) per thread.
-        for i in prange(ns):
-            bi = s_body[i]
-            ri = s_radius[i]
-            for k in range(row_start[i], row_start[i + 1]):
-                j = pair_j[k]
-                bj = s_body[j]
-                rj = s_radius[j]
-                dx = s_pos[i, 0] - s_pos[j, 0]
-                dy = s_pos[i, 1] - s_pos[j, 1]
-                dz = s_pos[i, 2] - s_pos[j, 2]
-                rsum = ri + rj
-                d2 = dx * dx + dy * dy + dz * dz
-                ma = s_material[i]
-                mb = s_material[j]
-                if d2 >= rsum * rsum and not (jkr and jkr_holds(pair_hist[k, hn], law, pair_coefficients(coef, ma, mb),
-                                                                pair_reduced[k, 0], rsum - math.sqrt(d2))):
-                    if pair_out[k, 9] != NO_CONTACT:
-                        for c in range(pair_hist.shape[1]):
-                            pair_hist[k, c] = 0.0
-                        for c in range(PAIR_OUT_WIDTH - 1):
-                            pair_out[k, c] = 0.0
-                        pair_out[k, 9] = NO_CONTACT
-                    continue
-                dist = math.sqrt(d2)
-                nx, ny, nz = dx / dist, dy / dist, dz / dist
-                delta = rsum - dist
-                arm_i = ri - 0.5 * delta
-                arm_j = rj - 0.5 * delta
-                wix, wiy, wiz = b_omega[bi, 0], b_omega[bi, 1], b_omega[bi, 2]
-                wjx, wjy, wjz = b_omega[bj, 0], b_omega[bj, 1], b_omega[bj, 2]
-                # Velocity of i relative to j at the contact point (i's point at -arm_i n).
-                vx = (s_vel[i, 0] - arm_i * (wiy * nz - wiz * ny)) - (s_vel[j, 0] + arm_j * (wjy * nz - wjz * ny))
-                vy = (s_vel[i, 1] - arm_i * (wiz * nx - wix * nz)) - (s_vel[j, 1] + arm_j * (wjz * nx - wjx * nz))
-                vz = (s_vel[i, 2] - arm_i * (wix * ny - wiy * nx)) - (s_vel[j, 2] + arm_j * (wjx * ny - wjy * nx))
-                mi = b_mass[bi]
-                mj = b_mass[bj]
-                ii = b_i_scalar[bi]
-                ij = b_i_scalar[bj]
-                inv_i_sum = b_inv_i_scalar[bi] + b_inv_i_scalar[bj] if roll_a else 0.0
-                inv_ir = 1.0 / (ii + mi * arm_i * arm_i) + 1.0 / (ij + mj * arm_j * arm_j) if roll_c else 0.0
-                fx, fy, fz, tx, ty, tz, mx, my, mz, h0, h1, h2, h3, h4, h5, h6 = contact_force(
-                    load_history(pair_hist, k, columns), law, pair_coefficients(coef, ma, mb), nx, ny, nz, delta, vx, vy, vz,
-                    wix - wjx, wiy - wjy, wiz - wjz,
-                    pair_reduced[k, 0], pair_reduced[k, 1], arm_i, inv_i_sum, inv_ir, step_dt)
-                store_history(pair_hist, k, columns, (h0, h1, h2, h3, h4, h5, h6))
-                cx = ny * tz - nz * ty
-                cy = nz * tx - nx * tz
-                cz = nx * ty - ny * tx
-                pair_out[k, 0], pair_out[k, 1], pair_out[k, 2] = fx, fy, fz
-                pair_out[k, 3] = -arm_i * cx + mx
-                pair_out[k, 4] = -arm_i * cy + my
-                pair_out[k, 5] = -arm_i * cz + mz
-                pair_out[k, 6] = -arm_j * cx - mx
-                pair_out[k, 7] = -arm_j * cy - my
-                pair_out[k, 8] = -arm_j * cz - mz
-                pair_out[k, 9] = delta / min(ri, rj)
+        # 3. Sphere-sphere contacts, row by row (sphere i and its partners j > i); each thread takes
+        # the rows between two cuts, which balance_rows moves so that the threads take equal time.
+        for part in prange(n_parts):
+            c0 = cycles() if timed else 0
+            for i in range(row_cut[part], row_cut[part + 1]):
+                bi = s_body[i]
+                ri = s_radius[i]
+                for k in range(row_start[i], row_start[i + 1]):
+                    j = pair_j[k]
+                    bj = s_body[j]
+                    rj = s_radius[j]
+                    dx = s_pos[i, 0] - s_pos[j, 0]
+                    dy = s_pos[i, 1] - s_pos[j, 1]
+                    dz = s_pos[i, 2] - s_pos[j, 2]
+                    rsum = ri + rj
+                    d2 = dx * dx + dy * dy + dz * dz
+                    ma = s_material[i]
+                    mb = s_material[j]
+                    if d2 >= rsum * rsum and not (jkr and jkr_holds(pair_hist[k, hn], law, pair_coefficients(coef, ma, mb),
+                                                                    pair_reduced[k, 0], rsum - math.sqrt(d2))):
+                        if pair_out[k, 9] != NO_CONTACT:
+                            for c in range(pair_hist.shape[1]):
+                                pair_hist[k, c] = 0.0
+                            for c in range(PAIR_OUT_WIDTH - 1):
+                                pair_out[k, c] = 0.0
+                            pair_out[k, 9] = NO_CONTACT
+                        continue
+                    dist = math.sqrt(d2)
+                    nx, ny, nz = dx / dist, dy / dist, dz / dist
+                    delta = rsum - dist
+                    arm_i = ri - 0.5 * delta
+                    arm_j = rj - 0.5 * delta
+                    wix, wiy, wiz = b_omega[bi, 0], b_omega[bi, 1], b_omega[bi, 2]
+                    wjx, wjy, wjz = b_omega[bj, 0], b_omega[bj, 1], b_omega[bj, 2]
+                    # Velocity of i relative to j at the contact point (i's point at -arm_i n).
+                    vx = (s_vel[i, 0] - arm_i * (wiy * nz - wiz * ny)) - (s_vel[j, 0] + arm_j * (wjy * nz - wjz * ny))
+                    vy = (s_vel[i, 1] - arm_i * (wiz * nx - wix * nz)) - (s_vel[j, 1] + arm_j * (wjz * nx - wjx * nz))
+                    vz = (s_vel[i, 2] - arm_i * (wix * ny - wiy * nx)) - (s_vel[j, 2] + arm_j * (wjx * ny - wjy * nx))
+                    mi = b_mass[bi]
+                    mj = b_mass[bj]
+                    ii = b_i_scalar[bi]
+                    ij = b_i_scalar[bj]
+                    inv_i_sum = b_inv_i_scalar[bi] + b_inv_i_scalar[bj] if roll_a else 0.0
+                    inv_ir = 1.0 / (ii + mi * arm_i * arm_i) + 1.0 / (ij + mj * arm_j * arm_j) if roll_c else 0.0
+                    fx, fy, fz, tx, ty, tz, mx, my, mz, h0, h1, h2, h3, h4, h5, h6 = contact_force(
+                        load_history(pair_hist, k, columns), law, pair_coefficients(coef, ma, mb), nx, ny, nz, delta, vx, vy, vz,
+                        wix - wjx, wiy - wjy, wiz - wjz,
+                        pair_reduced[k, 0], pair_reduced[k, 1], arm_i, inv_i_sum, inv_ir, step_dt)
+                    store_history(pair_hist, k, columns, (h0, h1, h2, h3, h4, h5, h6))
+                    cx = ny * tz - nz * ty
+                    cy = nz * tx - nx * tz
+                    cz = nx * ty - ny * tx
+                    pair_out[k, 0], pair_out[k, 1], pair_out[k, 2] = fx, fy, fz
+                    pair_out[k, 3] = -arm_i * cx + mx
+                    pair_out[k, 4] = -arm_i * cy + my
+                    pair_out[k, 5] = -arm_i * cz + mz
+                    pair_out[k, 6] = -arm_j * cx - mx
+                    pair_out[k, 7] = -arm_j * cy - my
+                    pair_out[k, 8] = -arm_j * cz - mz
+                    pair_out[k, 9] = delta / min(ri, rj)
+            if timed:
+                row_busy[part, 0] += cycles() - c0
 
         # 4. Per sphere: its pair forces in pair order (neighbors.incidence), then its wall contacts.
         for s in prange(ns):
@@ -602,6 +653,10 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
             return b_status[b], done, b, b_bad_value[b], t
         if not prime:
             done += 1
+            if timed:
+                row_busy[0, 1] += 1
+                if row_busy[0, 1] >= BALANCE_STEPS:
+                    balance_rows(row_cut, row_busy, n_parts, ns)
         drifted = fuse
         if watch_body >= 0 and not prime:
             look = True

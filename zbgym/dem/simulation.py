@@ -184,6 +184,10 @@ class Simulation:
         self.cell_heads = empty_cells(self.ncell if self.use_pairs else (0,))  # build_pairs' workspace
         parallel = self.config.parallel if self.config.parallel is not None else ns >= 200
         self._kernel = kernels.run_steps_parallel if parallel else kernels.run_steps_serial
+        self._parallel = parallel
+        # The pair forces' rows cut between the threads, moved by measured time (kernels.balance_rows).
+        self.row_cut = np.full(numba.config.NUMBA_NUM_THREADS + 2, -1, dtype=np.int64)
+        self.row_busy = np.zeros((numba.config.NUMBA_NUM_THREADS, kernels.ROW_BUSY_WIDTH), dtype=np.int64)
         self.gravity = np.asarray(self.config.body_forces.gravity, dtype=np.float64)
         densities = np.array([self.materials[b.material].density for b in bodies])
         self.b_drag = np.ascontiguousarray(self.config.body_forces.drag_factor(self.b_mass, densities), dtype=np.float64)
@@ -256,7 +260,15 @@ class Simulation:
             raise SimulationError(self._failed)
         return False
 
+    def _parts(self) -> int:
+        """Into how many parts the pair forces' rows are cut: one per thread in use."""
+        return numba.get_num_threads() if self._parallel else 1
+
     def _kernel_call(self, n_steps, mode, watch_body=-1, watch=None):
+        parts = self._parts()
+        if parts > self.row_busy.shape[0]:  # more parts than threads (a test asks for them)
+            self.row_cut = np.full(parts + 2, -1, dtype=np.int64)
+            self.row_busy = np.zeros((parts, kernels.ROW_BUSY_WIDTH), dtype=np.int64)
         args = (
             n_steps, mode, self.time, self.dt, self.gravity, self.b_drag,
             self.b_pos, self.b_vel, self.b_quat, self.b_angmom, self.b_omega, self.b_mass, self.b_inv_mass,
@@ -269,7 +281,8 @@ class Simulation:
             self.w_speed, self.w_tau_build, self.sw_count, self.sw_wall,
             self.model, self.coef,
             self.lo, self.hi, self.ncell, self.cell_size, self.skin, self.reach, self.use_pairs,
-            float(self.config.max_overlap_fraction), watch_body, self._no_watch if watch is None else watch)
+            float(self.config.max_overlap_fraction), watch_body, self._no_watch if watch is None else watch,
+            parts, self.row_cut, self.row_busy)
         if self._entry is None:
             key = (self._kernel.py_func.__name__, _argument_types(args))
             self._entry = _ENTRIES.get(key)

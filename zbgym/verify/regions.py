@@ -19,12 +19,8 @@ import types as pytypes
 
 import numba
 import numpy as np
-from llvmlite import ir
-from numba import njit, types
-from numba.core import cgutils
-from numba.extending import intrinsic
-
 from ..dem import kernels
+from ..dem.cycles import now
 from ..dem.scenes import bed_simulation
 
 PASSES = ("pair forces", "sum per sphere and walls", "per body")
@@ -32,35 +28,19 @@ SLOT = 8  # counters per thread: a row of 64 bytes, so no two threads write one 
 KERNEL = SLOT - 1  # the waiting thread's row: this slot holds the whole kernel calls
 
 
-@intrinsic
-def cycles(typingctx):
-    """The time-stamp counter (llvm.readcyclecounter: rdtsc), constant-rate on this host."""
-    def codegen(context, builder, signature, args):
-        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.IntType(64), []),
-                                            "llvm.readcyclecounter")
-        return builder.call(fn, [])
-    return types.int64(), codegen
-
-
-@njit
-def now():
-    return cycles()
-
-
 # (anchor in kernels.py, what it becomes). A pass p's wall time goes to wall[p], each
 # thread's busy time to busy[thread, p]. Every anchor must occur exactly once.
-_PAIR_START = "        for i in prange(ns):\n            bi = s_body[i]\n"
-_PAIR_END = "                pair_out[k, 9] = delta / min(ri, rj)\n"
+_PAIR_START = "        for part in prange(n_parts):\n"
+_PAIR_END = "            if timed:\n                row_busy[part, 0] += cycles() - c0\n"
 _SUM_START = "        for s in prange(ns):\n            fx = 0.0\n"
 _SUM_END = "            s_overlap[s] = ov\n"
 _BODY_START = "        for b in prange(nb):\n            m = b_mass[b]\n"
 _BODY_END = "\n        b = first_failed(b_status)\n"
 _EDITS = (
     ("from numba import njit, prange\n",
-     "from numba import get_thread_id, njit, prange\nfrom zbgym.verify.regions import cycles\n"),
-    ("max_overlap, watch_body, watch):\n", "max_overlap, watch_body, watch, busy, wall):\n"),
-    (_PAIR_START, "        _w0 = cycles()\n        for i in prange(ns):\n            _c0 = cycles()\n"
-                  "            bi = s_body[i]\n"),
+     "from numba import get_thread_id, njit, prange\n"),
+    ("n_parts, row_cut, row_busy):\n", "n_parts, row_cut, row_busy, busy, wall):\n"),
+    (_PAIR_START, "        _w0 = cycles()\n" + _PAIR_START + "            _c0 = cycles()\n"),
     (_PAIR_END, _PAIR_END + "            busy[get_thread_id(), 0] += cycles() - _c0\n"
                             "        wall[0] += cycles() - _w0\n"),
     (_SUM_START, "        _w0 = cycles()\n        for s in prange(ns):\n            _c0 = cycles()\n"
