@@ -220,7 +220,6 @@ def watched(b, watch, t, b_pos, b_vel, b_omega, b_sph_start, s_pos, s_radius):
     return b_vel[b, 2] < 0.0 and b_pos[b, 2] < watch[WATCH_CENTRE] - watch[WATCH_FALL]
 
 
-
 # The pair forces' rows are cut between the threads (row_cut[p]..row_cut[p + 1] for part p;
 # the last entry holds the number of parts the cuts are for) by measured time: on the EPYC
 # host one thread's share ran up to 1.5 times slower per row than the other's in some windows

@@ -19,13 +19,14 @@ import types as pytypes
 
 import numba
 import numpy as np
+
 from ..dem import kernels
 from ..dem.cycles import now
 from ..dem.scenes import bed_simulation
 
 PASSES = ("pair forces", "sum per sphere and walls", "per body")
 SLOT = 8  # counters per thread: a row of 64 bytes, so no two threads write one cache line
-KERNEL = SLOT - 1  # the waiting thread's row: this slot holds the whole kernel calls
+KERNEL = SLOT - 1  # wall[KERNEL]: the kernel calls' cycles, whole
 
 
 # (anchor in kernels.py, what it becomes). A pass p's wall time goes to wall[p], each
@@ -94,11 +95,13 @@ def count(sim):
     return busy, wall
 
 
-def regions(particles: int, steps: int, repeats: int, threads=(1, 2)) -> dict:
+def regions(particles: int, steps: int, repeats: int, threads=None) -> dict:
     """The settled bed (scripts/bench_engine.py's) on the counted kernel: for each repeat and
     thread count, `steps` steps, each pass's wall time and each thread's busy time in it (us
     per step), the kernel's time outside the passes, and the time outside the kernel (list
-    rebuilds, Python)."""
+    rebuilds, Python). Threads: 1 and 2 (as many as there are, if fewer)."""
+    if threads is None:
+        threads = sorted({1, min(2, numba.config.NUMBA_NUM_THREADS)})
     sim = bed_simulation(particles)
     sim.run_for(0.7)  # settle, as the speed benchmark does
     busy, wall = count(sim)
