@@ -51,7 +51,7 @@ import sys
 import numba
 import numpy as np
 
-from zbgym.verify import profile
+from zbgym.verify import profile, regions
 
 
 def _pairs(items, option) -> dict:
@@ -91,7 +91,6 @@ def main(argv=None) -> int:
         print("error: --particles must be >= 8, --steps >= 100 and --repeats >= 1", file=sys.stderr)
         return 2
     if a.regions:
-        from zbgym.verify import regions
         result = regions.regions(a.particles, a.steps, a.repeats)
         if a.json:
             print(json.dumps(result))

@@ -185,9 +185,10 @@ class Simulation:
         parallel = self.config.parallel if self.config.parallel is not None else ns >= 200
         self._kernel = kernels.run_steps_parallel if parallel else kernels.run_steps_serial
         self._parallel = parallel
-        # The pair forces' rows cut between the threads, moved by measured time (kernels.balance_rows).
-        self.row_cut = np.full(numba.config.NUMBA_NUM_THREADS + 2, -1, dtype=np.int64)
-        self.row_busy = np.zeros((numba.config.NUMBA_NUM_THREADS, kernels.ROW_BUSY_WIDTH), dtype=np.int64)
+        # The pair forces' rows cut between the threads, moved by measured time (kernels.balance_rows);
+        # sized for the parts at the first call.
+        self.row_cut = np.zeros(0, dtype=np.int64)
+        self.row_busy = np.zeros((0, kernels.ROW_BUSY_WIDTH), dtype=np.int64)
         self.gravity = np.asarray(self.config.body_forces.gravity, dtype=np.float64)
         densities = np.array([self.materials[b.material].density for b in bodies])
         self.b_drag = np.ascontiguousarray(self.config.body_forces.drag_factor(self.b_mass, densities), dtype=np.float64)
@@ -266,7 +267,7 @@ class Simulation:
 
     def _kernel_call(self, n_steps, mode, watch_body=-1, watch=None):
         parts = self._parts()
-        if parts > self.row_busy.shape[0]:  # more parts than threads (a test asks for them)
+        if parts > self.row_busy.shape[0]:  # the kernel cuts evenly at once (the last entry: -1 parts)
             self.row_cut = np.full(parts + 2, -1, dtype=np.int64)
             self.row_busy = np.zeros((parts, kernels.ROW_BUSY_WIDTH), dtype=np.int64)
         args = (

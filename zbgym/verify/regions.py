@@ -124,6 +124,5 @@ def regions(particles: int, steps: int, repeats: int, threads=None) -> dict:
                            "particle_steps_per_s": particles * steps / (t1 - t0),
                            "passes": passes,
                            "kernel_outside_passes_us": kernel_us - sum(v["wall_us"] for v in passes.values()),
-                           "outside_kernel_us": (t1 - t0) / steps * 1e6 - kernel_us,
-                           "idle_threads_counted": int(np.count_nonzero(busy[n_threads:, :KERNEL]))})
+                           "outside_kernel_us": (t1 - t0) / steps * 1e6 - kernel_us})
     return {"particles": particles, "steps": steps, "repeats": repeats, "rounds": rounds}
