@@ -5,10 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from zbgym.dem import (Cylinder, EngineConfig, Interaction, Plane, Rectangle, Rotation, Simulation,
-                       SimulationError, Translation, make_clump, make_sphere, union_mass_properties)
+from zbgym.dem import (ContactLaw, Cylinder, EngineConfig, Interaction, Material, Plane, Rectangle, Rotation,
+                       Simulation, SimulationError, Translation, make_clump, make_sphere, union_mass_properties)
+from zbgym.dem import contact as C
+from zbgym.dem.model import DAMPING_RESTITUTION, NORMAL_HERTZ, ROLLING_A, ROLLING_NONE
 from zbgym.dem.neighbors import build_pairs, cell_grid, empty_cells, transfer_history
-from zbgym.dem.scenes import bed_simulation
+from zbgym.dem.scenes import bed_lattice, bed_simulation
 from zbgym.study import GRANULE, SILICONE
 
 from .helpers import R, engine_config, sphere_on_plane
@@ -188,6 +190,95 @@ def test_the_pair_rows_cuts_move_and_change_no_bit(monkeypatch):
     for name in ("b_pos", "b_vel", "b_angmom", "pair_hist"):
         np.testing.assert_array_equal(getattr(cut, name), getattr(serial, name))
     assert len(moved) > 5 and all(0 < a < b < c == ns for _, a, b, c in moved)
+
+
+def _two_material_bed(law, n=600, seed=3):
+    # The bed with every third granule smaller and of a stiffer material: the vectorised law
+    # reads each contact's radii and coefficients, and this mixes three pairs of each.
+    pos, side, height = bed_lattice(n, seed)
+    soft = Material("soft", youngs_modulus=15.68e6, poisson_ratio=0.168, density=997.0)
+    hard = Material("hard", youngs_modulus=60e6, poisson_ratio=0.3, density=1200.0)
+    bodies = [make_sphere(p, (2.56e-3, 2.2e-3)[int(k % 3 == 0)], int(k % 3 == 0), (soft, hard)[int(k % 3 == 0)].density)
+              for k, p in enumerate(pos)]
+    walls = [Plane((0, 0, 0), (0, 0, 1), 0), Plane((0, 0, 0), (1, 0, 0), 0), Plane((side, 0, 0), (-1, 0, 0), 1),
+             Plane((0, 0, 0), (0, 1, 0), 0), Plane((0, side, 0), (0, -1, 0), 1)]
+    pairs = {(0, 0): Interaction(0.4, 0.6, 0.014), (0, 1): Interaction(0.6, 0.3, 0.03),
+             (1, 1): Interaction(0.8, 0.9, 0.005)}
+    return Simulation(bodies, walls, [soft, hard], pairs, ((-0.02,) * 3, (side + 0.02, side + 0.02, height + 0.08)),
+                      EngineConfig(law=law))
+
+
+VECTOR_LAWS = {"rolling_A": ContactLaw(), "rolling_none": ContactLaw(rolling="none"),
+               "clamped": ContactLaw(clamp_normal=True)}
+
+
+@pytest.mark.parametrize("law", VECTOR_LAWS.values(), ids=VECTOR_LAWS)
+def test_the_vectorised_pair_law_gives_the_contact_by_contact_bits(law):
+    # The common law's pair forces go through chunks of contacts (contact.common_law_chunk);
+    # the same simulation computed contact by contact (contact_force) must end on the same
+    # bits: a field gathered into the wrong slot, a chunk flushed twice or a contact left out
+    # would change them. Thousands of contacts a step: many full chunks and a partial last one.
+    def run(chunked):
+        sim = _two_material_bed(law)
+        sim.chunked_law = chunked
+        sim.run_for(0.25)  # fallen and settling: about 2 contacts a granule, 10 chunks a step
+        return sim
+    chunked, by_contact = run(True), run(False)
+    assert chunked.chunked_law and chunked.n_rebuilds > 0 and chunked.mean_contacts() > 1.5
+    assert np.count_nonzero(chunked.pair_hist[:, 0]) > 300
+    for name in ("b_pos", "b_vel", "b_angmom", "pair_hist", "pair_out"):
+        np.testing.assert_array_equal(getattr(chunked, name), getattr(by_contact, name), err_msg=name)
+
+
+@pytest.mark.parametrize("law", [ContactLaw(normal="jkr"), ContactLaw(damping="power"), ContactLaw(rolling="C")],
+                         ids=["jkr", "power_dashpot", "rolling_C"])
+def test_other_laws_go_contact_by_contact(law):
+    assert not bed_simulation(8, config=EngineConfig(law=law)).chunked_law
+
+
+def test_the_chunk_law_is_contact_force_in_every_case(rng):
+    # contact by contact against the vectorised law, on inputs that take each case: no
+    # history (not turned), history to turn, capped and uncapped friction, no spin, no
+    # rolling friction, clamped and unclamped normal force. Bit for bit.
+    n = C.CHUNK
+    chunk = np.zeros((2, C.CHUNK_FIELDS * C.CHUNK))
+    g = chunk[1, :C.O_OUT * n].reshape(C.O_OUT, n)
+    d = rng.normal(size=(3, n))
+    dist = np.linalg.norm(d, axis=0)
+    g[C.G_DX:C.G_DZ + 1] = d / dist * 5e-3
+    g[C.G_D2] = (g[C.G_DX:C.G_DZ + 1] ** 2).sum(axis=0)
+    g[C.G_RI] = 2.6e-3
+    g[C.G_RJ] = np.sqrt(g[C.G_D2]) - 2.6e-3 + rng.uniform(1e-7, 6e-5, n)
+    g[C.G_VIX:C.G_VJZ + 1] = rng.normal(scale=0.1, size=(6, n))
+    g[C.G_WIX:C.G_WJZ + 1] = rng.normal(scale=20.0, size=(6, n))
+    g[C.G_WIX:C.G_WJZ + 1, :8] = 0.0  # no spin
+    g[C.G_R_EFF], g[C.G_M_EFF], g[C.G_INV_I_SUM] = 1.3e-3, 3.5e-5, rng.uniform(1e8, 3e8, n)
+    g[C.G_HX:C.G_HZ + 1] = rng.normal(scale=rng.choice([1e-9, 1e-6], n), size=(3, n))
+    g[C.G_HX:C.G_HZ + 1, 8:16] = 0.0  # a new contact
+    g[C.G_E_STAR], g[C.G_G_STAR], g[C.G_BETA] = 8.4e6, 3.6e6, rng.uniform(-0.5, -0.05, n)
+    g[C.G_MU_S], g[C.G_MU_R] = rng.uniform(0.2, 0.9, n), rng.choice([0.0, 0.014, 0.05], n)
+    dt = 2.2e-6
+    for roll_a, clamp in ((True, False), (False, True)):
+        C.common_law_chunk(chunk, 1, n, dt, roll_a, clamp)
+        model = (NORMAL_HERTZ, DAMPING_RESTITUTION, 0, ROLLING_A if roll_a else ROLLING_NONE, int(clamp), 0, 0, 0, 3)
+        capped = 0
+        for c in range(n):
+            x = chunk[1, c::n][:C.O_OUT]
+            nx, ny, nz, delta, arm_i, arm_j, vx, vy, vz = C.pair_kinematics(*x[C.G_DX:C.G_WJZ + 1])
+            cf = (x[C.G_E_STAR], x[C.G_G_STAR], x[C.G_BETA], x[C.G_MU_S], x[C.G_MU_R], 0.0, 0.0, 0.0, 0.0, 0.0)
+            h = (x[C.G_HX], x[C.G_HY], x[C.G_HZ], 0.0, 0.0, 0.0, 0.0)
+            w = x[C.G_WIX:C.G_WIX + 3] - x[C.G_WJX:C.G_WJX + 3]
+            out = C.contact_force(h, model, cf, nx, ny, nz, delta, vx, vy, vz, *w,
+                                  x[C.G_R_EFF], x[C.G_M_EFF], arm_i, x[C.G_INV_I_SUM], 0.0, dt)
+            fx, fy, fz, tx, ty, tz, mx, my, mz = out[:9]
+            cx, cy, cz = ny * tz - nz * ty, nz * tx - nx * tz, nx * ty - ny * tx
+            expected = (fx, fy, fz, -arm_i * cx + mx, -arm_i * cy + my, -arm_i * cz + mz,
+                        -arm_j * cx - mx, -arm_j * cy - my, -arm_j * cz - mz, delta / min(x[C.G_RI], x[C.G_RJ]),
+                        *out[9:12])
+            got = chunk[1, C.O_OUT * n + c::n][:13]
+            assert got.tolist() == list(expected), c
+            capped += math.hypot(*out[3:6]) >= x[C.G_MU_S] * abs(fx * nx + fy * ny + fz * nz) * (1 - 1e-12)
+        assert 5 < capped < n - 5  # both friction cases taken
 
 
 @pytest.mark.parametrize("parallel", [True, False], ids=["parallel", "serial"])

@@ -18,9 +18,9 @@ import math
 from numba import njit
 
 from .model import (COLUMNS, C_BETA, C_DAMP_D_REF, C_DAMP_EXP, C_E_STAR, C_G_STAR, C_MU_R, C_MU_S,
-                    C_ROLL_DAMP, C_V_REF, C_WORK_ADH, DAMPING_POWER, M_CLAMP, M_DAMPING,
-                    M_NORMAL, M_ROLLING, NORMAL_JKR,
-                    ROLLING_A, ROLLING_C)
+                    C_ROLL_DAMP, C_V_REF, C_WORK_ADH, DAMPING_POWER, DAMPING_RESTITUTION, M_CLAMP, M_DAMPING,
+                    M_NORMAL, M_ROLLING, NORMAL_HERTZ, NORMAL_JKR,
+                    ROLLING_A, ROLLING_C, ROLLING_NONE)
 
 _TWO_SQRT_5_6 = 2.0 * math.sqrt(5.0 / 6.0)
 _TINY = 1e-300
@@ -113,7 +113,7 @@ def dashpot_coefficient(beta, stiffness, m_eff):
     return -_TWO_SQRT_5_6 * beta * math.sqrt(stiffness * m_eff)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")  # divides in cases not selected
 def mindlin_tangential(hx, hy, hz, nx, ny, nz, vtx, vty, vtz, s_t, c_t, f_cap, dt):
     """Mindlin no-slip spring + dashpot with a Coulomb cap, from the stored displacement h;
     returns the force and the new displacement.
@@ -121,19 +121,23 @@ def mindlin_tangential(hx, hy, hz, nx, ny, nz, vtx, vty, vtz, s_t, c_t, f_cap, d
     The stored displacement is first turned into the current tangent plane (keeping its
     length), then grown by v_t dt. If the total tangential force exceeds the cap, it is
     scaled onto the cap and the spring is reset to what gives exactly that force.
+
+    Written without branches (each case computed, the result selected) so that a loop over a
+    chunk of contacts vectorises (common_law_chunk); the selected values are those the
+    branches would compute, so the bits are the same.
     """
     hn = hx * nx + hy * ny + hz * nz
-    if hn != 0.0:
-        mag0 = math.sqrt(hx * hx + hy * hy + hz * hz)
-        hx -= hn * nx
-        hy -= hn * ny
-        hz -= hn * nz
-        mag1 = math.sqrt(hx * hx + hy * hy + hz * hz)
-        if mag1 > _TINY:
-            s = mag0 / mag1
-            hx *= s
-            hy *= s
-            hz *= s
+    mag0 = math.sqrt(hx * hx + hy * hy + hz * hz)
+    px = hx - hn * nx
+    py = hy - hn * ny
+    pz = hz - hn * nz
+    mag1 = math.sqrt(px * px + py * py + pz * pz)
+    s = mag0 / mag1
+    turn = hn != 0.0
+    keep = mag1 > _TINY
+    hx = ((px * s) if keep else px) if turn else hx
+    hy = ((py * s) if keep else py) if turn else hy
+    hz = ((pz * s) if keep else pz) if turn else hz
     hx += vtx * dt
     hy += vty * dt
     hz += vtz * dt
@@ -141,37 +145,31 @@ def mindlin_tangential(hx, hy, hz, nx, ny, nz, vtx, vty, vtz, s_t, c_t, f_cap, d
     fy = -s_t * hy - c_t * vty
     fz = -s_t * hz - c_t * vtz
     fmag = math.sqrt(fx * fx + fy * fy + fz * fz)
-    if fmag > f_cap:
-        if fmag > _TINY:
-            s = f_cap / fmag
-            fx *= s
-            fy *= s
-            fz *= s
-        else:
-            fx = 0.0
-            fy = 0.0
-            fz = 0.0
-        if s_t > 0.0:
-            hx = -(fx + c_t * vtx) / s_t
-            hy = -(fy + c_t * vty) / s_t
-            hz = -(fz + c_t * vtz) / s_t
+    capped = fmag > f_cap
+    s = f_cap / fmag
+    some = fmag > _TINY
+    fx = ((fx * s) if some else 0.0) if capped else fx
+    fy = ((fy * s) if some else 0.0) if capped else fy
+    fz = ((fz * s) if some else 0.0) if capped else fz
+    reset = capped and s_t > 0.0
+    hx = (-(fx + c_t * vtx) / s_t) if reset else hx
+    hy = (-(fy + c_t * vty) / s_t) if reset else hy
+    hz = (-(fz + c_t * vtz) / s_t) if reset else hz
     return fx, fy, fz, hx, hy, hz
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")  # divides in cases not selected
 def rolling_type_a(wx, wy, wz, mu_r, fn_abs, arm, inv_i_sum, dt):
     """Constant directional torque -mu_r |F_n| R_i w_hat, limited so it cannot reverse the
-    relative spin within one step (|dw| = |tau| (1/I_i + 1/I_j) dt <= |w|)."""
+    relative spin within one step (|dw| = |tau| (1/I_i + 1/I_j) dt <= |w|). Without branches,
+    as mindlin_tangential."""
     wmag = math.sqrt(wx * wx + wy * wy + wz * wz)
-    if wmag <= _TINY or mu_r <= 0.0:
-        return 0.0, 0.0, 0.0
     tau = mu_r * fn_abs * arm
-    if dt > 0.0:
-        tau_stop = wmag / (inv_i_sum * dt)
-        if tau > tau_stop:
-            tau = tau_stop
+    tau_stop = wmag / (inv_i_sum * dt)
+    tau = tau_stop if (dt > 0.0 and tau > tau_stop) else tau
     s = -tau / wmag
-    return s * wx, s * wy, s * wz
+    on = not (wmag <= _TINY or mu_r <= 0.0)  # as written, so that a NaN spin stays NaN
+    return (s * wx) if on else 0.0, (s * wy) if on else 0.0, (s * wz) if on else 0.0
 
 
 @njit(cache=True, inline="always")
@@ -216,7 +214,7 @@ def rolling_type_c(mx, my, mz, nx, ny, nz, wx, wy, wz, mu_r, fn_abs, r_eff, s_n,
     return mx - c_r * rx, my - c_r * ry, mz - c_r * rz, mx, my, mz
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")  # divides in cases not selected
 def contact_force(h, model, cf, nx, ny, nz, delta, vx, vy, vz, wx, wy, wz,
                   r_eff, m_eff, arm, inv_i_sum, inv_ir, dt):
     """Force and torques of one contact on body i, with the sub-models `model` names, the
@@ -275,3 +273,110 @@ def contact_force(h, model, cf, nx, ny, nz, delta, vx, vy, vz, wx, wy, wz,
     made = x
     return (fn * nx + ftx, fn * ny + fty, fn * nz + ftz, ftx, fty, ftz, mx, my, mz,
             hx, hy, hz, sx, sy, sz, made)
+
+
+@njit(cache=True, inline="always")
+def pair_kinematics(dx, dy, dz, d2, ri, rj, vix, viy, viz, vjx, vjy, vjz, wix, wiy, wiz, wjx, wjy, wjz):
+    """The contact of spheres i and j from their centres' difference d = x_i - x_j (|d|^2 =
+    d2), radii, velocities and their bodies' spins: the unit normal n (from j to i), the
+    overlap, each centre's distance from the contact point, and the velocity of i relative to
+    j at that point (i's point at -arm_i n, j's at +arm_j n)."""
+    dist = math.sqrt(d2)
+    nx, ny, nz = dx / dist, dy / dist, dz / dist
+    delta = (ri + rj) - dist
+    arm_i = ri - 0.5 * delta
+    arm_j = rj - 0.5 * delta
+    vx = (vix - arm_i * (wiy * nz - wiz * ny)) - (vjx + arm_j * (wjy * nz - wjz * ny))
+    vy = (viy - arm_i * (wiz * nx - wix * nz)) - (vjy + arm_j * (wjz * nx - wjx * nz))
+    vz = (viz - arm_i * (wix * ny - wiy * nx)) - (vjz + arm_j * (wjx * ny - wjy * nx))
+    return nx, ny, nz, delta, arm_i, arm_j, vx, vy, vz
+
+
+@njit(cache=True)
+def chunk_law_applies(model):
+    """Whether the pair forces of `model` (the kernel's table) go through common_law_chunk:
+    Hertz with the restitution dashpot, Mindlin, rolling none or A, clamped or not. Other laws
+    (JKR, the power dashpot, rolling C) are computed contact by contact with contact_force."""
+    return (model[M_NORMAL] == NORMAL_HERTZ and model[M_DAMPING] == DAMPING_RESTITUTION
+            and (model[M_ROLLING] == ROLLING_NONE or model[M_ROLLING] == ROLLING_A))
+
+
+# A chunk: CHUNK contacts that the kernel gathers (the fields G_*), then common_law_chunk turns
+# into the pair's outputs (O_*), in place. Field f of contact c sits at f * CHUNK + c of the
+# thread's row, one array for inputs and outputs: LLVM then sees every access at a constant
+# distance from another and vectorises the loop without run-time alias checks (with separate
+# input and output arrays it needs too many and keeps the loop scalar). 64 contacts: the row
+# (44 fields, 22 kB) stays in the 32 kB level-1 cache.
+CHUNK = 64
+(G_DX, G_DY, G_DZ, G_D2, G_RI, G_RJ, G_VIX, G_VIY, G_VIZ, G_VJX, G_VJY, G_VJZ,
+ G_WIX, G_WIY, G_WIZ, G_WJX, G_WJY, G_WJZ, G_R_EFF, G_M_EFF, G_INV_I_SUM, G_HX, G_HY, G_HZ,
+ G_E_STAR, G_G_STAR, G_BETA, G_MU_S, G_MU_R) = range(29)
+O_OUT = 29  # the pair's output row (kernels.PAIR_OUT_WIDTH = 10 fields)
+O_H = 39  # the new tangential displacement (3 fields)
+CHUNK_FIELDS = 42
+
+
+@njit(cache=True, error_model="numpy")  # a division by zero in a case not selected must not raise
+def common_law_chunk(chunk, part, n, dt, roll_a, clamp):
+    """contact_force for the first n contacts gathered in row `part` of `chunk` (the fields
+    G_*), with the sub-models chunk_law_applies names; writes each contact's output row (F on
+    i, torque on i, torque on j, overlap / smaller radius) and new tangential displacement.
+
+    The same sub-model functions in the same order as contact_force, without its branches on
+    the model: the loop vectorises (4 contacts per instruction with AVX2) and gives the same
+    bits (IEEE square roots and quotients are exact roundings, whatever the vector width).
+    tests/test_contact.py holds it to contact_force, bit for bit."""
+    for c in range(n):
+        nx, ny, nz, delta, arm_i, arm_j, vx, vy, vz = pair_kinematics(
+            chunk[part, G_DX * CHUNK + c], chunk[part, G_DY * CHUNK + c], chunk[part, G_DZ * CHUNK + c],
+            chunk[part, G_D2 * CHUNK + c], chunk[part, G_RI * CHUNK + c], chunk[part, G_RJ * CHUNK + c],
+            chunk[part, G_VIX * CHUNK + c], chunk[part, G_VIY * CHUNK + c], chunk[part, G_VIZ * CHUNK + c],
+            chunk[part, G_VJX * CHUNK + c], chunk[part, G_VJY * CHUNK + c], chunk[part, G_VJZ * CHUNK + c],
+            chunk[part, G_WIX * CHUNK + c], chunk[part, G_WIY * CHUNK + c], chunk[part, G_WIZ * CHUNK + c],
+            chunk[part, G_WJX * CHUNK + c], chunk[part, G_WJY * CHUNK + c], chunk[part, G_WJZ * CHUNK + c])
+        r_eff = chunk[part, G_R_EFF * CHUNK + c]
+        m_eff = chunk[part, G_M_EFF * CHUNK + c]
+        beta = chunk[part, G_BETA * CHUNK + c]
+        f_el, s_n, a = hertz_normal(chunk[part, G_E_STAR * CHUNK + c], r_eff, delta)
+        s_t = 8.0 * chunk[part, G_G_STAR * CHUNK + c] * a
+        vn = vx * nx + vy * ny + vz * nz
+        c_n = dashpot_coefficient(beta, s_n, m_eff)
+        c_t = dashpot_coefficient(beta, s_t, m_eff)
+        fn = f_el - c_n * vn
+        fn = 0.0 if (clamp and fn < 0.0) else fn
+        fn_abs = abs(fn)
+        vtx = vx - vn * nx
+        vty = vy - vn * ny
+        vtz = vz - vn * nz
+        ftx, fty, ftz, hx, hy, hz = mindlin_tangential(
+            chunk[part, G_HX * CHUNK + c], chunk[part, G_HY * CHUNK + c], chunk[part, G_HZ * CHUNK + c],
+            nx, ny, nz, vtx, vty, vtz, s_t, c_t, chunk[part, G_MU_S * CHUNK + c] * fn_abs, dt)
+        wx = chunk[part, G_WIX * CHUNK + c] - chunk[part, G_WJX * CHUNK + c]
+        wy = chunk[part, G_WIY * CHUNK + c] - chunk[part, G_WJY * CHUNK + c]
+        wz = chunk[part, G_WIZ * CHUNK + c] - chunk[part, G_WJZ * CHUNK + c]
+        mx, my, mz = rolling_type_a(wx, wy, wz, chunk[part, G_MU_R * CHUNK + c], fn_abs, arm_i,
+                                    chunk[part, G_INV_I_SUM * CHUNK + c], dt)
+        mx = mx if roll_a else 0.0
+        my = my if roll_a else 0.0
+        mz = mz if roll_a else 0.0
+        # The tangential force's moment about each centre, plus the rolling torque (as the
+        # kernel's contact-by-contact path).
+        cx = ny * ftz - nz * fty
+        cy = nz * ftx - nx * ftz
+        cz = nx * fty - ny * ftx
+        o = O_OUT * CHUNK + c
+        chunk[part, o] = fn * nx + ftx
+        chunk[part, o + CHUNK] = fn * ny + fty
+        chunk[part, o + 2 * CHUNK] = fn * nz + ftz
+        chunk[part, o + 3 * CHUNK] = -arm_i * cx + mx
+        chunk[part, o + 4 * CHUNK] = -arm_i * cy + my
+        chunk[part, o + 5 * CHUNK] = -arm_i * cz + mz
+        chunk[part, o + 6 * CHUNK] = -arm_j * cx - mx
+        chunk[part, o + 7 * CHUNK] = -arm_j * cy - my
+        chunk[part, o + 8 * CHUNK] = -arm_j * cz - mz
+        ri = chunk[part, G_RI * CHUNK + c]
+        rj = chunk[part, G_RJ * CHUNK + c]
+        chunk[part, o + 9 * CHUNK] = delta / min(ri, rj)
+        chunk[part, O_H * CHUNK + c] = hx
+        chunk[part, (O_H + 1) * CHUNK + c] = hy
+        chunk[part, (O_H + 2) * CHUNK + c] = hz

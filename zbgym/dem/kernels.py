@@ -17,9 +17,11 @@ import types
 
 from numba import njit, prange
 
-from .contact import contact_force, jkr_holds, pair_coefficients
+from .contact import (CHUNK, G_BETA, G_D2, G_DX, G_DY, G_DZ, G_E_STAR, G_G_STAR, G_HX, G_INV_I_SUM, G_M_EFF, G_MU_R,
+                      G_MU_S, G_R_EFF, G_RI, G_RJ, G_VIX, G_VJX, G_WIX, G_WJX, O_H, O_OUT, common_law_chunk, contact_force,
+                      jkr_holds, pair_coefficients, pair_kinematics)
 from .cycles import cycles
-from .model import (M_H_NORMAL, M_H_ROLLING, M_H_TANGENTIAL, M_NORMAL, M_ROLLING, MODEL_LENGTH, NORMAL_JKR,
+from .model import (C_BETA, C_E_STAR, C_G_STAR, C_MU_R, C_MU_S, M_CLAMP, M_H_NORMAL, M_H_ROLLING, M_H_TANGENTIAL, M_NORMAL, M_ROLLING, MODEL_LENGTH, NORMAL_JKR,
                     ROLLING_A, ROLLING_C)
 from .walls import PLANE, update_wall_poses, wall_closest_point, wall_distance, wall_point_velocity, wall_travel
 
@@ -220,6 +222,17 @@ def watched(b, watch, t, b_pos, b_vel, b_omega, b_sph_start, s_pos, s_radius):
     return b_vel[b, 2] < 0.0 and b_pos[b, 2] < watch[WATCH_CENTRE] - watch[WATCH_FALL]
 
 
+@njit(cache=True)
+def scatter_chunk(chunk, chunk_pair, part, n, pair_out, pair_hist, ht):
+    """Copy the outputs of the first n contacts of the chunk's row `part` to their pairs' rows."""
+    for c in range(n):
+        k = chunk_pair[part, c]
+        for f in range(PAIR_OUT_WIDTH):
+            pair_out[k, f] = chunk[part, (O_OUT + f) * CHUNK + c]
+        for a in range(3):
+            pair_hist[k, ht + a] = chunk[part, (O_H + a) * CHUNK + c]
+
+
 # The pair forces' rows are cut between the threads (row_cut[p]..row_cut[p + 1] for part p;
 # the last entry holds the number of parts the cuts are for) by measured time: on the EPYC
 # host one thread's share ran up to 1.5 times slower per row than the other's in some windows
@@ -269,6 +282,7 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                w_speed, w_tau_build, sw_count, sw_wall,
                model, coef,
                lo, hi, ncell, cell_size, skin, reach, use_pairs, max_overlap, watch_body, watch,
+               chunked, chunk, chunk_pair,
                n_parts, row_cut, row_busy):
     """Advance up to n_steps; mode PRIME only computes the forces at the current state.
 
@@ -289,6 +303,10 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
     the fastest wall's (w_speed: m/s bound) since then could exceed the skin: a wall left out
     cannot have reached the sphere. A wall out of the list would only have had its (zero)
     history cleared, so the lists change no result.
+
+    With `chunked` (contact.chunk_law_applies) the pair forces go through the vectorised law,
+    each part gathering CHUNK contacts at a time into its row of `chunk` (their pairs in
+    `chunk_pair`); otherwise contact by contact. The same bits either way.
 
     With watch_body >= 0 the call follows that body (`watch`, WATCH_*) and returns WATCHED once
     its stop condition holds: a bench that needs the highest point of a flight (a clump turning,
@@ -311,6 +329,8 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
     # otherwise; measured: about 1 % of the bed's step on one thread).
     roll_a = model[M_ROLLING] == ROLLING_A
     roll_c = model[M_ROLLING] == ROLLING_C
+    clamp = model[M_CLAMP] != 0
+    ht = model[M_H_TANGENTIAL]
     pair_limit = 0.25 * skin * skin  # squared: half the skin
     wall_moved = 0.0
     n_iter = 1 if prime else n_steps
@@ -403,8 +423,13 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
 
         # 3. Sphere-sphere contacts, row by row (sphere i and its partners j > i); each thread takes
         # the rows between two cuts, which balance_rows moves so that the threads take equal time.
+        # With the common law (contact.chunk_law_applies) the contacts are gathered CHUNK at a
+        # time into the thread's row of `chunk` and computed there by a vectorised loop
+        # (contact.common_law_chunk), then written out (scatter_chunk); other laws go contact by
+        # contact. Both give the same bits.
         for part in prange(n_parts):
             c0 = cycles() if timed else 0
+            n_chunk = 0
             for i in range(row_cut[part], row_cut[part + 1]):
                 bi = s_body[i]
                 ri = s_radius[i]
@@ -428,22 +453,48 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                                 pair_out[k, c] = 0.0
                             pair_out[k, 9] = NO_CONTACT
                         continue
-                    dist = math.sqrt(d2)
-                    nx, ny, nz = dx / dist, dy / dist, dz / dist
-                    delta = rsum - dist
-                    arm_i = ri - 0.5 * delta
-                    arm_j = rj - 0.5 * delta
+                    inv_i_sum = b_inv_i_scalar[bi] + b_inv_i_scalar[bj] if roll_a else 0.0
+                    if chunked:
+                        # The contact's inputs into the chunk (contact.G_*), written out: as a call
+                        # LLVM does not inline, passing the arrays field by field cost more than the
+                        # vectorised law saves (measured).
+                        c = n_chunk
+                        chunk_pair[part, c] = k
+                        chunk[part, G_DX * CHUNK + c] = dx
+                        chunk[part, G_DY * CHUNK + c] = dy
+                        chunk[part, G_DZ * CHUNK + c] = dz
+                        chunk[part, G_D2 * CHUNK + c] = d2
+                        chunk[part, G_RI * CHUNK + c] = ri
+                        chunk[part, G_RJ * CHUNK + c] = rj
+                        for a in range(3):
+                            chunk[part, (G_VIX + a) * CHUNK + c] = s_vel[i, a]
+                            chunk[part, (G_VJX + a) * CHUNK + c] = s_vel[j, a]
+                            chunk[part, (G_WIX + a) * CHUNK + c] = b_omega[bi, a]
+                            chunk[part, (G_WJX + a) * CHUNK + c] = b_omega[bj, a]
+                            chunk[part, (G_HX + a) * CHUNK + c] = pair_hist[k, ht + a]
+                        chunk[part, G_R_EFF * CHUNK + c] = pair_reduced[k, 0]
+                        chunk[part, G_M_EFF * CHUNK + c] = pair_reduced[k, 1]
+                        chunk[part, G_INV_I_SUM * CHUNK + c] = inv_i_sum
+                        chunk[part, G_E_STAR * CHUNK + c] = coef[ma, mb, C_E_STAR]
+                        chunk[part, G_G_STAR * CHUNK + c] = coef[ma, mb, C_G_STAR]
+                        chunk[part, G_BETA * CHUNK + c] = coef[ma, mb, C_BETA]
+                        chunk[part, G_MU_S * CHUNK + c] = coef[ma, mb, C_MU_S]
+                        chunk[part, G_MU_R * CHUNK + c] = coef[ma, mb, C_MU_R]
+                        n_chunk += 1
+                        if n_chunk == CHUNK:
+                            common_law_chunk(chunk, part, n_chunk, step_dt, roll_a, clamp)
+                            scatter_chunk(chunk, chunk_pair, part, n_chunk, pair_out, pair_hist, ht)
+                            n_chunk = 0
+                        continue
                     wix, wiy, wiz = b_omega[bi, 0], b_omega[bi, 1], b_omega[bi, 2]
                     wjx, wjy, wjz = b_omega[bj, 0], b_omega[bj, 1], b_omega[bj, 2]
-                    # Velocity of i relative to j at the contact point (i's point at -arm_i n).
-                    vx = (s_vel[i, 0] - arm_i * (wiy * nz - wiz * ny)) - (s_vel[j, 0] + arm_j * (wjy * nz - wjz * ny))
-                    vy = (s_vel[i, 1] - arm_i * (wiz * nx - wix * nz)) - (s_vel[j, 1] + arm_j * (wjz * nx - wjx * nz))
-                    vz = (s_vel[i, 2] - arm_i * (wix * ny - wiy * nx)) - (s_vel[j, 2] + arm_j * (wjx * ny - wjy * nx))
+                    nx, ny, nz, delta, arm_i, arm_j, vx, vy, vz = pair_kinematics(
+                        dx, dy, dz, d2, ri, rj, s_vel[i, 0], s_vel[i, 1], s_vel[i, 2], s_vel[j, 0], s_vel[j, 1], s_vel[j, 2],
+                        wix, wiy, wiz, wjx, wjy, wjz)
                     mi = b_mass[bi]
                     mj = b_mass[bj]
                     ii = b_i_scalar[bi]
                     ij = b_i_scalar[bj]
-                    inv_i_sum = b_inv_i_scalar[bi] + b_inv_i_scalar[bj] if roll_a else 0.0
                     inv_ir = 1.0 / (ii + mi * arm_i * arm_i) + 1.0 / (ij + mj * arm_j * arm_j) if roll_c else 0.0
                     fx, fy, fz, tx, ty, tz, mx, my, mz, h0, h1, h2, h3, h4, h5, h6 = contact_force(
                         load_history(pair_hist, k, columns), law, pair_coefficients(coef, ma, mb), nx, ny, nz, delta, vx, vy, vz,
@@ -461,6 +512,9 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                     pair_out[k, 7] = -arm_j * cy - my
                     pair_out[k, 8] = -arm_j * cz - mz
                     pair_out[k, 9] = delta / min(ri, rj)
+            if n_chunk > 0:
+                common_law_chunk(chunk, part, n_chunk, step_dt, roll_a, clamp)
+                scatter_chunk(chunk, chunk_pair, part, n_chunk, pair_out, pair_hist, ht)
             if timed:
                 row_busy[part, 0] += cycles() - c0
 

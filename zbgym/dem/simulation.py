@@ -13,6 +13,7 @@ import numpy as np
 
 from . import kernels
 from .bodies import Body
+from .contact import CHUNK, CHUNK_FIELDS, chunk_law_applies
 from .materials import Interaction, InteractionTable, Material, rayleigh_time_step
 from .model import M_NORMAL, M_WIDTH, NORMAL_JKR, BodyForces, ContactLaw, assemble, jkr_separation_overlap
 from .neighbors import build_pairs, cell_grid, empty_cells, incidence, reduced_pairs, transfer_history
@@ -189,6 +190,12 @@ class Simulation:
         # sized for the parts at the first call.
         self.row_cut = np.zeros(0, dtype=np.int64)
         self.row_busy = np.zeros((0, kernels.ROW_BUSY_WIDTH), dtype=np.int64)
+        # The common law's pair forces go through the vectorised law, a chunk of contacts at a
+        # time (contact.common_law_chunk); False computes them contact by contact, the same bits
+        # (tests/test_engine.py compares the two).
+        self.chunked_law = bool(chunk_law_applies(self.model))
+        self.chunk = np.zeros((0, CHUNK_FIELDS * CHUNK))
+        self.chunk_pair = np.zeros((0, CHUNK), dtype=np.int64)
         self.gravity = np.asarray(self.config.body_forces.gravity, dtype=np.float64)
         densities = np.array([self.materials[b.material].density for b in bodies])
         self.b_drag = np.ascontiguousarray(self.config.body_forces.drag_factor(self.b_mass, densities), dtype=np.float64)
@@ -270,6 +277,9 @@ class Simulation:
         if parts > self.row_busy.shape[0]:  # the kernel cuts evenly at once (the last entry: -1 parts)
             self.row_cut = np.full(parts + 2, -1, dtype=np.int64)
             self.row_busy = np.zeros((parts, kernels.ROW_BUSY_WIDTH), dtype=np.int64)
+            # Each part's chunk of contacts for the vectorised law (contact.common_law_chunk).
+            self.chunk = np.zeros((parts, CHUNK_FIELDS * CHUNK))
+            self.chunk_pair = np.zeros((parts, CHUNK), dtype=np.int64)
         args = (
             n_steps, mode, self.time, self.dt, self.gravity, self.b_drag,
             self.b_pos, self.b_vel, self.b_quat, self.b_angmom, self.b_omega, self.b_mass, self.b_inv_mass,
@@ -283,7 +293,7 @@ class Simulation:
             self.model, self.coef,
             self.lo, self.hi, self.ncell, self.cell_size, self.skin, self.reach, self.use_pairs,
             float(self.config.max_overlap_fraction), watch_body, self._no_watch if watch is None else watch,
-            parts, self.row_cut, self.row_busy)
+            self.chunked_law, self.chunk, self.chunk_pair, parts, self.row_cut, self.row_busy)
         if self._entry is None:
             key = (self._kernel.py_func.__name__, _argument_types(args))
             self._entry = _ENTRIES.get(key)
