@@ -21,8 +21,8 @@ from .contact import (CHUNK, G_BETA, G_D2, G_DX, G_DY, G_DZ, G_E_STAR, G_G_STAR,
                       G_MU_S, G_R_EFF, G_RI, G_RJ, G_VIX, G_VJX, G_WIX, G_WJX, O_H, O_OUT, common_law_chunk, contact_force,
                       jkr_holds, pair_coefficients, pair_kinematics)
 from .cycles import cycles
-from .model import (C_BETA, C_E_STAR, C_G_STAR, C_MU_R, C_MU_S, M_CLAMP, M_H_NORMAL, M_H_ROLLING, M_H_TANGENTIAL, M_NORMAL, M_ROLLING, MODEL_LENGTH, NORMAL_JKR,
-                    ROLLING_A, ROLLING_C)
+from .model import (C_BETA, C_E_STAR, C_G_STAR, C_MU_R, C_MU_S, M_CLAMP, M_H_NORMAL, M_H_ROLLING, M_H_TANGENTIAL,
+                    M_NORMAL, M_ROLLING, MODEL_LENGTH, NORMAL_JKR, ROLLING_A, ROLLING_C)
 from .walls import PLANE, update_wall_poses, wall_closest_point, wall_distance, wall_point_velocity, wall_travel
 
 assert MODEL_LENGTH == 9, "the kernel unpacks exactly MODEL_LENGTH model entries into `law`"
