@@ -292,6 +292,18 @@ def pair_kinematics(dx, dy, dz, d2, ri, rj, vix, viy, viz, vjx, vjy, vjz, wix, w
     return nx, ny, nz, delta, arm_i, arm_j, vx, vy, vz
 
 
+@njit(cache=True, inline="always")
+def pair_torques(nx, ny, nz, tx, ty, tz, mx, my, mz, arm_i, arm_j):
+    """The torques of a sphere-sphere contact on i and on j: the tangential force t's moment
+    about each centre (i's contact point at -arm_i n, j's at +arm_j n) plus and minus the
+    rolling torque m."""
+    cx = ny * tz - nz * ty
+    cy = nz * tx - nx * tz
+    cz = nx * ty - ny * tx
+    return (-arm_i * cx + mx, -arm_i * cy + my, -arm_i * cz + mz,
+            -arm_j * cx - mx, -arm_j * cy - my, -arm_j * cz - mz)
+
+
 @njit(cache=True)
 def chunk_law_applies(model):
     """Whether the pair forces of `model` (the kernel's table) go through common_law_chunk:
@@ -359,21 +371,17 @@ def common_law_chunk(chunk, part, n, dt, roll_a, clamp):
         mx = mx if roll_a else 0.0
         my = my if roll_a else 0.0
         mz = mz if roll_a else 0.0
-        # The tangential force's moment about each centre, plus the rolling torque (as the
-        # kernel's contact-by-contact path).
-        cx = ny * ftz - nz * fty
-        cy = nz * ftx - nx * ftz
-        cz = nx * fty - ny * ftx
+        tix, tiy, tiz, tjx, tjy, tjz = pair_torques(nx, ny, nz, ftx, fty, ftz, mx, my, mz, arm_i, arm_j)
         o = O_OUT * CHUNK + c
         chunk[part, o] = fn * nx + ftx
         chunk[part, o + CHUNK] = fn * ny + fty
         chunk[part, o + 2 * CHUNK] = fn * nz + ftz
-        chunk[part, o + 3 * CHUNK] = -arm_i * cx + mx
-        chunk[part, o + 4 * CHUNK] = -arm_i * cy + my
-        chunk[part, o + 5 * CHUNK] = -arm_i * cz + mz
-        chunk[part, o + 6 * CHUNK] = -arm_j * cx - mx
-        chunk[part, o + 7 * CHUNK] = -arm_j * cy - my
-        chunk[part, o + 8 * CHUNK] = -arm_j * cz - mz
+        chunk[part, o + 3 * CHUNK] = tix
+        chunk[part, o + 4 * CHUNK] = tiy
+        chunk[part, o + 5 * CHUNK] = tiz
+        chunk[part, o + 6 * CHUNK] = tjx
+        chunk[part, o + 7 * CHUNK] = tjy
+        chunk[part, o + 8 * CHUNK] = tjz
         ri = chunk[part, G_RI * CHUNK + c]
         rj = chunk[part, G_RJ * CHUNK + c]
         chunk[part, o + 9 * CHUNK] = delta / min(ri, rj)

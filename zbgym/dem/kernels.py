@@ -19,7 +19,7 @@ from numba import njit, prange
 
 from .contact import (CHUNK, G_BETA, G_D2, G_DX, G_DY, G_DZ, G_E_STAR, G_G_STAR, G_HX, G_INV_I_SUM, G_M_EFF, G_MU_R,
                       G_MU_S, G_R_EFF, G_RI, G_RJ, G_VIX, G_VJX, G_WIX, G_WJX, O_H, O_OUT, common_law_chunk, contact_force,
-                      jkr_holds, pair_coefficients, pair_kinematics)
+                      jkr_holds, pair_coefficients, pair_kinematics, pair_torques)
 from .cycles import cycles
 from .model import (C_BETA, C_E_STAR, C_G_STAR, C_MU_R, C_MU_S, M_CLAMP, M_H_NORMAL, M_H_ROLLING, M_H_TANGENTIAL,
                     M_NORMAL, M_ROLLING, MODEL_LENGTH, NORMAL_JKR, ROLLING_A, ROLLING_C)
@@ -501,16 +501,10 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                         wix - wjx, wiy - wjy, wiz - wjz,
                         pair_reduced[k, 0], pair_reduced[k, 1], arm_i, inv_i_sum, inv_ir, step_dt)
                     store_history(pair_hist, k, columns, (h0, h1, h2, h3, h4, h5, h6))
-                    cx = ny * tz - nz * ty
-                    cy = nz * tx - nx * tz
-                    cz = nx * ty - ny * tx
                     pair_out[k, 0], pair_out[k, 1], pair_out[k, 2] = fx, fy, fz
-                    pair_out[k, 3] = -arm_i * cx + mx
-                    pair_out[k, 4] = -arm_i * cy + my
-                    pair_out[k, 5] = -arm_i * cz + mz
-                    pair_out[k, 6] = -arm_j * cx - mx
-                    pair_out[k, 7] = -arm_j * cy - my
-                    pair_out[k, 8] = -arm_j * cz - mz
+                    (pair_out[k, 3], pair_out[k, 4], pair_out[k, 5],
+                     pair_out[k, 6], pair_out[k, 7], pair_out[k, 8]) = pair_torques(nx, ny, nz, tx, ty, tz, mx, my, mz,
+                                                                                    arm_i, arm_j)
                     pair_out[k, 9] = delta / min(ri, rj)
             if n_chunk > 0:
                 common_law_chunk(chunk, part, n_chunk, step_dt, roll_a, clamp)
