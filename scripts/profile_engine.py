@@ -41,6 +41,13 @@ parallel passes (zbgym.verify.regions): each pass's wall time and each thread's 
 it, per step, on 1 and 2 threads; a thread's wall less busy is its wait for the other.
 
     python scripts/profile_engine.py --regions [--particles 4000] [--steps 20000] [--repeats 5] [--json]
+
+--pair-pass takes the pair forces' pass apart (zbgym.verify.pair_pass): the settled bed's force
+evaluation on the kernel and on copies with the vectorised law, the copy of its results, the
+gather of its inputs, the clearing of pairs leaving contact and the whole pass taken out in
+turn (--repeats alternating rounds); each part's cost is the difference of two stages.
+
+    python scripts/profile_engine.py --pair-pass [--particles 4000] [--repeats 5] [--threads T] [--json]
 """
 from __future__ import annotations
 
@@ -51,7 +58,7 @@ import sys
 import numba
 import numpy as np
 
-from zbgym.verify import profile, regions
+from zbgym.verify import pair_pass, profile, regions
 
 
 def _pairs(items, option) -> dict:
@@ -85,8 +92,26 @@ def main(argv=None) -> int:
     ap.add_argument("--regions", action="store_true",
                     help="each parallel pass's wall time and each thread's busy time in it, 1 and 2 threads "
                          "(--repeats times; a counted copy of the kernel, compiled on start)")
+    ap.add_argument("--pair-pass", action="store_true",
+                    help="the pair forces' pass taken apart: copies of the kernel without the law, the copy of its "
+                         "results, the gather, the clearing and the pass (--repeats rounds; compiled on start)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
+    if a.pair_pass:
+        if not (a.particles >= 8 and a.repeats >= 1):
+            print("error: --particles must be >= 8 and --repeats >= 1", file=sys.stderr)
+            return 2
+        if a.threads:
+            numba.set_num_threads(a.threads)
+        result = pair_pass.pair_pass(a.particles, a.repeats, log=(lambda m: None) if a.json else print)
+        if a.json:
+            print(json.dumps(result))
+        else:
+            print(f"the settled bed, {a.particles} granules ({result['pairs']} pairs, {result['contacts']} in contact), "
+                  f"{numba.get_num_threads()} thread(s): a force evaluation {result['evaluation_us']:.0f} us, of which")
+            for name, us in result["part_us"].items():
+                print(f"  {name:58s} {us:6.0f} us  ({100 * us / result['evaluation_us']:4.1f} %)")
+        return 0
     if (a.regions or a.processes) and not (a.particles >= 8 and a.steps >= 100 and a.repeats >= 1):
         print("error: --particles must be >= 8, --steps >= 100 and --repeats >= 1", file=sys.stderr)
         return 2

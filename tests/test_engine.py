@@ -192,13 +192,16 @@ def test_the_pair_rows_cuts_move_and_change_no_bit(monkeypatch):
     assert len(moved) > 5 and all(0 < a < b < c == ns for _, a, b, c in moved)
 
 
-def _two_material_bed(law, n=600, seed=3):
+def _two_material_bed(law, n=600, seed=3, materials=2):
     # The bed with every third granule smaller and of a stiffer material: the vectorised law
-    # reads each contact's radii and coefficients, and this mixes three pairs of each.
+    # reads each contact's radii and coefficients, and this mixes three pairs of each. With
+    # materials=1 every granule is of the soft one (the sizes still mixed): the coefficients
+    # are then filled into the chunks once (kernels.shared_coefficients), not gathered.
     pos, side, height = bed_lattice(n, seed)
     soft = Material("soft", youngs_modulus=15.68e6, poisson_ratio=0.168, density=997.0)
     hard = Material("hard", youngs_modulus=60e6, poisson_ratio=0.3, density=1200.0)
-    bodies = [make_sphere(p, (2.56e-3, 2.2e-3)[int(k % 3 == 0)], int(k % 3 == 0), (soft, hard)[int(k % 3 == 0)].density)
+    kind = [int(k % 3 == 0 and materials == 2) for k in range(len(pos))]
+    bodies = [make_sphere(p, (2.56e-3, 2.2e-3)[int(k % 3 == 0)], kind[k], (soft, hard)[kind[k]].density)
               for k, p in enumerate(pos)]
     walls = [Plane((0, 0, 0), (0, 0, 1), 0), Plane((0, 0, 0), (1, 0, 0), 0), Plane((side, 0, 0), (-1, 0, 0), 1),
              Plane((0, 0, 0), (0, 1, 0), 0), Plane((0, side, 0), (0, -1, 0), 1)]
@@ -208,23 +211,28 @@ def _two_material_bed(law, n=600, seed=3):
                       EngineConfig(law=law))
 
 
-VECTOR_LAWS = {"rolling_A": ContactLaw(), "rolling_none": ContactLaw(rolling="none"),
-               "clamped": ContactLaw(clamp_normal=True)}
+VECTOR_LAWS = {"rolling_A": (ContactLaw(), 2), "rolling_none": (ContactLaw(rolling="none"), 2),
+               "clamped": (ContactLaw(clamp_normal=True), 2), "rolling_A_one_material": (ContactLaw(), 1)}
 
 
-@pytest.mark.parametrize("law", VECTOR_LAWS.values(), ids=VECTOR_LAWS)
-def test_the_vectorised_pair_law_gives_the_contact_by_contact_bits(law):
+@pytest.mark.parametrize("law, materials", VECTOR_LAWS.values(), ids=VECTOR_LAWS)
+def test_the_vectorised_pair_law_gives_the_contact_by_contact_bits(law, materials):
     # The common law's pair forces go through chunks of contacts (contact.common_law_chunk);
     # the same simulation computed contact by contact (contact_force) must end on the same
     # bits: a field gathered into the wrong slot, a chunk flushed twice or a contact left out
     # would change them. Thousands of contacts a step: many full chunks and a partial last one.
     def run(chunked):
-        sim = _two_material_bed(law)
+        sim = _two_material_bed(law, materials=materials)
         sim.chunked_law = chunked
         sim.run_for(0.25)  # fallen and settling: about 2 contacts a granule, 10 chunks a step
         return sim
     chunked, by_contact = run(True), run(False)
     assert chunked.chunked_law and chunked.n_rebuilds > 0 and chunked.mean_contacts() > 1.5
+    # Each case takes the path it is for: one material fills the coefficients once, two gather them.
+    from zbgym.dem.contact import CHUNK, CHUNK_FIELDS
+    from zbgym.dem.kernels import shared_coefficients
+    lanes = np.zeros((1, CHUNK_FIELDS * CHUNK))
+    assert shared_coefficients(lanes, 1, chunked.s_material, chunked.coef) == (materials == 1)
     assert np.count_nonzero(chunked.pair_hist[:, 0]) > 300
     for name in ("b_pos", "b_vel", "b_angmom", "pair_hist", "pair_out"):
         np.testing.assert_array_equal(getattr(chunked, name), getattr(by_contact, name), err_msg=name)

@@ -120,7 +120,23 @@ def test_the_counted_kernel_refuses_a_kernel_without_its_anchors(monkeypatch):
         regions.counted_kernel()
 
 
+def test_the_pair_pass_stages_take_out_one_part_each_and_refuse_a_kernel_without_their_anchors(monkeypatch):
+    from zbgym.verify import pair_pass
+
+    sources = pair_pass.stage_sources()
+    assert len(sources) == len(pair_pass.STAGES)
+    # Each stage removes what the stage before kept: no two sources are alike, and the first no
+    # longer calls the law where the kernel does, the last has no pair loop left.
+    assert len(set(sources)) == len(sources)
+    assert "common_law_chunk(chunk, part" not in sources[0]
+    assert "for part in prange(n_parts):" not in sources[-1]
+    monkeypatch.setattr(pair_pass, "STAGES", pair_pass.STAGES + (("nothing", (("no such line in kernels.py\n", "", 1),)),))
+    with pytest.raises(RuntimeError, match="no such line"):
+        pair_pass.stage_sources()
+
+
 @pytest.mark.parametrize("argv, names", [
+    (["--pair-pass", "--repeats", "0"], "--repeats"),
     (["--regions", "--steps", "50"], "--steps"),
     (["--regions", "--repeats", "0"], "--repeats"),
     (["--processes", "--particles", "4"], "--particles"),

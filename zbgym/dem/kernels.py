@@ -233,6 +233,28 @@ def scatter_chunk(chunk, chunk_pair, part, n, pair_out, pair_hist, ht):
             pair_hist[k, ht + a] = chunk[part, (O_H + a) * CHUNK + c]
 
 
+@njit(cache=True)
+def shared_coefficients(chunk, n_parts, s_material, coef):
+    """With every sphere of one material, fill the pair coefficients' fields of every part's
+    chunk once and return True: the gather then skips them (five loads and stores per contact;
+    with the finite check below summed as a tree, +3 % on the bed, measured). False otherwise."""
+    ns = s_material.shape[0]
+    if ns == 0:
+        return False
+    m = s_material[0]
+    for s in range(ns):
+        if s_material[s] != m:
+            return False
+    for part in range(n_parts):
+        for c in range(CHUNK):
+            chunk[part, G_E_STAR * CHUNK + c] = coef[m, m, C_E_STAR]
+            chunk[part, G_G_STAR * CHUNK + c] = coef[m, m, C_G_STAR]
+            chunk[part, G_BETA * CHUNK + c] = coef[m, m, C_BETA]
+            chunk[part, G_MU_S * CHUNK + c] = coef[m, m, C_MU_S]
+            chunk[part, G_MU_R * CHUNK + c] = coef[m, m, C_MU_R]
+    return True
+
+
 # The pair forces' rows are cut between the threads (row_cut[p]..row_cut[p + 1] for part p;
 # the last entry holds the number of parts the cuts are for) by measured time: on the EPYC
 # host one thread's share ran up to 1.5 times slower per row than the other's in some windows
@@ -341,6 +363,7 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
     step_dt = 0.0 if prime else dt
     done = 0
     drifted = False
+    shared_cf = chunked and shared_coefficients(chunk, n_parts, s_material, coef)
     for it in range(n_iter):
         resuming = it == 0 and mode == RESUME
         # The next step's first half kick and drift join this step's second half kick (5.),
@@ -475,11 +498,12 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
                         chunk[part, G_R_EFF * CHUNK + c] = pair_reduced[k, 0]
                         chunk[part, G_M_EFF * CHUNK + c] = pair_reduced[k, 1]
                         chunk[part, G_INV_I_SUM * CHUNK + c] = inv_i_sum
-                        chunk[part, G_E_STAR * CHUNK + c] = coef[ma, mb, C_E_STAR]
-                        chunk[part, G_G_STAR * CHUNK + c] = coef[ma, mb, C_G_STAR]
-                        chunk[part, G_BETA * CHUNK + c] = coef[ma, mb, C_BETA]
-                        chunk[part, G_MU_S * CHUNK + c] = coef[ma, mb, C_MU_S]
-                        chunk[part, G_MU_R * CHUNK + c] = coef[ma, mb, C_MU_R]
+                        if not shared_cf:  # filled once for all (shared_coefficients)
+                            chunk[part, G_E_STAR * CHUNK + c] = coef[ma, mb, C_E_STAR]
+                            chunk[part, G_G_STAR * CHUNK + c] = coef[ma, mb, C_G_STAR]
+                            chunk[part, G_BETA * CHUNK + c] = coef[ma, mb, C_BETA]
+                            chunk[part, G_MU_S * CHUNK + c] = coef[ma, mb, C_MU_S]
+                            chunk[part, G_MU_R * CHUNK + c] = coef[ma, mb, C_MU_R]
                         n_chunk += 1
                         if n_chunk == CHUNK:
                             common_law_chunk(chunk, part, n_chunk, step_dt, roll_a, clamp)
@@ -638,14 +662,18 @@ def _run_steps(n_steps, mode, t, dt, gravity, b_drag,
             else:
                 wx, wy, wz = world_omega(quat_to_matrix(b_quat, b), b_inv_inertia, b_angmom, b)
             b_omega[b, 0], b_omega[b, 1], b_omega[b, 2] = wx, wy, wz
-            total = (fx + fy + fz + tx + ty + tz + wx + wy + wz
-                     + b_pos[b, 0] + b_pos[b, 1] + b_pos[b, 2] + b_vel[b, 0] + b_vel[b, 1] + b_vel[b, 2])
+            # Summed as a tree, not a chain (non-finite if any term is, or the sum overflows): the
+            # fourteen additions in a row were a latency chain the next body waited for
+            # (shared_coefficients gives the measured gain of the two).
+            total = (((fx + fy) + (fz + tx)) + ((ty + tz) + (wx + wy))) + (((wz + b_pos[b, 0]) + (b_pos[b, 1] + b_pos[b, 2]))
+                     + ((b_vel[b, 0] + b_vel[b, 1]) + b_vel[b, 2]))
             if not math.isfinite(total):
                 status = NON_FINITE
                 bad = total
             if b_status[b] != status:  # written only when it changes (flag_moved says why)
                 b_status[b] = status
-            b_bad_value[b] = bad
+            if status != OK:  # read only for a body that failed (first_failed)
+                b_bad_value[b] = bad
             if fuse:
                 # The next step's 1., the same operations written out again. Not a shared
                 # function: one inlined into the serial kernel's IR reference-counts its 21 arrays

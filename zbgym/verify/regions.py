@@ -13,16 +13,14 @@ instrument, not a second kernel. `scripts/profile_engine.py --regions` prints th
 """
 from __future__ import annotations
 
-import inspect
 import time
-import types as pytypes
 
 import numba
 import numpy as np
 
-from ..dem import kernels
 from ..dem.cycles import now
 from ..dem.scenes import bed_simulation
+from .kernel_copy import compiled_copy, edited_source
 
 PASSES = ("pair forces", "sum per sphere and walls", "per body")
 SLOT = 8  # counters per thread: a row of 64 bytes, so no two threads write one cache line
@@ -63,16 +61,7 @@ def counted_kernel():
     no longer has a pass where the counters go."""
     global _COUNTED
     if _COUNTED is None:
-        src = inspect.getsource(kernels)
-        for old, new in _EDITS:
-            if src.count(old) != 1:
-                raise RuntimeError(f"kernels.py changed: the counters' anchor {old.strip()[:60]!r} occurs "
-                                   f"{src.count(old)} times, not once; update zbgym/verify/regions.py")
-            src = src.replace(old, new)
-        src = src.replace("from .", "from zbgym.dem.").replace("cache=True", "cache=False")
-        module = pytypes.ModuleType("zbgym_counted_kernels")
-        exec(compile(src, "<zbgym.verify.regions: counted copy of kernels.py>", "exec"), module.__dict__)
-        _COUNTED = module.run_steps_parallel
+        _COUNTED = compiled_copy(edited_source(_EDITS, "counters"), "counted kernel")
     return _COUNTED
 
 
