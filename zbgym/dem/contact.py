@@ -318,7 +318,7 @@ def chunk_law_applies(model):
 # thread's row, one array for inputs and outputs: LLVM then sees every access at a constant
 # distance from another and vectorises the loop without run-time alias checks (with separate
 # input and output arrays it needs too many and keeps the loop scalar). 64 contacts: the row
-# (44 fields, 22 kB) stays in the 32 kB level-1 cache.
+# (CHUNK_FIELDS = 42 fields, 21.5 kB) stays in the 32 kB level-1 cache.
 CHUNK = 64
 (G_DX, G_DY, G_DZ, G_D2, G_RI, G_RJ, G_VIX, G_VIY, G_VIZ, G_VJX, G_VJY, G_VJZ,
  G_WIX, G_WIY, G_WIZ, G_WJX, G_WJY, G_WJZ, G_R_EFF, G_M_EFF, G_INV_I_SUM, G_HX, G_HY, G_HZ,
