@@ -237,7 +237,8 @@ def scatter_chunk(chunk, chunk_pair, part, n, pair_out, pair_hist, ht):
 def shared_coefficients(chunk, n_parts, s_material, coef):
     """With every sphere of one material, fill the pair coefficients' fields of every part's
     chunk once and return True: the gather then skips them (five loads and stores per contact;
-    with the finite check below summed as a tree, +3 % on the bed, measured). False otherwise."""
+    with the finite check below summed as a tree, +1-5 % on the bed in three measured A/B runs,
+    docs/engine.md). False otherwise."""
     ns = s_material.shape[0]
     if ns == 0:
         return False

@@ -18,6 +18,7 @@ from __future__ import annotations
 import copy
 import time
 
+import numba
 import numpy as np
 
 from ..dem import kernels
@@ -87,6 +88,7 @@ def pair_pass(particles: int, repeats: int, calls: int = 300, log=print) -> dict
     parts = {name: med[n] - med[n + 1] for n, (name, _) in enumerate(STAGES)}
     parts[REST] = med[-1]
     contacts = int((bed.pair_out[:len(bed.pair_j), kernels.PAIR_OUT_WIDTH - 1] > 0).sum())  # overlap / radius
-    return {"particles": particles, "repeats": repeats, "calls": calls, "pairs": int(len(bed.pair_j)),
+    return {"particles": particles, "threads": numba.get_num_threads(), "repeats": repeats, "calls": calls,
+            "pairs": int(len(bed.pair_j)),
             "contacts": contacts, "evaluation_us": med[0], "stage_us": dict(zip(us, med)),
             "part_us": parts, "rounds_us": us}
