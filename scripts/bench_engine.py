@@ -15,7 +15,11 @@ pair on (LAMMPS's default) and off. The best LAMMPS figure is the one compared; 
 version and the deck's key lines are printed.
 
     python scripts/bench_engine.py [--particles N] [--steps S] [--threads T] [--vs-lammps]
-        [--ranks 1,2] [--json]
+        [--ranks 1,2] [--rounds R] [--json]
+
+--rounds R lets the engines take turns R times (zbgym, then every LAMMPS run, each round from
+the bed's state at that round) and reports the medians: on a host whose speed swings within
+minutes one window then no longer decides the race.
     python scripts/bench_engine.py --scaling 1000,4000,16000,64000 [--settle 0.5] [--steps 2000]
 
 --scaling times each bed size (settled --settle s, then --steps steps) and fits the cost per
@@ -64,6 +68,8 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=None, help="numba threads (default: all cores)")
     ap.add_argument("--vs-lammps", action="store_true")
     ap.add_argument("--ranks", default="1,2", help="MPI ranks of the LAMMPS runs (default %(default)s)")
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="--vs-lammps: rounds in which the engines take turns; the medians count (default 1)")
     ap.add_argument("--scaling", metavar="N,N,...", help="time these bed sizes instead (cost against N)")
     ap.add_argument("--storage-order", metavar="N,N,...", help="time these bed sizes stored in three orders")
     ap.add_argument("--settle", type=float, default=0.5, help="--scaling, --storage-order: settling time (s)")
@@ -73,8 +79,8 @@ def main(argv=None) -> int:
     ap.add_argument("--lammps-seeds", type=int, default=1, help="--repose: seeds also run in LAMMPS")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
-    if a.particles < 1 or a.steps < 1:
-        print("error: --particles and --steps must be >= 1", file=sys.stderr)
+    if a.particles < 1 or a.steps < 1 or a.rounds < 1:
+        print("error: --particles, --steps and --rounds must be >= 1", file=sys.stderr)
         return 2
     try:
         ranks = [int(r) for r in a.ranks.split(",")]
@@ -107,7 +113,7 @@ def main(argv=None) -> int:
         study = speed.scaling if a.scaling else speed.storage_order
         result = study(sizes, a.settle, a.steps, log)
     else:
-        result = speed.bed_race(a.particles, a.steps, ranks, lammps=a.vs_lammps, log=log)
+        result = speed.bed_race(a.particles, a.steps, ranks, lammps=a.vs_lammps, rounds=a.rounds, log=log)
     result = {"threads": numba.get_num_threads(), **result}
     if a.json:
         print(json.dumps(result))

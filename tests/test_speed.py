@@ -40,6 +40,7 @@ def bench_engine():
 
 @pytest.mark.parametrize("argv, names", [
     (["--steps", "0"], "--steps"),
+    (["--vs-lammps", "--rounds", "0"], "--rounds"),
     (["--ranks", "1,x"], "--ranks"),
     (["--ranks", "0"], "--ranks"),
     (["--scaling", "1000,lots"], "--scaling"),

@@ -260,3 +260,26 @@ def test_speed_race_runs_the_same_bed_in_lammps():
     apart = np.linalg.norm(run["positions"] - sim.b_pos, axis=1) / R
     assert np.median(apart) < 0.005
     assert abs(run["positions"][:, 2].mean() / sim.b_pos[:, 2].mean() - 1) < 1e-4
+
+
+def test_the_bed_race_takes_turns_and_reports_the_medians():
+    # bed_race with rounds: zbgym, then each LAMMPS run, once per round from the bed's state at
+    # that round; each round's ratio is its own zbgym rate over its own best LAMMPS rate, and the
+    # race reports the medians (a swap of engines' windows or a mean would show here).
+    from statistics import median
+
+    from zbgym.verify import speed
+
+    lines = []
+    race = speed.bed_race(200, 60, ranks=(1,), rounds=3, log=lines.append)
+    rounds = race["rounds"]
+    assert len(rounds) == 3 and sum("round 2/3: LAMMPS 1 rank(s), newton off" in x for x in lines) == 1
+    for r in rounds:
+        best = max(r["lammps_1_rank_newton_on_particle_steps_per_s"], r["lammps_1_rank_newton_off_particle_steps_per_s"])
+        assert r["lammps_best_particle_steps_per_s"] == best
+        assert r["speedup_vs_best_lammps"] == pytest.approx(r["particle_steps_per_s"] / best, rel=1e-12)
+    assert race["speedup_vs_best_lammps"] == median(r["speedup_vs_best_lammps"] for r in rounds)
+    assert race["particle_steps_per_s"] == median(r["particle_steps_per_s"] for r in rounds)
+    assert "pair_style granular" in race["lammps_deck_key_lines"] and race["lammps_version"].startswith("LAMMPS (")
+    with pytest.raises(ValueError, match="rounds must be >= 1"):
+        speed.bed_race(200, 60, rounds=0)

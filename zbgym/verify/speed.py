@@ -43,23 +43,55 @@ def _wide_bed(n: int):
     return bed_simulation(n, per_side=max(1, int(round((n / 10) ** 0.5))))
 
 
-def bed_race(particles: int, steps: int, ranks=(1, 2), lammps: bool = True, log=print) -> dict:
+def bed_race(particles: int, steps: int, ranks=(1, 2), lammps: bool = True, rounds: int = 1, log=print) -> dict:
     """zbgym on the settled bed (particles granules, settled BED_SETTLE_S, then `steps` timed
     steps) and, with `lammps`, LAMMPS from the same state (zbgym.verify.lammps.bed_run) on each
-    rank count with newton pair on and off; the best LAMMPS figure is the one compared."""
+    rank count with newton pair on and off; the best LAMMPS figure is the one compared.
+
+    With `rounds` > 1 the engines take turns: each round times zbgym, then every LAMMPS run, from
+    the bed's state at that round, and the race's figures are the medians over the rounds (its
+    ratio the median of the rounds' ratios). A host whose speed swings within minutes (the Zen 5
+    host of docs/engine.md) then gives each engine the same windows, and one window no longer
+    decides the race. `rounds` holds each round's figures."""
+    if rounds < 1:
+        raise ValueError(f"rounds must be >= 1, got {rounds}")
     t0 = time.perf_counter()
     sim = bed_simulation(particles)
     log(f"set-up and compilation (cached after the first run): {time.perf_counter() - t0:.1f} s")
     t0 = time.perf_counter()
     sim.run_for(BED_SETTLE_S)
     log(f"settled {BED_SETTLE_S} s ({sim.steps} steps) in {time.perf_counter() - t0:.1f} s")
+    result = {"particles": particles, "steps": steps, "time_step_s": sim.dt, "rounds": []}
+    for r in range(rounds):
+        tag = f"round {r + 1}/{rounds}: " if rounds > 1 else ""
+        result["rounds"].append(_bed_round(sim, particles, steps, ranks, lammps, result, lambda x: log(tag + x)))
+    runs = result["rounds"]
+    for key in ("particle_steps_per_s", "mean_contacts", "seconds", "rebuilds"):
+        result[key] = statistics.median(run[key] for run in runs)
+    if not lammps:
+        return result
+    result["lammps_best_particle_steps_per_s"] = statistics.median(run["lammps_best_particle_steps_per_s"] for run in runs)
+    result["speedup_vs_best_lammps"] = statistics.median(run["speedup_vs_best_lammps"] for run in runs)
+    log(f"{result['lammps_version']}; box {result['lammps_box']}; deck:")
+    for line in result["lammps_deck_key_lines"]:
+        log(f"    {line}")
+    if rounds > 1:
+        each = ", ".join(f"{run['speedup_vs_best_lammps']:.2f}" for run in runs)
+        log(f"zbgym / best LAMMPS, median of {rounds} rounds = {result['speedup_vs_best_lammps']:.2f} "
+            f"(rounds: {each}); zbgym {result['particle_steps_per_s']:.3e}, best LAMMPS "
+            f"{result['lammps_best_particle_steps_per_s']:.3e} particle-steps/s (medians)")
+    return result
+
+
+def _bed_round(sim, particles, steps, ranks, lammps, race, log) -> dict:
+    """One round of bed_race: zbgym's `steps` from the bed's present state, then each LAMMPS run
+    from that state. The LAMMPS version, box and the best run's deck lines go into `race`."""
     r0 = sim.n_rebuilds
     t0 = time.perf_counter()
     sim.run(steps)
     elapsed = time.perf_counter() - t0
     result = {"particle_steps_per_s": particles * steps / elapsed, "mean_contacts": sim.mean_contacts(),
-              "particles": particles, "steps": steps, "seconds": elapsed, "rebuilds": sim.n_rebuilds - r0,
-              "time_step_s": sim.dt}
+              "seconds": elapsed, "rebuilds": sim.n_rebuilds - r0}
     log(f"zbgym: {result['particle_steps_per_s']:.3e} particle-steps/s, "
         f"mean contacts per particle {result['mean_contacts']:.2f}")
     if not lammps:
@@ -81,14 +113,11 @@ def bed_race(particles: int, steps: int, ranks=(1, 2), lammps: bool = True, log=
         result[f"speedup_vs_lammps_{n}_rank"] = result["particle_steps_per_s"] / run["rate"]
         if best is None or run["rate"] > best[1]:
             best = (n, run["rate"], newton)
-            result["lammps_deck_key_lines"] = [line for line in run["deck"].splitlines() if line.startswith(KEY_LINES)]
-        result["lammps_version"] = run["version"]
-        result["lammps_box"] = run["box"]
+            race["lammps_deck_key_lines"] = [line for line in run["deck"].splitlines() if line.startswith(KEY_LINES)]
+        race["lammps_version"] = run["version"]
+        race["lammps_box"] = run["box"]
     result["lammps_best_ranks"], result["lammps_best_particle_steps_per_s"], result["lammps_best_newton"] = best
     result["speedup_vs_best_lammps"] = result["particle_steps_per_s"] / best[1]
-    log(f"{result['lammps_version']}; box {result['lammps_box']}; deck:")
-    for line in result["lammps_deck_key_lines"]:
-        log(f"    {line}")
     log(f"zbgym / best LAMMPS ({best[0]} rank(s), newton {best[2]}) = {result['speedup_vs_best_lammps']:.2f}")
     return result
 
