@@ -20,6 +20,7 @@ version and the deck's key lines are printed.
 --rounds R lets the engines take turns R times (zbgym, then every LAMMPS run, each round from
 the bed's state at that round) and reports the medians: on a host whose speed swings within
 minutes one window then no longer decides the race.
+
     python scripts/bench_engine.py --scaling 1000,4000,16000,64000 [--settle 0.5] [--steps 2000]
 
 --scaling times each bed size (settled --settle s, then --steps steps) and fits the cost per
