@@ -22,10 +22,13 @@ the bed's state at that round) and reports the medians: on a host whose speed sw
 minutes one window then no longer decides the race.
 
     python scripts/bench_engine.py --scaling 1000,4000,16000,64000 [--settle 0.5] [--steps 2000]
+        [--vs-lammps] [--ranks 1,2]
 
 --scaling times each bed size (settled --settle s, then --steps steps) and fits the cost per
 step against N (log-log slope: 1 is linear); memory per granule is the simulation's arrays
-(state, pair list, contact history) over N.
+(state, pair list, contact history) over N. With --vs-lammps, LAMMPS runs each size too, from
+the same settled state (each --ranks count, newton on and off, the best counting), and its
+exponent is fitted alike: the same host's growth for an independent engine.
 
     python scripts/bench_engine.py --storage-order 4000,64000 [--settle 0.5] [--steps 2000]
 
@@ -111,8 +114,10 @@ def main(argv=None) -> int:
         if not sizes or min(sizes) < 1:
             print(f"error: {option} expects comma-separated whole numbers >= 1, got {text!r}", file=sys.stderr)
             return 2
-        study = speed.scaling if a.scaling else speed.storage_order
-        result = study(sizes, a.settle, a.steps, log)
+        if a.scaling:
+            result = speed.scaling(sizes, a.settle, a.steps, log, lammps=a.vs_lammps, ranks=ranks)
+        else:
+            result = speed.storage_order(sizes, a.settle, a.steps, log)
     else:
         result = speed.bed_race(a.particles, a.steps, ranks, lammps=a.vs_lammps, rounds=a.rounds, log=log)
     result = {"threads": numba.get_num_threads(), **result}

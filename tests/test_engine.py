@@ -138,6 +138,16 @@ def test_history_transfer_keeps_rows_of_surviving_pairs():
     np.testing.assert_array_equal(out[0], hist[1])
 
 
+def test_mean_contacts_counts_the_touching_pairs():
+    # The contacts counted from the pairs' overlaps (the kernel's) against all pairs of spheres.
+    sim = bed_simulation(400, seed=2, per_side=6)
+    sim.run_for(0.2)
+    d = np.linalg.norm(sim.s_pos[:, None, :] - sim.s_pos[None, :, :], axis=2)
+    touching = np.triu(d < sim.s_radius[:, None] + sim.s_radius[None, :], k=1).sum()
+    assert touching > 200
+    assert sim.mean_contacts() == 2.0 * touching / sim.n_bodies
+
+
 def test_contact_history_survives_rebuilds():
     # A rebuild in the middle of sustained contacts reorders the pair list (so the sums
     # round differently) but must keep every contact's tangential and rolling history:
@@ -169,12 +179,14 @@ def test_deterministic_bits_and_thread_independence():
         np.testing.assert_array_equal(x, z)
 
 
-def test_the_pair_rows_cuts_move_and_change_no_bit(monkeypatch):
+@pytest.mark.parametrize("law", [ContactLaw(), ContactLaw(rolling="C")], ids=["chunked", "contact_by_contact"])
+def test_the_pair_rows_cuts_move_and_change_no_bit(monkeypatch, law):
     # Three parts whatever the cores, the first starting with 7 rows: balance_rows moves the
     # cuts by measured time, and the run ends on the serial run's bits (a row dropped or
-    # taken twice at a cut would change them).
-    serial = bed_simulation(600, seed=3, config=EngineConfig(parallel=False))
-    cut = bed_simulation(600, seed=3, config=EngineConfig(parallel=True))
+    # taken twice at a cut would change them), whichever way the pairs are computed.
+    serial = bed_simulation(600, seed=3, config=EngineConfig(parallel=False, law=law))
+    cut = bed_simulation(600, seed=3, config=EngineConfig(parallel=True, law=law))
+    assert cut.chunked_law == (law.rolling == "A")
     monkeypatch.setattr(cut, "_parts", lambda: 3)
     cut.run(1)
     ns = len(cut.s_radius)
@@ -187,8 +199,8 @@ def test_the_pair_rows_cuts_move_and_change_no_bit(monkeypatch):
         serial.run(100)
         moved.add(tuple(cut.row_cut[:4]))
     assert cut.n_rebuilds == serial.n_rebuilds > 0
-    for name in ("b_pos", "b_vel", "b_angmom", "pair_hist"):
-        np.testing.assert_array_equal(getattr(cut, name), getattr(serial, name))
+    for name in ("b_pos", "b_vel", "b_angmom", "pair_hist", "pair_out"):
+        np.testing.assert_array_equal(getattr(cut, name), getattr(serial, name), err_msg=name)
     assert len(moved) > 5 and all(0 < a < b < c == ns for _, a, b, c in moved)
 
 

@@ -283,3 +283,23 @@ def test_the_bed_race_takes_turns_and_reports_the_medians():
     assert "pair_style granular" in race["lammps_deck_key_lines"] and race["lammps_version"].startswith("LAMMPS (")
     with pytest.raises(ValueError, match="rounds must be >= 1"):
         speed.bed_race(200, 60, rounds=0)
+
+
+def test_scaling_fits_lammps_alike_from_the_same_beds():
+    # scaling with lammps: at each size LAMMPS runs from zbgym's settled bed, the best of its runs
+    # counts, and its exponent is fitted from its own seconds per step exactly as zbgym's is.
+    from zbgym.verify import speed
+
+    lines = []
+    out = speed.scaling([200, 450], 0.05, 40, log=lines.append, lammps=True, ranks=(1,))
+    rows = out["scaling"]
+    assert [r["particles"] for r in rows] == [200, 450]
+    for r in rows:
+        assert r["lammps_best_ranks"] == 1 and r["lammps_best_newton"] in ("on", "off")
+        assert r["lammps_seconds_per_step"] == pytest.approx(r["particles"] / r["lammps_particle_steps_per_s"], rel=1e-12)
+        assert r["speedup_vs_best_lammps"] == pytest.approx(r["particle_steps_per_s"] / r["lammps_particle_steps_per_s"],
+                                                            rel=1e-12)
+        assert sum(f"{r['particles']:6d} granules: LAMMPS 1 rank(s)" in x for x in lines) == 2  # newton on, off
+    expected = speed.cost_exponent([200, 450], [r["lammps_seconds_per_step"] for r in rows])
+    assert out["lammps_exponent"] == expected and 0.3 < expected < 2.5
+    assert any(x.startswith("LAMMPS (best of 1 ranks at each size): cost per step ~ N^") for x in lines)

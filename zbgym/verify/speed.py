@@ -96,36 +96,47 @@ def _bed_round(sim, particles, steps, ranks, lammps, race, log) -> dict:
         f"mean contacts per particle {result['mean_contacts']:.2f}")
     if not lammps:
         return result
-    from . import lammps as lmp
-
-    best = None
+    best, runs = _lammps_best(sim, steps, ranks, log, result["particle_steps_per_s"])
+    for (n, newton), run in runs.items():
+        result[f"lammps_{n}_rank_newton_{newton}_particle_steps_per_s"] = run["rate"]
     for n in ranks:
-        # Both newton settings (pair forces across ranks computed once or on both sides):
-        # which is faster depends on the machine, so each is timed and the best one counts.
-        runs = {m: lmp.bed_run(sim, steps, n, m) for m in ("on", "off")}
-        for m, run in runs.items():
-            result[f"lammps_{n}_rank_newton_{m}_particle_steps_per_s"] = run["rate"]
-            log(f"LAMMPS {n} rank(s), newton {m}, processor grid {run['grid']}: {run['rate']:.3e} "
-                f"particle-steps/s; zbgym/LAMMPS = {result['particle_steps_per_s'] / run['rate']:.2f}")
-        newton = max(runs, key=lambda m: runs[m]["rate"])
-        run = runs[newton]
-        result[f"lammps_{n}_rank_particle_steps_per_s"] = run["rate"]
-        result[f"speedup_vs_lammps_{n}_rank"] = result["particle_steps_per_s"] / run["rate"]
-        if best is None or run["rate"] > best[1]:
-            best = (n, run["rate"], newton)
-            race["lammps_deck_key_lines"] = [line for line in run["deck"].splitlines() if line.startswith(KEY_LINES)]
-        race["lammps_version"] = run["version"]
-        race["lammps_box"] = run["box"]
+        newton = max(("on", "off"), key=lambda m: runs[n, m]["rate"])
+        result[f"lammps_{n}_rank_particle_steps_per_s"] = runs[n, newton]["rate"]
+        result[f"speedup_vs_lammps_{n}_rank"] = result["particle_steps_per_s"] / runs[n, newton]["rate"]
+    race["lammps_deck_key_lines"] = [line for line in runs[best[0], best[2]]["deck"].splitlines()
+                                     if line.startswith(KEY_LINES)]
+    race["lammps_version"] = runs[best[0], best[2]]["version"]
+    race["lammps_box"] = runs[best[0], best[2]]["box"]
     result["lammps_best_ranks"], result["lammps_best_particle_steps_per_s"], result["lammps_best_newton"] = best
     result["speedup_vs_best_lammps"] = result["particle_steps_per_s"] / best[1]
     log(f"zbgym / best LAMMPS ({best[0]} rank(s), newton {best[2]}) = {result['speedup_vs_best_lammps']:.2f}")
     return result
 
 
-def scaling(sizes, settle: float, steps: int, log=print) -> dict:
+def _lammps_best(sim, steps, ranks, log, zbgym_rate) -> tuple[tuple, dict]:
+    """LAMMPS from the simulation's present state (zbgym.verify.lammps.bed_run), `steps` steps on
+    each rank count with newton pair on and off: which is faster depends on the machine, so each
+    is timed. Returns the best (ranks, particle-steps/s, newton) and every run by (ranks, newton)."""
+    from . import lammps as lmp
+
+    best, runs = None, {}
+    for n in ranks:
+        for newton in ("on", "off"):
+            run = runs[n, newton] = lmp.bed_run(sim, steps, n, newton)
+            log(f"LAMMPS {n} rank(s), newton {newton}, processor grid {run['grid']}: {run['rate']:.3e} "
+                f"particle-steps/s; zbgym/LAMMPS = {zbgym_rate / run['rate']:.2f}")
+            if best is None or run["rate"] > best[1]:
+                best = (n, run["rate"], newton)
+    return best, runs
+
+
+def scaling(sizes, settle: float, steps: int, log=print, lammps: bool = False, ranks=(1, 2)) -> dict:
     """Particle-steps per second, bytes per granule and contacts per granule of the bed at each
     size (settled `settle` s, then `steps` timed steps), and the fitted exponent of the cost
-    per step against N."""
+    per step against N. With `lammps`, LAMMPS too at each size, from the same settled state
+    (_lammps_best: each rank count, newton on and off, the best counting), and its exponent: on
+    the same host in the same run, it tells the engine's growth from the host's (a bed that
+    outgrows a shared cache costs more per granule in any engine)."""
     rows = []
     for n in sizes:
         sim = _wide_bed(n)
@@ -133,13 +144,26 @@ def scaling(sizes, settle: float, steps: int, log=print) -> dict:
         t0 = time.perf_counter()
         sim.run(steps)
         dt = time.perf_counter() - t0
-        rows.append({"particles": n, "particle_steps_per_s": n * steps / dt, "seconds_per_step": dt / steps,
-                     "bytes_per_granule": engine_bytes(sim) / n, "mean_contacts": sim.mean_contacts()})
-        log(f"{n:6d} granules: {rows[-1]['particle_steps_per_s']:.3e} particle-steps/s, "
-            f"{rows[-1]['bytes_per_granule']:.0f} bytes per granule, {rows[-1]['mean_contacts']:.2f} contacts")
-    exponent = cost_exponent([r["particles"] for r in rows], [r["seconds_per_step"] for r in rows])
+        row = {"particles": n, "particle_steps_per_s": n * steps / dt, "seconds_per_step": dt / steps,
+               "bytes_per_granule": engine_bytes(sim) / n, "mean_contacts": sim.mean_contacts()}
+        log(f"{n:6d} granules: {row['particle_steps_per_s']:.3e} particle-steps/s, "
+            f"{row['bytes_per_granule']:.0f} bytes per granule, {row['mean_contacts']:.2f} contacts")
+        if lammps:
+            best, _ = _lammps_best(sim, steps, ranks, lambda x: log(f"{n:6d} granules: {x}"), row["particle_steps_per_s"])
+            row.update({"lammps_best_ranks": best[0], "lammps_best_newton": best[2],
+                        "lammps_particle_steps_per_s": best[1], "lammps_seconds_per_step": n / best[1],
+                        "speedup_vs_best_lammps": row["particle_steps_per_s"] / best[1]})
+        rows.append(row)
+    counts = [r["particles"] for r in rows]
+    exponent = cost_exponent(counts, [r["seconds_per_step"] for r in rows])
     log(f"cost per step ~ N^{exponent:.3f}" if exponent is not None else "one size: no exponent")
-    return {"scaling": rows, "exponent": exponent, "settle_s": settle, "steps": steps}
+    result = {"scaling": rows, "exponent": exponent, "settle_s": settle, "steps": steps}
+    if lammps:
+        result["lammps_exponent"] = cost_exponent(counts, [r["lammps_seconds_per_step"] for r in rows])
+        if result["lammps_exponent"] is not None:
+            log(f"LAMMPS (best of {', '.join(map(str, ranks))} ranks at each size): cost per step ~ "
+                f"N^{result['lammps_exponent']:.3f}")
+    return result
 
 
 def morton_order(pos, cell):
