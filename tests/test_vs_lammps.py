@@ -303,3 +303,4 @@ def test_scaling_fits_lammps_alike_from_the_same_beds():
     expected = speed.cost_exponent([200, 450], [r["lammps_seconds_per_step"] for r in rows])
     assert out["lammps_exponent"] == expected and 0.3 < expected < 2.5
     assert any(x.startswith("LAMMPS (best of 1 ranks at each size): cost per step ~ N^") for x in lines)
+    assert out["lammps_version"].startswith("LAMMPS (") and "pair_style granular" in out["lammps_deck_key_lines"]

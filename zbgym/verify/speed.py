@@ -149,7 +149,9 @@ def scaling(sizes, settle: float, steps: int, log=print, lammps: bool = False, r
         log(f"{n:6d} granules: {row['particle_steps_per_s']:.3e} particle-steps/s, "
             f"{row['bytes_per_granule']:.0f} bytes per granule, {row['mean_contacts']:.2f} contacts")
         if lammps:
-            best, _ = _lammps_best(sim, steps, ranks, lambda x: log(f"{n:6d} granules: {x}"), row["particle_steps_per_s"])
+            best, runs = _lammps_best(sim, steps, ranks, lambda x: log(f"{n:6d} granules: {x}"), row["particle_steps_per_s"])
+            lammps_version = runs[best[0], best[2]]["version"]
+            deck = [line for line in runs[best[0], best[2]]["deck"].splitlines() if line.startswith(KEY_LINES)]
             row.update({"lammps_best_ranks": best[0], "lammps_best_newton": best[2],
                         "lammps_particle_steps_per_s": best[1], "lammps_seconds_per_step": n / best[1],
                         "speedup_vs_best_lammps": row["particle_steps_per_s"] / best[1]})
@@ -159,6 +161,10 @@ def scaling(sizes, settle: float, steps: int, log=print, lammps: bool = False, r
     log(f"cost per step ~ N^{exponent:.3f}" if exponent is not None else "one size: no exponent")
     result = {"scaling": rows, "exponent": exponent, "settle_s": settle, "steps": steps}
     if lammps:
+        result["lammps_version"], result["lammps_deck_key_lines"] = lammps_version, deck
+        log(f"{lammps_version}; deck of the last size:")
+        for line in deck:
+            log(f"    {line}")
         result["lammps_exponent"] = cost_exponent(counts, [r["lammps_seconds_per_step"] for r in rows])
         if result["lammps_exponent"] is not None:
             log(f"LAMMPS (best of {', '.join(map(str, ranks))} ranks at each size): cost per step ~ "
