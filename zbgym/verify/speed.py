@@ -103,20 +103,19 @@ def _bed_round(sim, particles, steps, ranks, lammps, race, log) -> dict:
         newton = max(("on", "off"), key=lambda m: runs[n, m]["rate"])
         result[f"lammps_{n}_rank_particle_steps_per_s"] = runs[n, newton]["rate"]
         result[f"speedup_vs_lammps_{n}_rank"] = result["particle_steps_per_s"] / runs[n, newton]["rate"]
-    race["lammps_deck_key_lines"] = [line for line in runs[best[0], best[2]]["deck"].splitlines()
-                                     if line.startswith(KEY_LINES)]
-    race["lammps_version"] = runs[best[0], best[2]]["version"]
-    race["lammps_box"] = runs[best[0], best[2]]["box"]
-    result["lammps_best_ranks"], result["lammps_best_particle_steps_per_s"], result["lammps_best_newton"] = best
-    result["speedup_vs_best_lammps"] = result["particle_steps_per_s"] / best[1]
-    log(f"zbgym / best LAMMPS ({best[0]} rank(s), newton {best[2]}) = {result['speedup_vs_best_lammps']:.2f}")
+    race["lammps_deck_key_lines"], race["lammps_version"], race["lammps_box"] = best["deck_key_lines"], best["version"], best["box"]
+    result["lammps_best_ranks"], result["lammps_best_particle_steps_per_s"] = best["ranks"], best["rate"]
+    result["lammps_best_newton"] = best["newton"]
+    result["speedup_vs_best_lammps"] = result["particle_steps_per_s"] / best["rate"]
+    log(f"zbgym / best LAMMPS ({best['ranks']} rank(s), newton {best['newton']}) = {result['speedup_vs_best_lammps']:.2f}")
     return result
 
 
-def _lammps_best(sim, steps, ranks, log, zbgym_rate) -> tuple[tuple, dict]:
+def _lammps_best(sim, steps, ranks, log, zbgym_rate) -> tuple[dict, dict]:
     """LAMMPS from the simulation's present state (zbgym.verify.lammps.bed_run), `steps` steps on
     each rank count with newton pair on and off: which is faster depends on the machine, so each
-    is timed. Returns the best (ranks, particle-steps/s, newton) and every run by (ranks, newton)."""
+    is timed. Returns the best run (its ranks, rate, newton setting, version, box and the deck's
+    KEY_LINES) and every run by (ranks, newton)."""
     from . import lammps as lmp
 
     best, runs = None, {}
@@ -125,8 +124,9 @@ def _lammps_best(sim, steps, ranks, log, zbgym_rate) -> tuple[tuple, dict]:
             run = runs[n, newton] = lmp.bed_run(sim, steps, n, newton)
             log(f"LAMMPS {n} rank(s), newton {newton}, processor grid {run['grid']}: {run['rate']:.3e} "
                 f"particle-steps/s; zbgym/LAMMPS = {zbgym_rate / run['rate']:.2f}")
-            if best is None or run["rate"] > best[1]:
-                best = (n, run["rate"], newton)
+            if best is None or run["rate"] > best["rate"]:
+                best = {"ranks": n, "rate": run["rate"], "newton": newton, "version": run["version"], "box": run["box"],
+                        "deck_key_lines": [line for line in run["deck"].splitlines() if line.startswith(KEY_LINES)]}
     return best, runs
 
 
@@ -149,21 +149,19 @@ def scaling(sizes, settle: float, steps: int, log=print, lammps: bool = False, r
         log(f"{n:6d} granules: {row['particle_steps_per_s']:.3e} particle-steps/s, "
             f"{row['bytes_per_granule']:.0f} bytes per granule, {row['mean_contacts']:.2f} contacts")
         if lammps:
-            best, runs = _lammps_best(sim, steps, ranks, lambda x: log(f"{n:6d} granules: {x}"), row["particle_steps_per_s"])
-            lammps_version = runs[best[0], best[2]]["version"]
-            deck = [line for line in runs[best[0], best[2]]["deck"].splitlines() if line.startswith(KEY_LINES)]
-            row.update({"lammps_best_ranks": best[0], "lammps_best_newton": best[2],
-                        "lammps_particle_steps_per_s": best[1], "lammps_seconds_per_step": n / best[1],
-                        "speedup_vs_best_lammps": row["particle_steps_per_s"] / best[1]})
+            best, _ = _lammps_best(sim, steps, ranks, lambda x: log(f"{n:6d} granules: {x}"), row["particle_steps_per_s"])
+            row.update({"lammps_best_ranks": best["ranks"], "lammps_best_newton": best["newton"],
+                        "lammps_particle_steps_per_s": best["rate"], "lammps_seconds_per_step": n / best["rate"],
+                        "speedup_vs_best_lammps": row["particle_steps_per_s"] / best["rate"]})
         rows.append(row)
     counts = [r["particles"] for r in rows]
     exponent = cost_exponent(counts, [r["seconds_per_step"] for r in rows])
     log(f"cost per step ~ N^{exponent:.3f}" if exponent is not None else "one size: no exponent")
     result = {"scaling": rows, "exponent": exponent, "settle_s": settle, "steps": steps}
     if lammps:
-        result["lammps_version"], result["lammps_deck_key_lines"] = lammps_version, deck
-        log(f"{lammps_version}; deck of the last size:")
-        for line in deck:
+        result["lammps_version"], result["lammps_deck_key_lines"] = best["version"], best["deck_key_lines"]
+        log(f"{best['version']}; deck of the last size:")
+        for line in best["deck_key_lines"]:
             log(f"    {line}")
         result["lammps_exponent"] = cost_exponent(counts, [r["lammps_seconds_per_step"] for r in rows])
         if result["lammps_exponent"] is not None:
