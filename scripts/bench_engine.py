@@ -22,13 +22,16 @@ the bed's state at that round) and reports the medians: on a host whose speed sw
 minutes one window then no longer decides the race.
 
     python scripts/bench_engine.py --scaling 1000,4000,16000,64000 [--settle 0.5] [--steps 2000]
-        [--vs-lammps] [--ranks 1,2]
+        [--vs-lammps] [--ranks 1,2] [--sort 20]
 
 --scaling times each bed size (settled --settle s, then --steps steps) and fits the cost per
 step against N (log-log slope: 1 is linear); memory per granule is the simulation's arrays
 (state, pair list, contact history) over N. With --vs-lammps, LAMMPS runs each size too, from
 the same settled state (each --ranks count, newton on and off, the best counting), and its
-exponent is fitted alike: the same host's growth for an independent engine.
+exponent is fitted alike: the same host's growth for an independent engine. With --sort K
+the beds run with EngineConfig(spatial_sort=K): stored along a Morton curve at the start and
+again every K pair-list rebuilds (as LAMMPS sorts its atoms by default), not in the layers
+they are built in.
 
     python scripts/bench_engine.py --storage-order 4000,64000 [--settle 0.5] [--steps 2000]
 
@@ -62,6 +65,7 @@ import sys
 
 import numba
 
+from zbgym.dem import EngineConfig
 from zbgym.verify import speed
 
 
@@ -77,6 +81,8 @@ def main(argv=None) -> int:
     ap.add_argument("--scaling", metavar="N,N,...", help="time these bed sizes instead (cost against N)")
     ap.add_argument("--storage-order", metavar="N,N,...", help="time these bed sizes stored in three orders")
     ap.add_argument("--settle", type=float, default=0.5, help="--scaling, --storage-order: settling time (s)")
+    ap.add_argument("--sort", type=int, default=0, metavar="K",
+                    help="--scaling: sort the beds spatially every K pair-list rebuilds (default 0: never)")
     ap.add_argument("--benches", action="store_true", help="time the single-granule benches")
     ap.add_argument("--repose", action="store_true", help="time the paper repose evaluation (and LAMMPS's)")
     ap.add_argument("--seeds", type=int, default=None, help="--benches, --repose: seeds timed (default 5, 3)")
@@ -92,6 +98,9 @@ def main(argv=None) -> int:
         ranks = []
     if not ranks or min(ranks) < 1:
         print(f"error: --ranks expects comma-separated whole numbers >= 1, got {a.ranks!r}", file=sys.stderr)
+        return 2
+    if a.sort and not a.scaling:
+        print("error: --sort applies to --scaling only", file=sys.stderr)
         return 2
     if a.threads:
         numba.set_num_threads(a.threads)
@@ -115,7 +124,12 @@ def main(argv=None) -> int:
             print(f"error: {option} expects comma-separated whole numbers >= 1, got {text!r}", file=sys.stderr)
             return 2
         if a.scaling:
-            result = speed.scaling(sizes, a.settle, a.steps, log, lammps=a.vs_lammps, ranks=ranks)
+            try:
+                config = EngineConfig(spatial_sort=a.sort)
+            except ValueError as err:
+                print(f"error: --sort: {err}", file=sys.stderr)
+                return 2
+            result = speed.scaling(sizes, a.settle, a.steps, log, lammps=a.vs_lammps, ranks=ranks, config=config)
         else:
             result = speed.storage_order(sizes, a.settle, a.steps, log)
     else:

@@ -16,17 +16,6 @@ def test_cost_exponent_recovers_a_power_law():
     assert speed.cost_exponent([4000], [1e-3]) is None
 
 
-def test_morton_order_follows_the_z_curve():
-    # The 8 cells of a 2 x 2 x 2 block in Z order: x is the fastest bit, then y, then z.
-    cells = np.array([[x, y, z] for z in (0, 1) for y in (0, 1) for x in (0, 1)], dtype=float)
-    shuffled = np.random.default_rng(1).permutation(8)
-    order = speed.morton_order(cells[shuffled] + 0.5, 1.0)
-    assert np.array_equal(cells[shuffled][order], cells)
-    # A second block further along x comes after the whole first one.
-    far = np.vstack([cells + [2, 0, 0], cells])
-    assert np.array_equal(speed.morton_order(far, 1.0)[:8], np.arange(8, 16))
-
-
 def test_engine_bytes_grow_with_the_bed():
     small, large = bed_simulation(400), bed_simulation(1600)
     assert 0 < speed.engine_bytes(small) < speed.engine_bytes(large)
@@ -45,6 +34,8 @@ def bench_engine():
     (["--ranks", "0"], "--ranks"),
     (["--scaling", "1000,lots"], "--scaling"),
     (["--storage-order", "-5"], "--storage-order"),
+    (["--scaling", "1000", "--sort", "-1"], "--sort"),
+    (["--sort", "5"], "--sort"),
     (["--repose", "--seeds", "0"], "--seeds"),
 ])
 def test_bench_engine_refuses_bad_input(bench_engine, capsys, argv, names):

@@ -174,6 +174,23 @@ def incidence(row_start, pair_j):
     return inc_start, inc_pair
 
 
+MORTON_BITS = 21  # per axis: 3 x 21 bits fit a signed 64-bit key
+
+
+def morton_order(pos, lo, cell):
+    """Indices that store points along a Morton (Z-order) curve through cubic cells of side
+    `cell` from `lo`: points close in space end up close in memory at every scale, so a
+    sphere's neighbours lie in the cache lines of its own (Simulation.sort_bodies). Stable:
+    points of one cell keep their order. Cells beyond 2**21 per axis share the last."""
+    c = np.floor((np.asarray(pos, dtype=np.float64) - np.asarray(lo, dtype=np.float64)) / cell).astype(np.int64)
+    c = np.clip(c, 0, (1 << MORTON_BITS) - 1)
+    key = np.zeros(len(c), dtype=np.int64)
+    for bit in range(MORTON_BITS):
+        for axis in range(3):
+            key |= ((c[:, axis] >> bit) & 1) << (3 * bit + axis)
+    return np.argsort(key, kind="stable")
+
+
 def cell_grid(lo, hi, cell_size, max_cells=4_000_000):
     """Cells per axis and the cell width (at least cell_size). The last cell of each axis
     takes the remainder (positions are clamped into it), so every cell is at least as wide

@@ -15,8 +15,8 @@ from . import kernels
 from .bodies import Body
 from .contact import CHUNK, CHUNK_FIELDS, chunk_law_applies
 from .materials import Interaction, InteractionTable, Material, rayleigh_time_step
-from .model import M_NORMAL, M_WIDTH, NORMAL_JKR, BodyForces, ContactLaw, assemble, jkr_separation_overlap
-from .neighbors import build_pairs, cell_grid, empty_cells, incidence, reduced_pairs, transfer_history
+from .model import M_H_ROLLING, M_H_TANGENTIAL, M_NORMAL, M_WIDTH, NORMAL_JKR, BodyForces, ContactLaw, assemble, jkr_separation_overlap
+from .neighbors import build_pairs, cell_grid, empty_cells, incidence, morton_order, reduced_pairs, transfer_history
 from .walls import pack_walls, speed_bounds
 
 
@@ -49,6 +49,13 @@ class EngineConfig:
     # as for a clump: a sphere's orientation for pictures, and the arithmetic of the engine
     # before the fast path bit for bit (R I^-1 R^T L rounds differently from L / I).
     sphere_orientation: bool = False
+    # Every how many pair-list rebuilds the bodies are stored anew along a Morton curve of
+    # their positions (Simulation.sort_bodies), and at the start; 0: never, the bodies keep
+    # the order they were given in. Order matters once a bed outgrows the caches: a bed of
+    # 64 000 granules stored in layers ran 1.2-1.4x slower than sorted (docs/engine.md).
+    # Sorting renumbers the bodies (Simulation.body_id keeps their first indices) and sums
+    # each sphere's forces in another order, so the bits differ from an unsorted run's.
+    spatial_sort: int = 0
 
     def __post_init__(self):
         if not (0.0 < self.time_step_fraction <= 1.0):
@@ -62,6 +69,10 @@ class EngineConfig:
             raise ValueError("law must be a ContactLaw and body_forces a BodyForces")
         if not (0.0 < self.max_overlap_fraction < 1.0):
             raise ValueError("max_overlap_fraction must lie in (0, 1)")
+        if isinstance(self.spatial_sort, bool) or not isinstance(self.spatial_sort, (int, np.integer)) \
+                or not 0 <= self.spatial_sort <= 1_000_000:
+            raise ValueError(f"spatial_sort must be a whole number of pair-list rebuilds in [0, 1000000] "
+                             f"(0: never sort), got {self.spatial_sort!r}")
 
 
 # Callables observer(simulation) run after every run() call of every simulation while they are
@@ -143,6 +154,7 @@ class Simulation:
         self.b_torque = np.zeros((nb, 3))
         self.b_status = np.zeros(nb, dtype=np.int64)
         self.b_bad_value = np.zeros(nb)
+        self.body_id = np.arange(nb)  # each stored body's index in `bodies` (sort_bodies, remove_bodies)
 
         self.s_body = np.repeat(np.arange(nb), counts).astype(np.int64)
         self.s_offset = np.concatenate([b.offsets for b in bodies]).astype(np.float64)
@@ -170,6 +182,12 @@ class Simulation:
         self.model, self.coef = assemble(self.config.law, self.table)
         width = int(self.model[M_WIDTH])
         self.w_hist = np.zeros((ns * len(self.walls), width))
+        # A pair's history seen from its other sphere (sort_bodies swaps i and j): the tangential
+        # spring and the rolling spring torque turn over, the normal history (JKR) does not.
+        self._swap_sign = np.ones(width)
+        for slot, at in (("tangential", M_H_TANGENTIAL), ("rolling", M_H_ROLLING)):
+            first = int(self.model[at])
+            self._swap_sign[first:first + self.config.law.sub_model(slot).history] = -1.0
 
         particle_materials = sorted(set(int(m) for m in self.s_material))
         self.rayleigh_time_step = min(rayleigh_time_step(float(self.s_radius[self.s_material == m].min()),
@@ -206,6 +224,9 @@ class Simulation:
         self._entry = None  # the kernel's compiled entry point, after the first call
         self._no_watch = np.zeros(kernels.WATCH_LENGTH)  # the watch argument when none is kept
         self._watch, self._watch_body = None, -1  # run_until_apex's, for a resumed watch
+        self._rebuilds_unsorted = 0
+        if self.config.spatial_sort:
+            self._take_bodies(self._spatial_order())
 
         if self.use_pairs:
             self.row_start, self.pair_j = build_pairs(self.s_pos, self.s_radius, self.s_body, self.lo, self.cell_size,
@@ -239,7 +260,17 @@ class Simulation:
                                  f"and {self.materials[b].name!r}")
 
     # -- running -------------------------------------------------------------------------
-    def _rebuild(self):
+    def _rebuild(self, watching: bool = False):
+        """A new pair list (every config.spatial_sort-th one with the bodies sorted first; not
+        while a watch follows a body by its index)."""
+        if self.config.spatial_sort and not watching:
+            self._rebuilds_unsorted += 1
+            if self._rebuilds_unsorted >= self.config.spatial_sort:
+                self._take_pairs(self._take_bodies(self._spatial_order()))
+                self._rebuilds_unsorted = 0
+        self._new_pair_list()
+
+    def _new_pair_list(self):
         new_start, new_j = build_pairs(self.s_pos, self.s_radius, self.s_body, self.lo, self.cell_size,
                                        self.ncell, self.skin + self.reach, self.cell_heads)
         self.pair_hist = transfer_history(self.row_start, self.pair_j, self.pair_hist, new_start, new_j)
@@ -259,7 +290,7 @@ class Simulation:
             n_steps -= done
             if status != kernels.REBUILD:
                 break
-            self._rebuild()
+            self._rebuild(watching=watch_body >= 0)
             mode = kernels.RESUME
         if status == kernels.WATCHED:
             return True
@@ -439,45 +470,87 @@ class Simulation:
 
     def remove_bodies(self, remove) -> int:
         """Take bodies out of the simulation (e.g. granules that fell off the sheet). `remove`
-        is a boolean mask over bodies or a list of indices. Contact history of the remaining
-        pairs is kept; returns the number removed."""
+        is a boolean mask over bodies or a list of indices. The others keep their order (and
+        body_id) and the contact history of their pairs; returns the number removed."""
         mask = np.zeros(self.n_bodies, dtype=bool)
         mask[np.asarray(remove)] = True
         if not mask.any():
             return 0
-        keep_b = ~mask
-        if not keep_b.any():
+        if mask.all():
             raise ValueError("cannot remove every body")
-        keep_s = keep_b[self.s_body]
-        ns_old, nw = len(self.s_radius), len(self.walls)
-        for name in ("b_pos", "b_vel", "b_quat", "b_angmom", "b_omega", "b_mass", "b_inv_inertia",
-                     "b_inv_mass", "b_i_scalar", "b_inv_i_scalar", "b_inv_i_sphere", "b_force", "b_torque", "b_status", "b_bad_value", "b_drag"):
-            setattr(self, name, np.ascontiguousarray(getattr(self, name)[keep_b]))
-        counts = np.diff(self.b_sph_start)[keep_b]
-        self.b_sph_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-        body_index = np.cumsum(keep_b) - 1
-        self.s_body = body_index[self.s_body[keep_s]].astype(np.int64)
-        for name in ("s_offset", "s_radius", "s_material", "s_pos", "s_vel", "s_force", "s_torque",
-                     "s_pos_build", "s_disp2", "s_overlap", "s_pos_wbuild", "s_disp2w", "sw_count"):
-            setattr(self, name, np.ascontiguousarray(getattr(self, name)[keep_s]))
-        width = self.w_hist.shape[1]
-        self.w_hist = np.ascontiguousarray(self.w_hist.reshape(ns_old, nw, width)[keep_s].reshape(-1, width))
-        self.sw_wall = np.ascontiguousarray(self.sw_wall.reshape(ns_old, nw)[keep_s].reshape(-1))
-        # The pair list stays valid without the removed spheres: filter it, renumber it (the
-        # renumbering keeps the order, so rows stay sorted and i < j).
-        sphere_index = np.cumsum(keep_s) - 1
-        pair_i = np.repeat(np.arange(ns_old), np.diff(self.row_start))
-        kept = keep_s[pair_i] & keep_s[self.pair_j]
-        new_i = sphere_index[pair_i[kept]]
-        self.pair_j = sphere_index[self.pair_j[kept]].astype(np.int64)
-        self.row_start = np.concatenate([[0], np.cumsum(np.bincount(new_i, minlength=int(keep_s.sum())))]).astype(np.int64)
-        self.pair_hist = np.ascontiguousarray(self.pair_hist[kept])
-        self.pair_reduced = np.ascontiguousarray(self.pair_reduced[kept])
-        self.pair_out = np.ascontiguousarray(self.pair_out[kept])
-        self.inc_start, self.inc_pair = incidence(self.row_start, self.pair_j)
+        self._take_pairs(self._take_bodies(np.flatnonzero(~mask)))
         self.use_pairs = self.n_bodies > 1
         self._call(0, kernels.PRIME)
         return int(mask.sum())
+
+    def sort_bodies(self) -> np.ndarray:
+        """Store the bodies along a Morton curve of their positions (cells of the pair search's
+        size), so that neighbours in space are neighbours in memory; EngineConfig.spatial_sort
+        does this at pair-list rebuilds. Contact history, wall history and forces go with their
+        bodies. Returns the order: the earlier index of each body now stored at 0, 1, ...
+        (body_id follows it too)."""
+        order = self._spatial_order()
+        self._take_pairs(self._take_bodies(order))
+        self._new_pair_list()
+        self._rebuilds_unsorted = 0
+        self._call(0, kernels.PRIME)  # the forces of the new pair rows, as after remove_bodies
+        return order
+
+    _BODY_ARRAYS = ("b_pos", "b_vel", "b_quat", "b_angmom", "b_omega", "b_mass", "b_inv_inertia", "b_inv_mass",
+                    "b_i_scalar", "b_inv_i_scalar", "b_inv_i_sphere", "b_force", "b_torque", "b_status",
+                    "b_bad_value", "b_drag", "body_id")
+    _SPHERE_ARRAYS = ("s_offset", "s_radius", "s_material", "s_pos", "s_vel", "s_force", "s_torque",
+                      "s_pos_build", "s_disp2", "s_overlap", "s_pos_wbuild", "s_disp2w", "sw_count")
+
+    def _spatial_order(self) -> np.ndarray:
+        return morton_order(self.b_pos, self.lo, self.cell_size)
+
+    def _take_bodies(self, order) -> np.ndarray:
+        """Keep the bodies `order` (indices, each once) in that order, with their spheres, wall
+        histories and near-wall lists. Returns each earlier sphere's new index (-1: gone), for
+        _take_pairs."""
+        order = np.asarray(order, dtype=np.int64)
+        ns_old, nw = len(self.s_radius), len(self.walls)
+        counts = np.diff(self.b_sph_start)[order]
+        new_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        sphere_order = np.repeat(self.b_sph_start[order] - new_start[:-1], counts) + np.arange(new_start[-1])
+        body_index = np.full(self.n_bodies, -1, dtype=np.int64)
+        body_index[order] = np.arange(len(order))
+        self.s_body = body_index[self.s_body[sphere_order]]
+        self.b_sph_start = new_start
+        for name in self._BODY_ARRAYS:
+            setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
+        for name in self._SPHERE_ARRAYS:
+            setattr(self, name, np.ascontiguousarray(getattr(self, name)[sphere_order]))
+        width = self.w_hist.shape[1]
+        self.w_hist = np.ascontiguousarray(self.w_hist.reshape(ns_old, nw, width)[sphere_order].reshape(-1, width))
+        self.sw_wall = np.ascontiguousarray(self.sw_wall.reshape(ns_old, nw)[sphere_order].reshape(-1))
+        sphere_index = np.full(ns_old, -1, dtype=np.int64)
+        sphere_index[sphere_order] = np.arange(len(sphere_order))
+        return sphere_index
+
+    def _take_pairs(self, sphere_index):
+        """The pair list renumbered after _take_bodies: pairs of removed spheres dropped, a pair
+        whose spheres changed order swapped (i < j) with its history seen from the other side,
+        rows in the new order. Within a row the pairs keep their order, so a removal that
+        keeps the order changes no sum."""
+        pair_i = np.repeat(np.arange(len(self.row_start) - 1), np.diff(self.row_start))
+        a, b = sphere_index[pair_i], sphere_index[self.pair_j]
+        kept = (a >= 0) & (b >= 0)
+        a, b = a[kept], b[kept]
+        hist, reduced, out = self.pair_hist[kept], self.pair_reduced[kept], self.pair_out[kept]
+        swap = a > b
+        if swap.any():
+            a, b = np.where(swap, b, a), np.where(swap, a, b)
+            hist[swap] *= self._swap_sign
+            out[swap] = 0.0  # one-sided forces: the next pair pass writes them afresh
+        rows = np.argsort(a, kind="stable")
+        self.pair_j = np.ascontiguousarray(b[rows])
+        self.row_start = np.concatenate([[0], np.cumsum(np.bincount(a, minlength=len(self.s_radius)))]).astype(np.int64)
+        self.pair_hist = np.ascontiguousarray(hist[rows])
+        self.pair_reduced = np.ascontiguousarray(reduced[rows])
+        self.pair_out = np.ascontiguousarray(out[rows])
+        self.inc_start, self.inc_pair = incidence(self.row_start, self.pair_j)
 
     def start_wall(self, k: int):
         """Start wall k's prescribed motion now (build it with t_start = math.inf to wait)."""

@@ -31,10 +31,10 @@ def _timed(sim):
         finally:
             spent["kernel"] += time.perf_counter() - t
 
-    def r():
+    def r(**kw):
         t = time.perf_counter()
         try:
-            return rebuild()
+            return rebuild(**kw)
         finally:
             spent["rebuild"] += time.perf_counter() - t
 
@@ -72,10 +72,10 @@ def repose_breakdown(seed: int, fidelity: str = "paper", effects: dict | None = 
     kernel, rebuild, search = cls._kernel_call, cls._rebuild, neighbors.build_pairs
 
     def timed(fn, key, count=None):
-        def call(*args):
+        def call(*args, **kw):
             t = time.perf_counter()
             try:
-                return fn(*args)
+                return fn(*args, **kw)
             finally:
                 spent[key] += time.perf_counter() - t
                 if count:

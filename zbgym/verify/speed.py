@@ -16,6 +16,7 @@ import time
 import numpy as np
 
 from ..dem import Simulation, make_sphere
+from ..dem.neighbors import morton_order
 from ..dem.scenes import BED_DIAMETER, BED_INTERACTION, BED_MATERIAL, bed_simulation
 
 # The deck lines printed beside the race's figures (what a reader needs to judge the set-up).
@@ -37,10 +38,10 @@ def cost_exponent(particles, seconds_per_step) -> float | None:
     return float(np.polyfit(np.log(particles), np.log(seconds_per_step), 1)[0])
 
 
-def _wide_bed(n: int):
+def _wide_bed(n: int, config=None):
     # The bed grows sideways (10 layers at every size), as a wider bin would, so that every
     # size settles alike and the contacts per granule stay the same.
-    return bed_simulation(n, per_side=max(1, int(round((n / 10) ** 0.5))))
+    return bed_simulation(n, per_side=max(1, int(round((n / 10) ** 0.5))), config=config)
 
 
 def bed_race(particles: int, steps: int, ranks=(1, 2), lammps: bool = True, rounds: int = 1, log=print) -> dict:
@@ -130,16 +131,17 @@ def _lammps_best(sim, steps, ranks, log, zbgym_rate) -> tuple[dict, dict]:
     return best, runs
 
 
-def scaling(sizes, settle: float, steps: int, log=print, lammps: bool = False, ranks=(1, 2)) -> dict:
+def scaling(sizes, settle: float, steps: int, log=print, lammps: bool = False, ranks=(1, 2), config=None) -> dict:
     """Particle-steps per second, bytes per granule and contacts per granule of the bed at each
     size (settled `settle` s, then `steps` timed steps), and the fitted exponent of the cost
     per step against N. With `lammps`, LAMMPS too at each size, from the same settled state
     (_lammps_best: each rank count, newton on and off, the best counting), and its exponent: on
     the same host in the same run, it tells the engine's growth from the host's (a bed that
-    outgrows a shared cache costs more per granule in any engine)."""
+    outgrows a shared cache costs more per granule in any engine). `config` (an EngineConfig)
+    runs the beds with other settings, e.g. spatial_sort."""
     rows = []
     for n in sizes:
-        sim = _wide_bed(n)
+        sim = _wide_bed(n, config)
         sim.run_for(settle)
         t0 = time.perf_counter()
         sim.run(steps)
@@ -157,7 +159,8 @@ def scaling(sizes, settle: float, steps: int, log=print, lammps: bool = False, r
     counts = [r["particles"] for r in rows]
     exponent = cost_exponent(counts, [r["seconds_per_step"] for r in rows])
     log(f"cost per step ~ N^{exponent:.3f}" if exponent is not None else "one size: no exponent")
-    result = {"scaling": rows, "exponent": exponent, "settle_s": settle, "steps": steps}
+    result = {"scaling": rows, "exponent": exponent, "settle_s": settle, "steps": steps,
+              "spatial_sort": sim.config.spatial_sort}
     if lammps:
         result["lammps_version"], result["lammps_deck_key_lines"] = best["version"], best["deck_key_lines"]
         log(f"{best['version']}; deck of the last size:")
@@ -170,16 +173,6 @@ def scaling(sizes, settle: float, steps: int, log=print, lammps: bool = False, r
     return result
 
 
-def morton_order(pos, cell):
-    """Indices sorting positions along a Morton (Z-order) curve through cells of size `cell`."""
-    c = np.floor((pos - pos.min(axis=0)) / cell).astype(np.int64)
-    key = np.zeros(len(pos), dtype=np.int64)
-    for bit in range(20):
-        for axis in range(3):
-            key |= ((c[:, axis] >> bit) & 1) << (3 * bit + axis)
-    return np.argsort(key, kind="stable")
-
-
 def storage_order(sizes, settle: float, steps: int, log=print) -> dict:
     """The bed at each size settled as scaling's, then rebuilt from its settled positions and
     velocities (no contact history) with its granules stored in lattice order (as built), in
@@ -189,7 +182,7 @@ def storage_order(sizes, settle: float, steps: int, log=print) -> dict:
     for n in sizes:
         bed = _wide_bed(n)
         bed.run_for(settle)
-        orders = {"lattice": np.arange(n), "morton": morton_order(bed.b_pos, BED_DIAMETER),
+        orders = {"lattice": np.arange(n), "morton": morton_order(bed.b_pos, bed.b_pos.min(axis=0), BED_DIAMETER),
                   "random": np.random.default_rng(0).permutation(n)}
         for name, order in orders.items():
             best = math.inf
