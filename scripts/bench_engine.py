@@ -36,10 +36,9 @@ they are built in.
     python scripts/bench_engine.py --storage-order 4000,64000 [--settle 0.5] [--steps 2000]
 
 --storage-order asks what the order the granules are stored in costs: each bed size settled
-as --scaling's, then rebuilt from the settled positions and velocities (no contact history)
-three times, its granules stored in lattice order (as built), in Morton order of their
-positions (a spatial sort) and in random order (as a mixed flow leaves them), each timed over
---steps steps (best of 2).
+as --scaling's, then three copies of its state, stored as built (in layers), sorted along a
+Morton curve (Simulation.sort_bodies) and shuffled (as a mixed flow leaves them), taking
+turns for --rounds rounds (default 3 here) of --steps steps; the medians count.
 
     python scripts/bench_engine.py --benches [--seeds 5]
     python scripts/bench_engine.py --repose [--seeds 3] [--lammps-seeds 1] [--ranks 2]
@@ -76,8 +75,9 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=None, help="numba threads (default: all cores)")
     ap.add_argument("--vs-lammps", action="store_true")
     ap.add_argument("--ranks", default="1,2", help="MPI ranks of the LAMMPS runs (default %(default)s)")
-    ap.add_argument("--rounds", type=int, default=1,
-                    help="--vs-lammps: rounds in which the engines take turns; the medians count (default 1)")
+    ap.add_argument("--rounds", type=int, default=None,
+                    help="--vs-lammps, --storage-order: rounds in which the engines (the orders) take turns; "
+                         "the medians count (default 1; --storage-order 3)")
     ap.add_argument("--scaling", metavar="N,N,...", help="time these bed sizes instead (cost against N)")
     ap.add_argument("--storage-order", metavar="N,N,...", help="time these bed sizes stored in three orders")
     ap.add_argument("--settle", type=float, default=0.5, help="--scaling, --storage-order: settling time (s)")
@@ -89,7 +89,7 @@ def main(argv=None) -> int:
     ap.add_argument("--lammps-seeds", type=int, default=1, help="--repose: seeds also run in LAMMPS")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
-    if a.particles < 1 or a.steps < 1 or a.rounds < 1:
+    if a.particles < 1 or a.steps < 1 or (a.rounds is not None and a.rounds < 1):
         print("error: --particles, --steps and --rounds must be >= 1", file=sys.stderr)
         return 2
     try:
@@ -131,9 +131,9 @@ def main(argv=None) -> int:
                 return 2
             result = speed.scaling(sizes, a.settle, a.steps, log, lammps=a.vs_lammps, ranks=ranks, config=config)
         else:
-            result = speed.storage_order(sizes, a.settle, a.steps, log)
+            result = speed.storage_order(sizes, a.settle, a.steps, a.rounds or 3, log)
     else:
-        result = speed.bed_race(a.particles, a.steps, ranks, lammps=a.vs_lammps, rounds=a.rounds, log=log)
+        result = speed.bed_race(a.particles, a.steps, ranks, lammps=a.vs_lammps, rounds=a.rounds or 1, log=log)
     result = {"threads": numba.get_num_threads(), **result}
     if a.json:
         print(json.dumps(result))

@@ -169,3 +169,11 @@ def test_removal_keeps_the_order_and_the_ids():
 def test_spatial_sort_refuses_what_is_not_a_count_of_rebuilds(bad):
     with pytest.raises(ValueError, match=r"spatial_sort must be a whole number of pair-list rebuilds in \[0, 1000000\]"):
         EngineConfig(spatial_sort=bad)
+
+
+def test_reorder_bodies_refuses_what_is_not_a_permutation():
+    sim = _column(ContactLaw())
+    for bad in (np.arange(499), np.r_[np.arange(499), 0], np.arange(1, 501)):
+        with pytest.raises(ValueError, match="order must be a permutation of the 500 body indices 0..499"):
+            sim.reorder_bodies(bad)
+    assert np.array_equal(sim.body_id, np.arange(500))  # nothing moved

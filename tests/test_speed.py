@@ -16,6 +16,15 @@ def test_cost_exponent_recovers_a_power_law():
     assert speed.cost_exponent([4000], [1e-3]) is None
 
 
+def test_storage_order_times_the_same_state_in_three_orders():
+    out = speed.storage_order([200], settle=0.02, steps=5, rounds=2, log=lambda *_: None)
+    rows = out["storage_order"]
+    assert [r["order"] for r in rows] == ["lattice", "morton", "random"]
+    assert all(len(r["rounds_particle_steps_per_s"]) == 2 and r["particle_steps_per_s"] > 0 for r in rows)
+    # The same bed in each order: the same contacts.
+    assert rows[0]["mean_contacts"] == pytest.approx(rows[1]["mean_contacts"], abs=0.05) == pytest.approx(rows[2]["mean_contacts"], abs=0.05)
+
+
 def test_engine_bytes_grow_with_the_bed():
     small, large = bed_simulation(400), bed_simulation(1600)
     assert 0 < speed.engine_bytes(small) < speed.engine_bytes(large)

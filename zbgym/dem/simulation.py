@@ -486,15 +486,23 @@ class Simulation:
     def sort_bodies(self) -> np.ndarray:
         """Store the bodies along a Morton curve of their positions (cells of the pair search's
         size), so that neighbours in space are neighbours in memory; EngineConfig.spatial_sort
-        does this at pair-list rebuilds. Contact history, wall history and forces go with their
-        bodies. Returns the order: the earlier index of each body now stored at 0, 1, ...
-        (body_id follows it too)."""
+        does this at pair-list rebuilds. Returns the order: the earlier index of each body now
+        stored at 0, 1, ... (body_id follows it too)."""
         order = self._spatial_order()
+        self.reorder_bodies(order)
+        self._rebuilds_unsorted = 0
+        return order
+
+    def reorder_bodies(self, order):
+        """Store the bodies in `order` (a permutation of the body indices: the earlier index of
+        the body to store at 0, 1, ...). Contact history, wall history and forces go with their
+        bodies, and the pair list is built anew."""
+        order = np.asarray(order)
+        if order.shape != (self.n_bodies,) or not np.array_equal(np.sort(order), np.arange(self.n_bodies)):
+            raise ValueError(f"order must be a permutation of the {self.n_bodies} body indices 0..{self.n_bodies - 1}")
         self._take_pairs(self._take_bodies(order))
         self._new_pair_list()
-        self._rebuilds_unsorted = 0
         self._call(0, kernels.PRIME)  # the forces of the new pair rows, as after remove_bodies
-        return order
 
     _BODY_ARRAYS = ("b_pos", "b_vel", "b_quat", "b_angmom", "b_omega", "b_mass", "b_inv_inertia", "b_inv_mass",
                     "b_i_scalar", "b_inv_i_scalar", "b_inv_i_sphere", "b_force", "b_torque", "b_status",

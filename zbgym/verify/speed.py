@@ -9,15 +9,13 @@ once before it times them).
 """
 from __future__ import annotations
 
-import math
+import copy
 import statistics
 import time
 
 import numpy as np
 
-from ..dem import Simulation, make_sphere
-from ..dem.neighbors import morton_order
-from ..dem.scenes import BED_DIAMETER, BED_INTERACTION, BED_MATERIAL, bed_simulation
+from ..dem.scenes import bed_simulation
 
 # The deck lines printed beside the race's figures (what a reader needs to judge the set-up).
 KEY_LINES = ("processors", "pair_style", "pair_coeff", "timestep", "neighbor", "neigh_modify", "fix wz", "newton",
@@ -173,31 +171,37 @@ def scaling(sizes, settle: float, steps: int, log=print, lammps: bool = False, r
     return result
 
 
-def storage_order(sizes, settle: float, steps: int, log=print) -> dict:
-    """The bed at each size settled as scaling's, then rebuilt from its settled positions and
-    velocities (no contact history) with its granules stored in lattice order (as built), in
-    Morton order (a spatial sort) and at random (as a mixing flow leaves them); the best of two
-    timings of `steps` steps each."""
+def storage_order(sizes, settle: float, steps: int, rounds: int = 3, log=print) -> dict:
+    """What the order the granules are stored in costs. The bed at each size settled as
+    scaling's, then three copies of that state: stored as built (in layers), sorted along a
+    Morton curve (Simulation.sort_bodies: what EngineConfig.spatial_sort keeps) and shuffled
+    (Simulation.reorder_bodies with a seeded permutation: what a long mixing flow leaves).
+    The copies take turns for `rounds` rounds of `steps` steps each; the medians count."""
+    if rounds < 1:
+        raise ValueError(f"rounds must be >= 1, got {rounds}")
     rows = []
     for n in sizes:
         bed = _wide_bed(n)
         bed.run_for(settle)
-        orders = {"lattice": np.arange(n), "morton": morton_order(bed.b_pos, bed.b_pos.min(axis=0), BED_DIAMETER),
-                  "random": np.random.default_rng(0).permutation(n)}
-        for name, order in orders.items():
-            best = math.inf
-            for _ in range(2):
-                sim = Simulation([make_sphere(p, BED_DIAMETER / 2, 0, BED_MATERIAL.density) for p in bed.b_pos[order]],
-                                 bed.walls, [BED_MATERIAL], {(0, 0): BED_INTERACTION}, (bed.lo, bed.hi))
-                sim.set_body_velocity(slice(None), bed.b_vel[order])
-                sim.run(100)
+        sims = {"lattice": bed, "morton": copy.deepcopy(bed), "random": copy.deepcopy(bed)}
+        sims["morton"].sort_bodies()
+        sims["random"].reorder_bodies(np.random.default_rng(0).permutation(n))
+        for sim in sims.values():
+            sim.run(100)  # untimed: the copies' first steps on their new pair lists
+        rates = {name: [] for name in sims}
+        for r in range(rounds):
+            for name, sim in sims.items():
                 t0 = time.perf_counter()
                 sim.run(steps)
-                best = min(best, time.perf_counter() - t0)
-            rows.append({"particles": n, "order": name, "particle_steps_per_s": n * steps / best,
-                         "mean_contacts": sim.mean_contacts()})
-            log(f"{n:6d} granules, {name:7s} order: {rows[-1]['particle_steps_per_s']:.3e} particle-steps/s")
-    return {"storage_order": rows, "settle_s": settle, "steps": steps}
+                rates[name].append(n * steps / (time.perf_counter() - t0))
+            log(f"{n:6d} granules, round {r + 1}/{rounds}: " +
+                ", ".join(f"{name} {v[-1]:.3e}" for name, v in rates.items()) + " particle-steps/s")
+        for name, sim in sims.items():
+            rows.append({"particles": n, "order": name, "particle_steps_per_s": statistics.median(rates[name]),
+                         "rounds_particle_steps_per_s": rates[name], "mean_contacts": sim.mean_contacts()})
+        log(f"{n:6d} granules, medians: " + ", ".join(f"{r['order']} {r['particle_steps_per_s']:.3e}" for r in rows[-3:])
+            + f"; morton / lattice {rows[-2]['particle_steps_per_s'] / rows[-3]['particle_steps_per_s']:.2f}")
+    return {"storage_order": rows, "settle_s": settle, "steps": steps, "rounds": rounds}
 
 
 def bench_times(seeds: int, log=print) -> dict:
