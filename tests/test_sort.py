@@ -177,3 +177,28 @@ def test_reorder_bodies_refuses_what_is_not_a_permutation():
         with pytest.raises(ValueError, match="order must be a permutation of the 500 body indices 0..499"):
             sim.reorder_bodies(bad)
     assert np.array_equal(sim.body_id, np.arange(500))  # nothing moved
+
+
+def test_vtk_frames_name_each_granule_alike_through_sorting(tmp_path):
+    import xml.etree.ElementTree as ET
+
+    from zbgym.vtk import record
+
+    with record(tmp_path, every=0.003, name="column"):  # a frame after each call of 4 ms
+        sim = _column(ContactLaw(), 1)
+        for _ in range(10):
+            sim.run_for(0.004)
+    assert sim.n_rebuilds > 5
+    frames = []
+    for d in ET.parse(tmp_path / "column.pvd").getroot().iter("DataSet"):
+        arrays = {a.get("Name"): a.text.split() for a in ET.parse(tmp_path / d.get("file")).getroot().iter("DataArray")}
+        points = np.array(arrays["Points"], dtype=float).reshape(-1, 3)
+        ids = np.array(arrays["body"], dtype=int)
+        # The spheres of each granule by its first index (a clump's two in their order).
+        frames.append(points[np.lexsort((np.arange(len(ids)), ids))])
+    assert len(frames) >= 8
+    # Sorting renumbered the bodies between frames, yet each granule moves a little from one
+    # frame to the next (at most 1 m/s x 4 ms), never to another granule's place.
+    steps = [np.linalg.norm(b - a, axis=1).max() for a, b in zip(frames, frames[1:])]
+    assert max(steps) < 4e-3
+    assert not np.array_equal(sim.body_id, np.arange(500))

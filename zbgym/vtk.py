@@ -6,7 +6,9 @@ collection that ParaView opens as a time series.
         repose.run(params, fidelity="paper")
 
 Each frame holds the sphere centres as points with point data `radius` (m), `velocity`
-(m/s, of the sphere's body), `body` (its body index) and `material`; apply ParaView's Glyph
+(m/s, of the sphere's body), `body` (its body's index among the bodies the simulation was built
+from, Simulation.body_id: the same granule in every frame, through removals and spatial
+sorting) and `material`; apply ParaView's Glyph
 filter (sphere, scale by `radius`, factor 2) to see the granules. Walls are not written.
 Frames are recorded after the engine's compiled calls, so the spacing is at least `every`.
 Only the first simulation started inside the block is recorded (a bench that reruns at a
@@ -65,7 +67,8 @@ class Recorder:
         if sim is not self._sim or sim.time + 1e-12 < self._next:
             return
         file = f"{self.name}_{len(self.frames):05d}.vtp"
-        write_vtp(self.folder / file, sim.s_pos, sim.s_radius, sim.b_vel[sim.s_body], sim.s_body, sim.s_material)
+        write_vtp(self.folder / file, sim.s_pos, sim.s_radius, sim.b_vel[sim.s_body], sim.body_id[sim.s_body],
+                  sim.s_material)
         self.frames.append((float(sim.time), file))
         self._next = sim.time + self.every
         write_pvd(self.folder / f"{self.name}.pvd", self.frames)  # valid after every frame
