@@ -52,7 +52,7 @@ class EngineConfig:
     # Every how many pair-list rebuilds the bodies are stored anew along a Morton curve of
     # their positions (Simulation.sort_bodies), and at the start; 0: never, the bodies keep
     # the order they were given in. Order matters once a bed outgrows the caches: a bed of
-    # 64 000 granules stored in layers ran 1.2-1.4x slower than sorted (docs/engine.md).
+    # 64 000 granules ran 1.2-1.6x faster sorted than stored in layers (docs/engine.md).
     # Sorting renumbers the bodies (Simulation.body_id keeps their first indices) and sums
     # each sphere's forces in another order, so the bits differ from an unsorted run's.
     spatial_sort: int = 0
@@ -479,6 +479,7 @@ class Simulation:
         if mask.all():
             raise ValueError("cannot remove every body")
         self._take_pairs(self._take_bodies(np.flatnonzero(~mask)))
+        self.inc_start, self.inc_pair = incidence(self.row_start, self.pair_j)
         self.use_pairs = self.n_bodies > 1
         self._call(0, kernels.PRIME)
         return int(mask.sum())
@@ -541,7 +542,10 @@ class Simulation:
         """The pair list renumbered after _take_bodies: pairs of removed spheres dropped, a pair
         whose spheres changed order swapped (i < j) with its history seen from the other side,
         rows in the new order. Within a row the pairs keep their order, so a removal that
-        keeps the order changes no sum."""
+        keeps the order changes no sum, and its pair rows (R* and m*, forces) stay valid. A
+        reorder swaps pairs, whose force rows are then one-sided: it is always followed by a new
+        pair list (_new_pair_list: history carried over, every pair row and the incidence lists
+        built afresh), so neither the rows nor the incidence lists are mended here."""
         pair_i = np.repeat(np.arange(len(self.row_start) - 1), np.diff(self.row_start))
         a, b = sphere_index[pair_i], sphere_index[self.pair_j]
         kept = (a >= 0) & (b >= 0)
@@ -551,14 +555,12 @@ class Simulation:
         if swap.any():
             a, b = np.where(swap, b, a), np.where(swap, a, b)
             hist[swap] *= self._swap_sign
-            out[swap] = 0.0  # one-sided forces: the next pair pass writes them afresh
         rows = np.argsort(a, kind="stable")
         self.pair_j = np.ascontiguousarray(b[rows])
         self.row_start = np.concatenate([[0], np.cumsum(np.bincount(a, minlength=len(self.s_radius)))]).astype(np.int64)
         self.pair_hist = np.ascontiguousarray(hist[rows])
         self.pair_reduced = np.ascontiguousarray(reduced[rows])
         self.pair_out = np.ascontiguousarray(out[rows])
-        self.inc_start, self.inc_pair = incidence(self.row_start, self.pair_j)
 
     def start_wall(self, k: int):
         """Start wall k's prescribed motion now (build it with t_start = math.inf to wait)."""
