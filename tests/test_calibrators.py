@@ -358,7 +358,9 @@ def test_compete_json_and_resume(tmp_path):
     (["--calibrators", "gpbo,anneal"], "unknown calibrator 'anneal'"),
     (["--range", "Roll:mu_r_pw=0.3,0.2"], "low < high"),
     (["--range", "Roll:0.3"], "expected ENV:PARAM=LO,HI"),
-    (["--reference-focus", "-1"], "--reference-focus >= 0"),
+    (["--reference-focus", "-1"], "--reference-focus must be >= 0, got -1"),
+    (["--budget", "1"], "--budget must be >= 2, got 1"),
+    (["--seeds", "0"], "--seeds must be >= 1, got 0"),
 ])
 def test_compete_rejects_bad_input(tmp_path, args, message):
     res = _benchmark(args, tmp_path)

@@ -221,7 +221,7 @@ def main(argv=None):
     try:
         envs, cals, ranges = _check(a)
     except ValueError as err:
-        print(f"error: {err}", file=sys.stderr)
+        print(f"zbgym compete: error: {err}", file=sys.stderr)
         return 2
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -292,10 +292,10 @@ def _check(a):
     for c in cals:
         if c not in CALIBRATORS:
             raise ValueError(f"unknown calibrator {c!r}; choose from {', '.join(CALIBRATORS)}")
-    if a.seeds < 1 or a.budget < 2 or a.jobs < 1:
-        raise ValueError("--seeds and --jobs must be >= 1 and --budget >= 2")
-    if a.reference_sims < 16 or a.reference_focus < 0:
-        raise ValueError("--reference-sims must be >= 16 and --reference-focus >= 0")
+    for flag, value, least in (("--seeds", a.seeds, 1), ("--jobs", a.jobs, 1), ("--budget", a.budget, 2),
+                               ("--reference-sims", a.reference_sims, 16), ("--reference-focus", a.reference_focus, 0)):
+        if value < least:
+            raise ValueError(f"{flag} must be >= {least}, got {value}")
     ranges = {}
     for spec in a.range or DEFAULT_RANGES:
         try:
