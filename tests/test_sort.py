@@ -13,7 +13,8 @@ import pytest
 from zbgym.dem import EngineConfig, Plane, Simulation, kernels, make_clump, make_sphere
 from zbgym.dem.materials import Interaction, Material
 from zbgym.dem.model import ContactLaw
-from zbgym.dem.neighbors import morton_order
+from zbgym.dem import simulation
+from zbgym.dem.neighbors import INDEX, morton_order
 from zbgym.dem.scenes import bed_lattice
 
 MATERIAL = Material("granule", youngs_modulus=15.68e6, poisson_ratio=0.168, density=997.0)
@@ -81,6 +82,32 @@ def test_every_array_of_a_body_or_sphere_is_carried():
     assert left == []
     assert sim.w_hist.shape[0] == sim.sw_wall.shape[0] == ns * len(sim.walls)  # carried by sphere blocks
 
+
+
+INDEX_ARRAYS = ("b_sph_start", "s_body", "s_material", "sw_count", "sw_wall", "row_start", "pair_j", "inc_start",
+                "inc_pair")
+
+
+def test_index_arrays_stay_32_bit_through_sorting_removal_and_rebuilds():
+    # The step streams them, so they are int32 (neighbors.INDEX); one left int64 by a sort, a
+    # removal or a rebuild would stream twice the bytes and compile the kernel again for it.
+    sim = _column(ContactLaw(), 2)  # sorted at the start and at every second rebuild
+
+    def wrong():
+        return {k: getattr(sim, k).dtype.name for k in INDEX_ARRAYS if getattr(sim, k).dtype != INDEX}
+
+    assert wrong() == {}
+    sim.run(600)
+    assert sim.n_rebuilds >= 2 and wrong() == {}
+    assert sim.remove_bodies(sim.b_pos[:, 2] > np.quantile(sim.b_pos[:, 2], 0.9)) > 0 and wrong() == {}
+    sim.reorder_bodies(np.random.default_rng(0).permutation(sim.n_bodies))
+    assert wrong() == {}
+
+
+def test_a_simulation_too_large_for_its_index_type_is_refused(monkeypatch):
+    monkeypatch.setattr(simulation, "INDEX", np.int8)  # at most 127 spheres
+    with pytest.raises(ValueError, match="625 spheres: at most 127"):
+        _column(ContactLaw())
 
 def _settled(law):
     sim = _column(law)

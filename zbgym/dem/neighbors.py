@@ -13,6 +13,11 @@ from numba import njit, prange
 
 
 ROW_KEPT = 16  # partners per row kept by build_pairs' counting sweep (a settled bed has 3-7)
+# The dtype of the engine's index arrays (the pair list, the incidence lists, each sphere's body
+# and material, each body's first sphere, the near-wall lists): the step streams them, and at
+# half the bytes of int64 the 64 000-granule bed ran 1.14x as fast on two threads, the same bits
+# (docs/engine.md, "Index arrays of 32 bits"). Simulation refuses sizes they cannot index.
+INDEX = np.int32
 
 
 @njit(cache=True)
@@ -27,7 +32,7 @@ def _cell_of(x, lo, cell_size, ncell):
 
 def empty_cells(ncell):
     """The cell grid's workspace for `build_pairs`: each cell's first sphere, -1 (none)."""
-    return np.full(int(np.prod(ncell)), -1, dtype=np.int64)
+    return np.full(int(np.prod(ncell)), -1, dtype=INDEX)
 
 
 @njit(cache=True, parallel=True)
@@ -45,14 +50,14 @@ def build_pairs(s_pos, s_radius, s_body, lo, cell_size, ncell, skin, head):
     """
     ns = s_pos.shape[0]
     nx, ny, nz = ncell[0], ncell[1], ncell[2]
-    cell = np.empty(ns, dtype=np.int64)
+    cell = np.empty(ns, dtype=INDEX)
     for i in range(ns):
         cx = _cell_of(s_pos[i, 0], lo[0], cell_size, nx)
         cy = _cell_of(s_pos[i, 1], lo[1], cell_size, ny)
         cz = _cell_of(s_pos[i, 2], lo[2], cell_size, nz)
         cell[i] = (cz * ny + cy) * nx + cx
     # Pushed in falling index order, each chain runs in rising index order.
-    chain = np.empty(ns, dtype=np.int64)
+    chain = np.empty(ns, dtype=INDEX)
     for i in range(ns - 1, -1, -1):
         chain[i] = head[cell[i]]
         head[cell[i]] = i
@@ -60,17 +65,19 @@ def build_pairs(s_pos, s_radius, s_body, lo, cell_size, ncell, skin, head):
     # The first sweep counts each row and keeps its first ROW_KEPT partners; the second copies
     # those and searches again only the rows that held more (half the search's time).
     found = np.zeros(ns, dtype=np.int64)
-    starts = np.zeros(ns + 1, dtype=np.int64)
+    starts = np.zeros(ns + 1, dtype=INDEX)
     # Flat: with a 2-D (ns, ROW_KEPT) array, numba 0.68's parallel pass returned `starts` two
     # entries short (found by the cell-list test).
-    kept = np.empty(ns * ROW_KEPT, dtype=np.int64)
+    kept = np.empty(ns * ROW_KEPT, dtype=INDEX)
     for sweep in range(2):
         if sweep == 1:
+            if found.sum() > np.iinfo(INDEX).max:
+                raise ValueError("more sphere pairs than the pair list's index type can hold")
             for i in range(ns):
                 starts[i + 1] = starts[i] + found[i]
-            pair_j = np.empty(starts[ns], dtype=np.int64)
+            pair_j = np.empty(starts[ns], dtype=INDEX)
         else:
-            pair_j = np.empty(0, dtype=np.int64)
+            pair_j = np.empty(0, dtype=INDEX)
         for i in prange(ns):
             out = starts[i]
             if sweep == 1 and found[i] <= ROW_KEPT:
@@ -160,13 +167,13 @@ def incidence(row_start, pair_j):
     which a sphere meets all its pairs (rows come in sphere order, j > i), fixed whatever
     the threads."""
     ns = row_start.shape[0] - 1
-    inc_start = np.zeros(ns + 1, dtype=np.int64)
+    inc_start = np.zeros(ns + 1, dtype=INDEX)
     for k in range(pair_j.shape[0]):
         inc_start[pair_j[k] + 1] += 1
     for i in range(ns):
         inc_start[i + 1] += inc_start[i]
     fill = inc_start[:-1].copy()
-    inc_pair = np.empty(inc_start[ns], dtype=np.int64)
+    inc_pair = np.empty(inc_start[ns], dtype=INDEX)
     for k in range(pair_j.shape[0]):
         j = pair_j[k]
         inc_pair[fill[j]] = k

@@ -16,7 +16,7 @@ from .bodies import Body
 from .contact import CHUNK, CHUNK_FIELDS, chunk_law_applies
 from .materials import Interaction, InteractionTable, Material, rayleigh_time_step
 from .model import M_H_ROLLING, M_H_TANGENTIAL, M_NORMAL, M_WIDTH, NORMAL_JKR, BodyForces, ContactLaw, assemble, jkr_separation_overlap
-from .neighbors import build_pairs, cell_grid, empty_cells, incidence, morton_order, reduced_pairs, transfer_history
+from .neighbors import INDEX, build_pairs, cell_grid, empty_cells, incidence, morton_order, reduced_pairs, transfer_history
 from .walls import pack_walls, speed_bounds
 
 
@@ -130,7 +130,10 @@ class Simulation:
 
         nb = len(bodies)
         counts = np.array([len(b.radii) for b in bodies])
-        self.b_sph_start = np.zeros(nb + 1, dtype=np.int64)
+        if counts.sum() > np.iinfo(INDEX).max:
+            raise ValueError(f"{counts.sum()} spheres: at most {np.iinfo(INDEX).max} (the engine's index arrays "
+                             f"are {np.dtype(INDEX).name})")
+        self.b_sph_start = np.zeros(nb + 1, dtype=INDEX)
         self.b_sph_start[1:] = np.cumsum(counts)
         self.b_pos = np.array([b.position for b in bodies], dtype=np.float64)
         self.b_vel = np.array([b.velocity for b in bodies], dtype=np.float64)
@@ -156,10 +159,10 @@ class Simulation:
         self.b_bad_value = np.zeros(nb)
         self.body_id = np.arange(nb)  # each stored body's index in `bodies` (sort_bodies, remove_bodies)
 
-        self.s_body = np.repeat(np.arange(nb), counts).astype(np.int64)
+        self.s_body = np.repeat(np.arange(nb), counts).astype(INDEX)
         self.s_offset = np.concatenate([b.offsets for b in bodies]).astype(np.float64)
         self.s_radius = np.concatenate([b.radii for b in bodies]).astype(np.float64)
-        self.s_material = np.repeat([b.material for b in bodies], counts).astype(np.int64)
+        self.s_material = np.repeat([b.material for b in bodies], counts).astype(INDEX)
         ns = len(self.s_radius)
         self.s_pos = self.b_pos[self.s_body] + np.einsum("sij,sj->si", rot[self.s_body], self.s_offset)
         self.s_vel = np.zeros((ns, 3))
@@ -177,8 +180,8 @@ class Simulation:
         self.w_now = self.w_geom0.copy()
         self.w_speed = speed_bounds(self.w_motion, self.w_mparam, self.lo, self.hi)
         self.w_tau_build = np.zeros(len(self.walls))
-        self.sw_count = np.zeros(ns, dtype=np.int64)
-        self.sw_wall = np.zeros(ns * len(self.walls), dtype=np.int64)
+        self.sw_count = np.zeros(ns, dtype=INDEX)
+        self.sw_wall = np.zeros(ns * len(self.walls), dtype=INDEX)
         self.model, self.coef = assemble(self.config.law, self.table)
         width = int(self.model[M_WIDTH])
         self.w_hist = np.zeros((ns * len(self.walls), width))
@@ -232,7 +235,7 @@ class Simulation:
             self.row_start, self.pair_j = build_pairs(self.s_pos, self.s_radius, self.s_body, self.lo, self.cell_size,
                                                       self.ncell, self.skin + self.reach, self.cell_heads)
         else:
-            self.row_start, self.pair_j = np.zeros(ns + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)
+            self.row_start, self.pair_j = np.zeros(ns + 1, dtype=INDEX), np.zeros(0, dtype=INDEX)
         self.pair_hist = np.zeros((len(self.pair_j), width))
         self.pair_reduced = reduced_pairs(self.row_start, self.pair_j, self.s_radius, self.s_body, self.b_mass)
         self.inc_start, self.inc_pair = incidence(self.row_start, self.pair_j)
@@ -521,9 +524,9 @@ class Simulation:
         order = np.asarray(order, dtype=np.int64)
         ns_old, nw = len(self.s_radius), len(self.walls)
         counts = np.diff(self.b_sph_start)[order]
-        new_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        new_start = np.concatenate([[0], np.cumsum(counts)]).astype(INDEX)
         sphere_order = np.repeat(self.b_sph_start[order] - new_start[:-1], counts) + np.arange(new_start[-1])
-        body_index = np.full(self.n_bodies, -1, dtype=np.int64)
+        body_index = np.full(self.n_bodies, -1, dtype=INDEX)
         body_index[order] = np.arange(len(order))
         self.s_body = body_index[self.s_body[sphere_order]]
         self.b_sph_start = new_start
@@ -534,7 +537,7 @@ class Simulation:
         width = self.w_hist.shape[1]
         self.w_hist = np.ascontiguousarray(self.w_hist.reshape(ns_old, nw, width)[sphere_order].reshape(-1, width))
         self.sw_wall = np.ascontiguousarray(self.sw_wall.reshape(ns_old, nw)[sphere_order].reshape(-1))
-        sphere_index = np.full(ns_old, -1, dtype=np.int64)
+        sphere_index = np.full(ns_old, -1, dtype=INDEX)
         sphere_index[sphere_order] = np.arange(len(sphere_order))
         return sphere_index
 
@@ -557,7 +560,7 @@ class Simulation:
             hist[swap] *= self._swap_sign
         rows = np.argsort(a, kind="stable")
         self.pair_j = np.ascontiguousarray(b[rows])
-        self.row_start = np.concatenate([[0], np.cumsum(np.bincount(a, minlength=len(self.s_radius)))]).astype(np.int64)
+        self.row_start = np.concatenate([[0], np.cumsum(np.bincount(a, minlength=len(self.s_radius)))]).astype(INDEX)
         self.pair_hist = np.ascontiguousarray(hist[rows])
         self.pair_reduced = np.ascontiguousarray(reduced[rows])
         self.pair_out = np.ascontiguousarray(out[rows])
