@@ -10,10 +10,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from zbgym.dem import EngineConfig, Plane, Simulation, kernels, make_clump, make_sphere
+from zbgym.dem import EngineConfig, Plane, Simulation, kernels, make_clump, make_sphere, simulation
 from zbgym.dem.materials import Interaction, Material
 from zbgym.dem.model import ContactLaw
-from zbgym.dem import simulation
 from zbgym.dem.neighbors import INDEX, morton_order
 from zbgym.dem.scenes import bed_lattice
 
@@ -83,7 +82,6 @@ def test_every_array_of_a_body_or_sphere_is_carried():
     assert sim.w_hist.shape[0] == sim.sw_wall.shape[0] == ns * len(sim.walls)  # carried by sphere blocks
 
 
-
 INDEX_ARRAYS = ("b_sph_start", "s_body", "s_material", "sw_count", "sw_wall", "row_start", "pair_j", "inc_start",
                 "inc_pair")
 
@@ -108,6 +106,7 @@ def test_a_simulation_too_large_for_its_index_type_is_refused(monkeypatch):
     monkeypatch.setattr(simulation, "INDEX", np.int8)  # at most 127 spheres
     with pytest.raises(ValueError, match="625 spheres: at most 127"):
         _column(ContactLaw())
+
 
 def _settled(law):
     sim = _column(law)

@@ -14,9 +14,10 @@ from numba import njit, prange
 
 ROW_KEPT = 16  # partners per row kept by build_pairs' counting sweep (a settled bed has 3-7)
 # The dtype of the engine's index arrays (the pair list, the incidence lists, each sphere's body
-# and material, each body's first sphere, the near-wall lists): the step streams them, and at
-# half the bytes of int64 the 64 000-granule bed ran 1.14x as fast on two threads, the same bits
-# (docs/engine.md, "Index arrays of 32 bits"). Simulation refuses sizes they cannot index.
+# and material, each body's first sphere, the near-wall lists, the cell heads): the step streams
+# them, and at half the bytes of int64 the sorted 64 000-granule bed ran 1.10-1.14x as fast on two
+# threads, the same bits (docs/engine.md, "Index arrays of 32 bits"). Simulation and build_pairs
+# refuse sizes they cannot index.
 INDEX = np.int32
 
 
