@@ -36,6 +36,14 @@ gives processes, as LAMMPS's ranks are, with no border exchange counted.
 
     python scripts/profile_engine.py --processes [--particles 4000] [--steps 20000] [--repeats 5] [--json]
 
+--decomposition times the second thread's gain, 1 and 2 threads back to back in each round, for
+one bed of 2 x --particles granules and for two beds of --particles side by side, stored one after
+the other (each thread's share one whole bed, no border between the shares: the best case of
+dividing the bed between the threads), and for one bed of --particles alone; it checks that no
+pair or near-wall entry joins the two beds.
+
+    python scripts/profile_engine.py --decomposition [--particles 4000] [--steps 2000] [--repeats 4] [--json]
+
 --regions runs the settled bed on a copy of the kernel with cycle counters in its three
 parallel passes (zbgym.verify.regions): each pass's wall time and each thread's busy time in
 it, per step, on 1 and 2 threads; a thread's wall less busy is its wait for the other.
@@ -72,6 +80,35 @@ def _pairs(items, option) -> dict:
     return out
 
 
+def _show_regions(result):
+    print(f"the settled bed, {result['particles']} granules, {result['steps']} steps; us per step, "
+          "each pass's wall time (each thread's busy time in it):")
+    for r in result["rounds"]:
+        cells = [f"{name} {v['wall_us']:.0f} ({'/'.join(f'{b:.0f}' for b in v['busy_us'])})"
+                 for name, v in r["passes"].items()]
+        print(f"  {r['threads']} thread{'s' if r['threads'] > 1 else ' '}  {r['particle_steps_per_s'] / 1e6:5.2f} M  "
+              f"step {r['step_us']:5.0f}:  " + ",  ".join(cells) +
+              f",  rest of kernel {r['kernel_outside_passes_us']:.0f},  outside it {r['outside_kernel_us']:.0f}")
+
+
+def _show_processes(result):
+    print(f"the settled bed, {result['particles']} granules, {result['steps']} steps, {result['repeats']} rounds:")
+    for k, v in result["particle_steps_per_s"].items():
+        print(f"  {k:12s} median {np.median(v) / 1e6:.2f} M particle-steps/s  ({', '.join(f'{x / 1e6:.2f}' for x in v)})")
+
+
+def _show_decomposition(result):
+    n = result["particles"]
+    print(f"{result['steps']} steps per timing, {result['repeats']} rounds; no pair or near-wall entry joins the two beds: "
+          f"{result['beds_apart']}")
+    for name, rates in result["particle_steps_per_s"].items():
+        gains = result["gain_of_second_thread"][name]
+        label = name.replace("2N", str(2 * n)).replace(" N", f" {n}")
+        print(f"  {label:24s} 1 thread {np.median(rates['1 thread']) / 1e6:6.2f} M, 2 threads "
+              f"{np.median(rates['2 threads']) / 1e6:6.2f} M particle-steps/s (medians); gain "
+              f"{', '.join(f'{g:.2f}' for g in gains)} (median {np.median(gains):.2f}x)")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--particles", type=int, default=4000)
@@ -89,6 +126,9 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=5, help="--host: paired 1- and 2-thread timings (default %(default)s)")
     ap.add_argument("--processes", action="store_true",
                     help="the bed on 1 thread, 2 threads and 2 processes of 1 thread at once (--repeats times)")
+    ap.add_argument("--decomposition", action="store_true",
+                    help="the second thread's gain on one bed of 2 x --particles and on two beds of --particles side "
+                         "by side, one per thread (--repeats rounds)")
     ap.add_argument("--regions", action="store_true",
                     help="each parallel pass's wall time and each thread's busy time in it, 1 and 2 threads "
                          "(--repeats times; a counted copy of the kernel, compiled on start)")
@@ -112,33 +152,18 @@ def main(argv=None) -> int:
             for name, us in result["part_us"].items():
                 print(f"  {name:58s} {us:6.0f} us  ({100 * us / result['evaluation_us']:4.1f} %)")
         return 0
-    if (a.regions or a.processes) and not (a.particles >= 8 and a.steps >= 100 and a.repeats >= 1):
+    if (a.regions or a.processes or a.decomposition) and not (a.particles >= 8 and a.steps >= 100 and a.repeats >= 1):
         print("error: --particles must be >= 8, --steps >= 100 and --repeats >= 1", file=sys.stderr)
         return 2
-    if a.regions:
-        result = regions.regions(a.particles, a.steps, a.repeats)
-        if a.json:
-            print(json.dumps(result))
-        else:
-            print(f"the settled bed, {a.particles} granules, {a.steps} steps; us per step, "
-                  "each pass's wall time (each thread's busy time in it):")
-            for r in result["rounds"]:
-                cells = [f"{name} {v['wall_us']:.0f} ({'/'.join(f'{b:.0f}' for b in v['busy_us'])})"
-                         for name, v in r["passes"].items()]
-                print(f"  {r['threads']} thread{'s' if r['threads'] > 1 else ' '}  {r['particle_steps_per_s'] / 1e6:5.2f} M  "
-                      f"step {r['step_us']:5.0f}:  " + ",  ".join(cells) +
-                      f",  rest of kernel {r['kernel_outside_passes_us']:.0f},  outside it {r['outside_kernel_us']:.0f}")
-        return 0
-    if a.processes:
-        result = profile.processes(a.particles, a.steps, a.repeats)
-        if a.json:
-            print(json.dumps(result))
-        else:
-            print(f"the settled bed, {a.particles} granules, {a.steps} steps, {a.repeats} rounds:")
-            for k, v in result["particle_steps_per_s"].items():
-                print(f"  {k:12s} median {np.median(v) / 1e6:.2f} M particle-steps/s  "
-                      f"({', '.join(f'{x / 1e6:.2f}' for x in v)})")
-        return 0
+    for flag, measure, show in ((a.regions, regions.regions, _show_regions), (a.processes, profile.processes, _show_processes),
+                                (a.decomposition, profile.decomposition, _show_decomposition)):
+        if flag:
+            result = measure(a.particles, a.steps, a.repeats)
+            if a.json:
+                print(json.dumps(result))
+            else:
+                show(result)
+            return 0
     if a.host:
         if not (a.megabytes > 0 and a.repeats >= 1):
             print("error: --megabytes must be > 0 and --repeats >= 1", file=sys.stderr)

@@ -85,6 +85,27 @@ def test_the_process_profile_runs_the_same_bed_in_each_process():
     assert all(len(v) == 1 and np.isfinite(v[0]) and v[0] > 0 for v in r["particle_steps_per_s"].values())
 
 
+def test_the_decomposition_profile_times_two_beds_that_do_not_interact():
+    """Two beds side by side are the bed twice, the second shifted along x, and they do not
+    interact: no pair or near-wall entry joins them (beds closer than the skin would); every
+    figure is a rate."""
+    from zbgym.dem.scenes import bed_lattice, beds_side_by_side
+
+    one, two = beds_side_by_side(1, 50), beds_side_by_side(2, 50, gap=0.1)
+    shift = bed_lattice(50)[1] + 0.1  # the bed's side and the gap
+    assert two.n_bodies == 100 and two.walls[2].center[0] - two.walls[0].center[0] == pytest.approx(shift)
+    assert np.array_equal(two.b_pos[:50], one.b_pos)
+    assert np.allclose(two.b_pos[50:] - one.b_pos, [shift, 0.0, 0.0], rtol=0, atol=1e-15)
+    with pytest.raises(ValueError, match="gap > 0"):
+        beds_side_by_side(2, 50, gap=0.0)
+    assert not profile._beds_apart(beds_side_by_side(2, 50, gap=1e-4), 50)
+    r = profile.decomposition(64, 200, 1, settle=0.05)
+    assert r["beds_apart"] is True
+    assert set(r["gain_of_second_thread"]) == {"one bed of 2N", "two beds of N", "one bed of N"}
+    for rates in r["particle_steps_per_s"].values():
+        assert all(len(v) == 1 and np.isfinite(v[0]) and v[0] > 0 for v in rates.values())
+
+
 def test_the_counted_kernel_ends_on_the_kernels_bits_and_its_counters_add_up():
     import numba
 
@@ -141,6 +162,7 @@ def test_the_pair_pass_stages_take_out_one_part_each_and_refuse_a_kernel_without
     (["--regions", "--steps", "50"], "--steps"),
     (["--regions", "--repeats", "0"], "--repeats"),
     (["--processes", "--particles", "4"], "--particles"),
+    (["--decomposition", "--repeats", "0"], "--repeats"),
     (["--host", "--megabytes", "0"], "--megabytes"),
 ])
 def test_profile_engine_refuses_bad_input(capsys, argv, names):

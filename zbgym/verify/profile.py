@@ -14,7 +14,7 @@ import numba
 import numpy as np
 
 from ..dem import BodyForces, EngineConfig, Simulation, make_sphere
-from ..dem.scenes import BED_DIAMETER, BED_INTERACTION, BED_MATERIAL, bed_simulation
+from ..dem.scenes import BED_DIAMETER, BED_INTERACTION, BED_MATERIAL, bed_simulation, beds_side_by_side
 from ..dem.walls import Plane
 
 
@@ -239,6 +239,42 @@ def processes(particles: int, steps: int, repeats: int) -> dict:
             states.update(h for _, h in done)
     return {"particles": particles, "steps": steps, "repeats": repeats, "particle_steps_per_s": rates,
             "same_bed_in_every_process": len(states) == 1}
+
+
+def decomposition(particles: int, steps: int, repeats: int, settle: float = 0.7) -> dict:
+    """What dividing the bed between the threads could give at best on this host: the gain of
+    the second thread (a 2-thread timing over the 1-thread timing next to it, so that both meet
+    the same window of the host; which goes first alternates from round to round) for one bed of 2 x `particles` granules, for two beds of
+    `particles` side by side (scenes.beds_side_by_side: each thread's share one whole bed, no
+    border between the shares), and for one bed of `particles` alone. The two beds must not
+    interact: `beds_apart` says that no pair of the final list and no sphere's near-wall list
+    joins one bed to the other."""
+    sims = {"one bed of 2N": beds_side_by_side(1, 2 * particles),
+            "two beds of N": beds_side_by_side(2, particles),
+            "one bed of N": beds_side_by_side(1, particles)}
+    for sim in sims.values():
+        sim.run_for(settle)
+    rates = {name: {"1 thread": [], "2 threads": []} for name in sims}
+    for r in range(repeats):
+        for name, sim in sims.items():
+            for threads in (1, 2) if r % 2 == 0 else (2, 1):
+                numba.set_num_threads(threads)
+                t = time.perf_counter()
+                sim.run(steps)
+                rates[name][f"{threads} thread{'s' if threads > 1 else ''}"].append(sim.n_bodies * steps / (time.perf_counter() - t))
+    gains = {name: [two / one for one, two in zip(r["1 thread"], r["2 threads"])] for name, r in rates.items()}
+    return {"particles": particles, "steps": steps, "repeats": repeats, "particle_steps_per_s": rates,
+            "gain_of_second_thread": gains, "beds_apart": _beds_apart(sims["two beds of N"], particles)}
+
+
+def _beds_apart(sim, n: int) -> bool:
+    # Spheres 0..n-1 are the first bed (one sphere per granule), walls 0 and 1 its own, 2 and 3
+    # the second bed's, the rest shared.
+    rows = np.repeat(np.arange(sim.s_pos.shape[0]), np.diff(sim.row_start))
+    nw = len(sim.walls)
+    own = [np.isin(sim.sw_wall[s * nw: s * nw + sim.sw_count[s]], (2, 3) if s < n else (0, 1)).any()
+           for s in range(sim.s_pos.shape[0])]
+    return bool(np.all((rows < n) == (sim.pair_j < n)) and not any(own))
 
 
 def bed_breakdown(particles: int, steps: int) -> dict:
