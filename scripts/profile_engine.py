@@ -37,12 +37,12 @@ gives processes, as LAMMPS's ranks are, with no border exchange counted.
     python scripts/profile_engine.py --processes [--particles 4000] [--steps 20000] [--repeats 5] [--json]
 
 --decomposition times the second thread's gain, 1 and 2 threads back to back in each round, for
-one bed of 2 x --particles granules and for two beds of --particles side by side, stored one after
-the other (each thread's share one whole bed, no border between the shares: the best case of
-dividing the bed between the threads), and for one bed of --particles alone; it checks that no
-pair or near-wall entry joins the two beds.
+one bed of 2 x --particles granules (as high as the others, wider) and for two beds of --particles
+side by side, stored one after the other (each thread's share one whole bed, no border between the
+shares: the best case of dividing the bed between the threads), and for one bed of --particles
+alone; it checks that no pair or near-wall entry joins the two beds. docs/engine.md's figures:
 
-    python scripts/profile_engine.py --decomposition [--particles 4000] [--steps 2000] [--repeats 4] [--json]
+    python scripts/profile_engine.py --decomposition --particles 4000 --steps 1000 --repeats 8 [--json]
 
 --regions runs the settled bed on a copy of the kernel with cycle counters in its three
 parallel passes (zbgym.verify.regions): each pass's wall time and each thread's busy time in

@@ -14,7 +14,8 @@ import numba
 import numpy as np
 
 from ..dem import BodyForces, EngineConfig, Simulation, make_sphere
-from ..dem.scenes import BED_DIAMETER, BED_INTERACTION, BED_MATERIAL, bed_simulation, beds_side_by_side
+from ..dem.scenes import (BED_DIAMETER, BED_INTERACTION, BED_MATERIAL, BED_SPACING, bed_lattice, bed_simulation,
+                          beds_side_by_side)
 from ..dem.walls import Plane
 
 
@@ -244,12 +245,14 @@ def processes(particles: int, steps: int, repeats: int) -> dict:
 def decomposition(particles: int, steps: int, repeats: int, settle: float = 0.7) -> dict:
     """What dividing the bed between the threads could give at best on this host: the gain of
     the second thread (a 2-thread timing over the 1-thread timing next to it, so that both meet
-    the same window of the host; which goes first alternates from round to round) for one bed of 2 x `particles` granules, for two beds of
-    `particles` side by side (scenes.beds_side_by_side: each thread's share one whole bed, no
-    border between the shares), and for one bed of `particles` alone. The two beds must not
-    interact: `beds_apart` says that no pair of the final list and no sphere's near-wall list
-    joins one bed to the other."""
-    sims = {"one bed of 2N": beds_side_by_side(1, 2 * particles),
+    the same window of the host; which goes first alternates from round to round) for one bed of
+    2 x `particles` granules (layers sqrt(2) times as wide, so as high as the others), for two
+    beds of `particles` side by side (scenes.beds_side_by_side: each thread's share one whole
+    bed, no border between the shares), and for one bed of `particles` alone. The two beds must
+    not interact: `beds_apart` says that no pair of the final list and no sphere's near-wall
+    list joins one bed to the other."""
+    side = int(round(bed_lattice(particles)[1] / BED_SPACING))  # granules along a layer's side
+    sims = {"one bed of 2N": beds_side_by_side(1, 2 * particles, per_side=int(round(math.sqrt(2) * side))),
             "two beds of N": beds_side_by_side(2, particles),
             "one bed of N": beds_side_by_side(1, particles)}
     for sim in sims.values():
@@ -270,11 +273,13 @@ def decomposition(particles: int, steps: int, repeats: int, settle: float = 0.7)
 def _beds_apart(sim, n: int) -> bool:
     # Spheres 0..n-1 are the first bed (one sphere per granule), walls 0 and 1 its own, 2 and 3
     # the second bed's, the rest shared.
-    rows = np.repeat(np.arange(sim.s_pos.shape[0]), np.diff(sim.row_start))
-    nw = len(sim.walls)
-    own = [np.isin(sim.sw_wall[s * nw: s * nw + sim.sw_count[s]], (2, 3) if s < n else (0, 1)).any()
-           for s in range(sim.s_pos.shape[0])]
-    return bool(np.all((rows < n) == (sim.pair_j < n)) and not any(own))
+    ns, nw = sim.s_pos.shape[0], len(sim.walls)
+    rows = np.repeat(np.arange(ns), np.diff(sim.row_start))
+    walls = sim.sw_wall.reshape(ns, nw)
+    listed = np.arange(nw) < sim.sw_count[:, None]
+    first = (np.arange(ns) < n)[:, None]
+    others = np.where(first, np.isin(walls, (2, 3)), np.isin(walls, (0, 1)))
+    return bool(np.all((rows < n) == (sim.pair_j < n)) and not (others & listed).any())
 
 
 def bed_breakdown(particles: int, steps: int) -> dict:
