@@ -84,7 +84,8 @@ def test_quick_calibration_writes_report_results_and_a_loadable_card(tmp_path, c
     # deterministic benches: the calibrated values reproduce the measurements closely
     assert tests["drop"]["simulated"] == pytest.approx(4.69, rel=0.01)
     assert tests["slip"]["simulated"] == pytest.approx(37.04, rel=0.01)
-    assert res["evaluations"]["run"] == 2 * 8 + 2 and res["evaluations"]["failed"] == 0
+    # 8 per stage, a check run each, and one run of each test at the card's values (the fit)
+    assert res["evaluations"]["run"] == 2 * 8 + 2 + 2 and res["evaluations"]["failed"] == 0
     for f in ("report.md", "results.json", "material.json", "figures/drop.png", "figures/slip.png"):
         assert (out / f).stat().st_size > 0, f
     report = (out / "report.md").read_text()
@@ -134,14 +135,15 @@ def test_kill_9_then_resume_recomputes_nothing_and_ends_identically(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     stored = _count(killed / "campaign.sqlite")
-    assert 11 <= stored < 18
+    total = 2 * 8 + 2 + 2  # the stages, their checks, the fit at the card's values
+    assert 11 <= stored < total
     resumed = subprocess.run(args + ["--out", str(killed), "--resume"], env=env, capture_output=True, text=True)
     assert resumed.returncode == 0, resumed.stderr
     r1 = json.loads(resumed.stdout)
-    assert r1["evaluations"]["reused"] == stored and r1["evaluations"]["run"] == 18 - stored
+    assert r1["evaluations"]["reused"] == stored and r1["evaluations"]["run"] == total - stored
     fresh = subprocess.run(args + ["--out", str(tmp_path / "fresh")], env=env, capture_output=True, text=True)
     r2 = json.loads(fresh.stdout)
-    assert r1["parameters"] == r2["parameters"] and r1["tests"] == r2["tests"]
+    assert r1["parameters"] == r2["parameters"] and r1["tests"] == r2["tests"] and r1["fit"] == r2["fit"]
 
 
 def test_dask_cluster_gives_the_local_result(tmp_path):

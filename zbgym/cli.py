@@ -90,9 +90,13 @@ def build_parser() -> argparse.ArgumentParser:
     from .synth import DEFAULT_TESTS, NOISE_SD, REPOSE_FIDELITY  # noqa: F811
 
     s = sub.add_parser("synth", help="write a synthetic measurement file: the sphere model plus effects, with noise")
-    s.add_argument("--effect", action="append", metavar="NAME[=S]", required=True,
+    s.add_argument("--effect", action="append", metavar="NAME[=S]",
                    help=f"effect at strength S in [0, 1] (NAME alone: S = 1), or a physical parameter by name, "
-                        f"or 'none'; effects: {', '.join(EFFECTS)}")
+                        f"or 'none'; effects: {', '.join(EFFECTS)} (with --material: on top of the card's)")
+    s.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help=f"contact parameter of the model ({', '.join(PARAMETER_NAMES)}; default: the study's)")
+    s.add_argument("--material", metavar="FILE", help="a material card: its parameters and effects are the model "
+                                                      "(--set and --effect go on top)")
     s.add_argument("--tests", default=",".join(DEFAULT_TESTS), help="comma-separated tests (default %(default)s)")
     s.add_argument("--conditions", metavar="FILE", help="CSV of condition sets: test and condition columns")
     s.add_argument("--repeats", default="5", help="repeats per condition, 1-100 (default 5)")
@@ -147,6 +151,15 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--tests", default="drop,slip,roll,repose", help="stages to run, comma-separated (default %(default)s)")
     c.add_argument("--batch", default=None, help="evaluations proposed at once (default: --workers)")
     c.add_argument("--vtk", metavar="DIR", help="write particle states of final check runs for ParaView")
+    c.add_argument("--effect", action="append", metavar="NAME[=S]",
+                   help=f"calibrate with an unmodelled effect on ({', '.join(EFFECTS)}): =S fixes its strength in "
+                        "[0, 1]; NAME alone estimates it from the drop, roll and slip tests (the diagnosis's "
+                        "estimator); repeatable")
+    c.add_argument("--from-diagnosis", metavar="DIR",
+                   help="the effect, its strength and interval from a `zbgym diagnose` folder (verdict none: the sphere)")
+    c.add_argument("--fit-runs", default=None, metavar="N",
+                   help="paper repose piles at the card's values for its fit (default 4; --quick 0)")
+    c.add_argument("--strict", action="store_true", help="exit 3 when any test is not met at the card's values")
     c.add_argument("--json", action="store_true", help="print one JSON object")
 
     sub.add_parser("compete", help="the calibrator competition (zbgym compete --help)", add_help=False)
@@ -184,7 +197,18 @@ def cmd_synth(a) -> int:
     from .measurements import MeasurementError, read_conditions, write_measurements
     from .synth import synthesize
 
-    effects = _synth_effects(a.effect)
+    if not a.effect and not a.material:
+        raise UsageError("synth needs the model: --effect NAME[=S] (or none) and/or --material FILE")
+    effects = _synth_effects(a.effect) if a.effect else {}
+    parameters = _numbers(_pairs(a.set, "--set"), "--set")
+    material = None
+    if a.material:
+        from .material import MaterialError, load_material
+
+        try:
+            material = load_material(a.material)
+        except MaterialError as err:
+            raise UsageError(str(err)) from None
     tests = [t.strip() for t in a.tests.split(",") if t.strip()]
     repeats = _whole(a.repeats, "--repeats", 1, 100)
     seed = _whole(a.seed, "--seed", 0)
@@ -204,8 +228,8 @@ def cmd_synth(a) -> int:
             raise UsageError(str(err)) from None
     try:
         fx.resolve(effects)  # names and ranges before anything runs
-        table = synthesize(effects, tests, conditions, repeats, noise, seed, fidelity=a.fidelity,
-                           workers=workers, progress=None)
+        table = synthesize(effects, tests, conditions, repeats, noise, seed, parameters=parameters,
+                           fidelity=a.fidelity, workers=workers, progress=None, material=material)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     write_measurements(table, out)
@@ -234,7 +258,12 @@ def cmd_bench(a) -> int:
     conds = _numbers(_pairs(a.condition, "--condition"), "--condition")
     extra = {"effects": _numbers(_pairs(a.effect, "--effect"), "--effect")}
     if a.material:
-        extra["material"] = a.material
+        from .material import MaterialError, load_material
+
+        try:
+            extra["material"] = load_material(a.material)  # warns here, once, if the card does not fit
+        except MaterialError as err:
+            raise UsageError(str(err)) from None
     if a.fidelity is not None:
         if a.bench != "repose":
             raise UsageError("--fidelity applies to the repose bench only")
@@ -374,25 +403,88 @@ def cmd_calibrate(a) -> int:
             raise UsageError(f"--range {name}={value!r}: expected LO,HI, e.g. mu_r_pw=0.02,0.2") from None
         ranges[name] = (lo, hi)
     tests = tuple(t.strip() for t in a.tests.split(",") if t.strip())
+    fit_runs = None if a.fit_runs is None else _whole(a.fit_runs, "--fit-runs", 0, 64)
+    effects, intervals, origin, estimate = _calibration_effects(a)
     command = "zbgym " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("zbgym") else None
     try:
+        from .campaign import check
+        from .campaign.campaign import _data
+
+        # every option judged before any run, the strength's own diagnosis included
+        check(a.data, a.calibrator, budget, repose_budget, workers, batch, a.quick, seed, ranges, tests,
+              {**effects, **{n: 0.5 for n in estimate}}, None, fit_runs)
+        if estimate:
+            from .campaign.effect import estimate_strength
+
+            table, label, _ = _data(a.data)
+            for name in estimate:
+                fx, iv, why = estimate_strength(table, name, a.out, workers, a.quick, seed, label)
+                effects, intervals = {**effects, **fx}, {**intervals, **iv}
+                origin = "; ".join(filter(None, [origin, f"{name}: {why}"]))
+                print(f"{name}: strength {fx[name]:.3g} (interval {iv[name][0]:.3g}-{iv[name][1]:.3g}), {why}",
+                      file=sys.stderr)
         res = calibrate(a.data, a.calibrator, budget, repose_budget, workers, a.scheduler, a.out, a.resume,
-                        a.quick, seed, ranges, batch, tests, progress=None, command=command, vtk=a.vtk)
+                        a.quick, seed, ranges, batch, tests, progress=None, command=command, vtk=a.vtk,
+                        effects=effects, effect_intervals=intervals, fit_runs=fit_runs, origin=origin)
     except MeasurementError as err:
         raise UsageError(str(err)) from None
     except ValueError as err:
         raise UsageError(str(err)) from None
+    from .campaign.fit import summary_lines
+
     if a.json:
-        keys = ("parameters", "uncertainty", "study", "calibrated", "tests", "evaluations", "seconds", "workers",
-                "material", "report")
+        keys = ("parameters", "uncertainty", "effects", "study", "calibrated", "tests", "fit", "all_tests_met",
+                "evaluations", "seconds", "workers", "material", "report")
         print(json.dumps({k: res[k] for k in keys}, default=str))
     else:
-        for t in res["tests"]:
-            sim = t.get("simulated") if t.get("simulated") is not None else t.get("predicted")
-            print(f"{t['test']:7s} measured {t['measured']:.4g}  simulated {sim:.4g}")
         print("parameters: " + ", ".join(f"{k}={v:.4g}" for k, v in res["parameters"].items()))
+        if res["effects"]:
+            print("effects: " + ", ".join(f"{k} {v['strength']:.3g}" for k, v in res["effects"].items()))
         print(f"report: {res['report']}; material card: {res['material']} ({res['seconds']:.0f} s)")
+        for line in summary_lines(res["fit"]):  # last: what fits and what does not
+            print(line)
+    if a.strict and not res["all_tests_met"]:
+        print(f"zbgym: --strict: not met at the card's values: {', '.join(res['fit']['not_met'])}", file=sys.stderr)
+        return 3
     return 0
+
+
+def _calibration_effects(a) -> tuple[dict, dict, str | None, list]:
+    """(fixed effects, intervals, origin, effects whose strength is to be estimated) of
+    calibrate's --effect and --from-diagnosis, judged before any run."""
+    from .effects import EFFECTS, resolve
+
+    if a.effect and a.from_diagnosis:
+        raise UsageError("--effect and --from-diagnosis exclude each other: the diagnosis names the effect")
+    if a.from_diagnosis:
+        from .campaign.effect import from_diagnosis
+
+        try:
+            return (*from_diagnosis(a.from_diagnosis), [])
+        except ValueError as err:
+            raise UsageError(str(err)) from None
+    fixed, estimate = {}, []
+    for item in a.effect or []:
+        if "=" in item:
+            fixed.update(_numbers(_pairs([item], "--effect"), "--effect"))
+        elif item.strip() in EFFECTS:
+            if item.strip() in estimate:
+                raise UsageError(f"--effect {item} given twice")
+            estimate.append(item.strip())
+        else:
+            raise UsageError(f"--effect {item!r}: unknown effect; effects: {', '.join(EFFECTS)} (NAME, or NAME=S "
+                             "with S in [0, 1])")
+    try:
+        fixed = resolve(fixed)
+    except ValueError as err:
+        raise UsageError(f"--effect: {err}") from None
+    clash = set(fixed) & set(estimate)
+    if clash:
+        raise UsageError(f"--effect {', '.join(sorted(clash))} given both with and without a strength")
+    if len(estimate) > 1:
+        raise UsageError(f"--effect: one strength at a time can be estimated (got {', '.join(estimate)}); "
+                         "fix the others with NAME=S")
+    return fixed, {}, None, estimate
 
 
 def cmd_export(a) -> int:
@@ -427,6 +519,20 @@ def main(argv=None) -> int:
         from .pool import exit_on_sigterm
 
         exit_on_sigterm()
+    import warnings
+
+    with warnings.catch_warnings():  # each call shows its own warnings, as one line each
+        warnings.simplefilter("default")
+        warnings.showwarning = _one_line_warning
+        return _dispatch(parser, args)
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    """A warning on the command line is one line on stderr, named as the command's."""
+    print(f"zbgym: warning: {message}", file=sys.stderr)
+
+
+def _dispatch(parser, args) -> int:
     try:
         a = parser.parse_args(args)
         if a.command is None:

@@ -36,21 +36,43 @@ def _rolling(law: str, mu_r: float, r_i: float, r_eff: float, e_star: float) -> 
     return f" rolling sds {e_star * r_eff:.10g} 0.0 {mu_roll:.10g}"
 
 
-def lammps_lines(card: MaterialCard) -> str:
+def _check_law(card: MaterialCard) -> None:
     law = card.law
-    if (law.normal, law.damping, law.tangential) != ("hertz", "coeff_restitution", "mindlin") or law.clamp_normal:
+    if (law.normal, law.tangential) != ("hertz", "mindlin") or law.damping not in ("coeff_restitution", "power") \
+            or law.clamp_normal:
         raise MaterialError(f"export lammps: contact law {law.normal}/{law.damping}/{law.tangential}"
                             f"{' with clamping' if law.clamp_normal else ''} has no LAMMPS line here; "
                             "only hertz / coeff_restitution / mindlin")
     if law.rolling not in ("A", "none"):
         raise MaterialError(f"export lammps: rolling type {law.rolling} has no LAMMPS equivalent; use type A or none")
+    if card.granule.work_of_adhesion > 0:
+        raise MaterialError("export lammps: adhesion (the cohesion effect) is not written yet: LAMMPS's jkr "
+                            "normal model is not mapped to zbgym's")
+
+
+def unsupported(card: MaterialCard, granule_ok: bool = False) -> list[str]:
+    """What the card holds that LAMMPS runs only approximately (comments of a deck); raises
+    MaterialError for what it cannot run at all."""
+    _check_law(card)
     g = card.granule
-    if not g.is_sphere or g.size_sd > 0 or g.work_of_adhesion > 0:
-        raise MaterialError("export lammps: the card's granule is a clump, has a size spread or adhesion; "
-                            "only a single-size sphere without adhesion is written")
+    if not granule_ok and (not g.is_sphere or g.size_sd > 0):
+        raise MaterialError("export lammps: the card's granule is a clump or has a size spread; the material "
+                            "lines are written for a single-size sphere (a bench deck takes any granule: --bench)")
+    notes = []
+    if card.law.rolling == "A":
+        notes.append("rolling sds is a spring-dashpot-slider, elastic below its torque limit (k_roll = E* R_eff, "
+                     "so it slides after micrometres); zbgym's type A is a constant torque mu_r R_i F_n")
+    if card.law.damping == "power":
+        notes.append("speed-dependent restitution (damping power): LAMMPS's coeff_restitution at e, exact only "
+                     "at the speed of a 40 mm drop")
+    return notes
+
+
+def contact_laws(card: MaterialCard, r: float) -> tuple[str, str]:
+    """(pair law, wall law) for granule spheres of radius r."""
+    law = card.law
     p = card.parameters
-    m, w = g.material, card.wall
-    r = g.diameter / 2
+    m, w = card.granule.material, card.wall
     e_pp, g_pp = effective_youngs_modulus(m, m), effective_shear_modulus(m, m)
     e_pw, g_pw = effective_youngs_modulus(m, w), effective_shear_modulus(m, w)
     xt_pp, xt_pw = tangential_damping_ratio(e_pp, g_pp), tangential_damping_ratio(e_pw, g_pw)
@@ -61,6 +83,20 @@ def lammps_lines(card: MaterialCard) -> str:
     wall = (f"granular hertz/material {e_wall:.10g} {p['e_pw']:.10g} {nu_wall:.10g} "
             f"tangential mindlin NULL {xt_pw:.10g} {p['mu_s_pw']:.10g} damping coeff_restitution"
             + _rolling(law.rolling, p["mu_r_pw"], r, r, e_pw))
+    return pair, wall
+
+
+def lammps_lines(card: MaterialCard) -> str:
+    notes = unsupported(card)
+    if card.law.damping != "coeff_restitution":
+        raise MaterialError(f"export lammps: damping {card.law.damping} has no LAMMPS line here; "
+                            "only coeff_restitution (a bench deck approximates it: --bench)")
+    del notes
+    g = card.granule
+    p = card.parameters
+    m, w = g.material, card.wall
+    r = g.diameter / 2
+    pair, wall = contact_laws(card, r)
     rayleigh = rayleigh_time_step(r, m)
     prov = card.provenance
     return f"""# zbgym {__version__}: material card "{card.name}" as LAMMPS input (GRANULAR package)
@@ -81,9 +117,8 @@ variable zb_wall string "{wall}"
 """
 
 
-def wall_law(card: MaterialCard) -> str:
-    """The `fix wall/gran` law of the card (what ${zb_wall} expands to)."""
-    for line in lammps_lines(card).splitlines():
-        if line.startswith("variable zb_wall string"):
-            return line.split('"')[1]
-    raise AssertionError("no wall line")
+def wall_law(card: MaterialCard, r: float | None = None) -> str:
+    """The `fix wall/gran` law of the card (what ${zb_wall} expands to) for granule spheres of
+    radius r (default: the card's equivalent sphere)."""
+    _check_law(card)
+    return contact_laws(card, card.granule.diameter / 2 if r is None else r)[1]

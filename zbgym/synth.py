@@ -47,6 +47,22 @@ MAX_REPEATS = 100
 NUMERICS = {"drop": drop.CONVERGED, "roll": roll.CONVERGED}
 
 
+def material_model(material, parameters: dict | None, effects: dict | None) -> tuple[dict, dict]:
+    """(parameters, effects) of a synthetic laboratory whose granule is a material card's:
+    its six parameters and effects, the given ones on top. A card whose granule or law is not
+    what its effects make (a hand-written clump) cannot be expressed as effects, and is refused."""
+    from . import effects as fx
+    from .material import MaterialCard, load_material
+
+    card = load_material(material, warn=False)
+    plain = MaterialCard(dict(card.parameters), effects=dict(card.effects))
+    if plain.granule != card.granule or plain.law != card.law:
+        raise ValueError("synth --material: the card's granule or contact law is not what its effects make "
+                         f"({', '.join(card.effects) or 'no effects'}); synth builds its model from effects only")
+    given = fx.resolve(effects)
+    return {**card.parameters, **(parameters or {})}, {**card.effects, **given}
+
+
 def repeat_seeds(seed: int, repeats: int) -> list[int]:
     """The bench seeds of a campaign's repeats: distinct for every (seed, repeat)."""
     return [MAX_REPEATS * seed + r for r in range(repeats)]
@@ -67,10 +83,17 @@ def simulation_conditions(test: str, given: dict, fidelity: str) -> dict:
 
 def synthesize(effects: dict | None, tests=DEFAULT_TESTS, conditions: list[tuple[str, dict]] | None = None,
                repeats: int = 5, noise_sd: dict | None = None, seed: int = 0, parameters: dict | None = None,
-               fidelity: str = REPOSE_FIDELITY, workers=1, progress: bool | None = None) -> pd.DataFrame:
+               fidelity: str = REPOSE_FIDELITY, workers=1, progress: bool | None = None,
+               material=None) -> pd.DataFrame:
     """A measurement table (kind "repeat") of `tests` at `conditions` ([(test, {name: value})];
-    default DEFAULT_CONDITIONS), `repeats` per condition, with the named effects switched on."""
+    default DEFAULT_CONDITIONS), `repeats` per condition, with the named effects switched on.
+    The model's contact parameters are `parameters` over the study's (each bench's defaults);
+    `material` (a card, zbgym.material) supplies its parameters and effects beneath the given ones."""
     tests = tuple(tests)
+    if material is not None:
+        parameters, effects = material_model(material, parameters, effects)
+    # (names and values are judged by the benches' resolve_parameters as the runs are planned,
+    # before any runs)
     for t in tests:
         if t not in BENCHES:
             raise ValueError(f"unknown test {t!r}; tests: {', '.join(BENCHES)}")

@@ -8,9 +8,16 @@ card, resumable, on local processes or a Dask cluster.
 Stages (zbgym.campaign.stages): drop -> e_pw, slip -> mu_s_pw, roll -> mu_r_pw, each a
 campaign of `budget` evaluations of one calibrator (zbgym.campaign.driver), then repose ->
 e_pp, mu_s_pp, mu_r_pp by the multi-fidelity stage (zbgym.campaign.multifidelity), each
-stage with the values calibrated before it fixed. Every evaluation goes to
-DIR/campaign.sqlite before it is used; `resume=True` continues a stopped campaign and ends
+stage with the values calibrated before it fixed. Then the fit (zbgym.campaign.fit): every
+test run at the card's own values and judged against its measurement. Every evaluation goes
+to DIR/campaign.sqlite before it is used; `resume=True` continues a stopped campaign and ends
 with the same numbers. Everything is checked before any run starts (ValueError).
+
+`effects` ({name: strength}, zbgym.effects) calibrates a model with unmodelled effects on,
+in every stage and in the fit; the card carries them. `effect_intervals` ({name: (lo, hi)},
+e.g. a diagnosis's interval of the strength) enters the uncertainties: the single-granule
+stages are run again at each end of the interval, and each parameter's spread between the
+ends is added to its uncertainty (zbgym.campaign.effect, docs/calibration.md).
 """
 from __future__ import annotations
 
@@ -22,10 +29,13 @@ from pathlib import Path
 from calibrators import CALIBRATORS
 
 from .. import __version__
+from ..effects import EFFECTS
+from ..effects import resolve as resolve_effects
 from ..measurements import MeasurementError, load_measurements, study_measurements
 from ..pool import WorkerPool
 from .driver import SEED_STRIDE, build_calibrator, calibrator_for, env_target, local_slope, run_stage
 from .evaluate import Evaluator, make_task
+from .fit import REPOSE_RUNS, fit_kwargs, fit_status, fit_tasks
 from .multifidelity import run_repose_stage
 from .stages import ORDER, parse_ranges, stages_from
 from .store import CampaignStore
@@ -54,8 +64,24 @@ def _data(path):
     return table, str(p), hashlib.sha256(p.read_bytes()).hexdigest()
 
 
+def check_effects(effects=None, effect_intervals=None) -> tuple[dict, dict]:
+    """(effects, intervals) validated: strengths in [0, 1] by name or physical parameter, each
+    interval a pair in [0, 1] holding its strength. Raises ValueError."""
+    fx = {k: v for k, v in resolve_effects(effects).items() if v > 0.0}
+    intervals = {}
+    for name, iv in (effect_intervals or {}).items():
+        if name not in fx:
+            raise ValueError(f"an interval is given for the effect {name!r}, which is not switched on")
+        lo, hi = (float(v) for v in iv)
+        if not (0.0 <= lo <= fx[name] <= hi <= 1.0):
+            raise ValueError(f"the interval {lo:g}-{hi:g} of {name} must hold its strength {fx[name]:g} and lie "
+                             "in [0, 1]")
+        intervals[name] = (lo, hi)
+    return fx, intervals
+
+
 def check(data=None, calibrator=DEFAULT_CALIBRATOR, budget=None, repose_budget=None, workers=1, batch=None,
-          quick=False, seed=0, ranges=None, tests=ORDER):
+          quick=False, seed=0, ranges=None, tests=ORDER, effects=None, effect_intervals=None, fit_runs=None):
     """Every input validated; returns (stages, spec, table label). Raises ValueError. The grid
     calibrator fits one parameter: with it, the repose stage uses rsm (the study's pairing)."""
     if calibrator not in CALIBRATORS:
@@ -73,6 +99,10 @@ def check(data=None, calibrator=DEFAULT_CALIBRATOR, budget=None, repose_budget=N
     unknown = [t for t in tests if t not in ORDER]
     if unknown or not tests:
         raise ValueError(f"unknown tests {unknown}; choose from {', '.join(ORDER)}")
+    fx, intervals = check_effects(effects, effect_intervals)
+    fit_runs = REPOSE_RUNS[mode] if fit_runs is None else fit_runs
+    if not isinstance(fit_runs, int) or not 0 <= fit_runs <= 64:
+        raise ValueError(f"fit runs must be a whole number in [0, 64], got {fit_runs!r}")
     table, label, digest = _data(data)
     stages = stages_from(table, parse_ranges(ranges), tests)
     for st in stages:
@@ -93,7 +123,8 @@ def check(data=None, calibrator=DEFAULT_CALIBRATOR, budget=None, repose_budget=N
     spec = {"data_sha256": digest, "calibrator": calibrator, "budget": budget, "repose_budget": [n_low, n_high],
             "seed": seed, "batch": batch, "ranges": {st.test: {k: list(v) for k, v in st.ranges.items()}
                                                      for st in stages},
-            "tests": [st.test for st in stages], "zbgym_version": __version__}
+            "tests": [st.test for st in stages], "zbgym_version": __version__,
+            "effects": fx, "effect_intervals": {k: list(v) for k, v in intervals.items()}, "fit_runs": fit_runs}
     return stages, spec, label
 
 
@@ -114,10 +145,14 @@ def _check_environments(stages):
 
 def calibrate(data=None, calibrator=DEFAULT_CALIBRATOR, budget=None, repose_budget=None, workers=1,
               scheduler=None, out="calibration", resume=False, quick=False, seed=0, ranges=None, batch=None,
-              tests=ORDER, progress=None, command=None, vtk=None) -> dict:
-    """Run (or resume) a calibration campaign; returns the results dict (results.json)."""
+              tests=ORDER, progress=None, command=None, vtk=None, effects=None, effect_intervals=None,
+              fit_runs=None, origin=None) -> dict:
+    """Run (or resume) a calibration campaign; returns the results dict (results.json).
+    `fit_runs`: repose piles at the card's values (default 4; --quick 0); `origin`: where the
+    effects came from (a diagnosis folder), for the report."""
     t0 = time.perf_counter()
-    stages, spec, label = check(data, calibrator, budget, repose_budget, workers, batch, quick, seed, ranges, tests)
+    stages, spec, label = check(data, calibrator, budget, repose_budget, workers, batch, quick, seed, ranges, tests,
+                                effects, effect_intervals, fit_runs)
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out}: exists and is not a folder")
@@ -136,48 +171,11 @@ def calibrate(data=None, calibrator=DEFAULT_CALIBRATOR, budget=None, repose_budg
         raise
     show = progress if progress is not None else sys.stderr.isatty()
     evaluator = Evaluator(store, pool)
-    fixed = {}
-    results_stages = []
+    fx = spec["effects"]
     try:
-        for st in stages:
-            base = SEED_STRIDE * spec["seed"] + 1000 * ORDER.index(st.test)
-            cal_name = calibrator_for(calibrator, len(st.varied))
-            bar = _bar(show, st, spec)
-            try:
-                if st.test == "repose":
-                    n_low, n_high = spec["repose_budget"]
-                    res = run_repose_stage(st, cal_name, n_low, n_high, spec["batch"], evaluator, dict(fixed),
-                                           spec["seed"], base, pictures_dir=out / "figures", bar=bar)
-                    results_stages.append({"test": "repose", "calibrator": cal_name, **res})
-                    fixed.update(res["parameters"])
-                    continue
-                kwargs = {"target": st.target, "ranges": st.ranges, "fixed_parameters": dict(fixed),
-                          "conditions": dict(st.conditions)}
-                target, tolerance, observable = env_target(st.env_id, kwargs)
-                cal = build_calibrator(cal_name, dict(st.ranges), target, spec["seed"])
-                history = run_stage(st.test, st.env_id, kwargs, cal, spec["budget"], spec["batch"], evaluator,
-                                    base, bar)
-            finally:
-                if bar is not None:
-                    bar.close()
-            rec = cal.recommend()
-            name = st.varied[0]
-            value = rec.parameters[name]
-            # The final check: one run at the calibrated value (the benches are deterministic).
-            check_row = evaluator.run([make_task(st.test, st.env_id, kwargs, rec.parameters, base + 999)])[0]
-            slope = local_slope(history, name, value)
-            unc = (st.target_se / abs(slope)) if (st.target_se and slope) else None
-            results_stages.append({
-                "test": st.test, "calibrator": cal_name, "observable": observable, "parameters": dict(rec.parameters),
-                "uncertainty": {name: unc}, "slope": slope, "target": target, "tolerance": tolerance,
-                "target_se": st.target_se, "measured_sd": st.target_sd, "n_measured": st.n,
-                "conditions": st.conditions, "simulated": check_row["value"], "check_status": check_row["status"],
-                "evaluations": len(history), "failed": sum(h["status"] != "ok" for h in history),
-                "note": rec.note, "history": history,
-                "at_edge": bool(min(abs(value - st.ranges[name][0]), abs(value - st.ranges[name][1]))
-                                <= 0.01 * (st.ranges[name][1] - st.ranges[name][0])),
-            })
-            fixed.update(rec.parameters)
+        fixed, results_stages = _run_stages(stages, calibrator, spec, fx, evaluator, show, out, tag="")
+        ends = _interval_ends(stages, calibrator, spec, evaluator, show, out)
+        fit = _fit(stages, fixed, spec, results_stages, evaluator, show)
         campaign_seconds = store.elapsed()
     finally:
         store.close()
@@ -186,14 +184,123 @@ def calibrate(data=None, calibrator=DEFAULT_CALIBRATOR, budget=None, repose_budg
     from .report import write_outputs
 
     return write_outputs(out, stages, results_stages, fixed, spec, label, evaluator.counts,
-                         time.perf_counter() - t0, campaign_seconds, pool_desc, command, vtk)
+                         time.perf_counter() - t0, campaign_seconds, pool_desc, command, vtk, fit=fit,
+                         interval_ends=ends, origin=origin)
 
 
-def _bar(show, st, spec):
+def _run_stages(stages, calibrator, spec, effects: dict, evaluator, show, out: Path, tag: str):
+    """The stages in order, each with the values calibrated before it fixed; returns (the
+    calibrated values, the stages' results). `tag` names a rerun at an effect strength other
+    than the campaign's (its evaluations are stored under stage names of their own)."""
+    fixed = {}
+    results_stages = []
+    for st in stages:
+        base = SEED_STRIDE * spec["seed"] + 1000 * ORDER.index(st.test)
+        cal_name = calibrator_for(calibrator, len(st.varied))
+        bar = _bar(show, st, spec, tag)
+        try:
+            if st.test == "repose":
+                n_low, n_high = spec["repose_budget"]
+                res = run_repose_stage(st, cal_name, n_low, n_high, spec["batch"], evaluator, dict(fixed),
+                                       spec["seed"], base, pictures_dir=out / "figures", bar=bar, effects=effects)
+                results_stages.append({"test": "repose", "calibrator": cal_name, **res})
+                fixed.update(res["parameters"])
+                continue
+            kwargs = {"target": st.target, "ranges": st.ranges, "fixed_parameters": dict(fixed),
+                      "conditions": dict(st.conditions)}
+            if effects:
+                kwargs["effects"] = dict(effects)
+            target, tolerance, observable = env_target(st.env_id, kwargs)
+            cal = build_calibrator(cal_name, dict(st.ranges), target, spec["seed"])
+            history = run_stage(st.test + tag, st.env_id, kwargs, cal, spec["budget"], spec["batch"], evaluator,
+                                base, bar)
+        finally:
+            if bar is not None:
+                bar.close()
+        rec = cal.recommend()
+        name = st.varied[0]
+        value = rec.parameters[name]
+        # The stage's check: one run at the calibrated value with the stage's own fixed values
+        # (the fit at the card's values follows the stages).
+        check_row = evaluator.run([make_task(st.test + tag, st.env_id, kwargs, rec.parameters, base + 999)])[0]
+        slope = local_slope(history, name, value)
+        unc = (st.target_se / abs(slope)) if (st.target_se and slope) else None
+        results_stages.append({
+            "test": st.test, "calibrator": cal_name, "observable": observable, "parameters": dict(rec.parameters),
+            "uncertainty": {name: unc}, "slope": slope, "target": target, "tolerance": tolerance,
+            "target_se": st.target_se, "measured_sd": st.target_sd, "n_measured": st.n,
+            "conditions": st.conditions, "simulated": check_row["value"], "check_status": check_row["status"],
+            "evaluations": len(history), "failed": sum(h["status"] != "ok" for h in history),
+            "note": rec.note, "history": history,
+            "at_edge": bool(min(abs(value - st.ranges[name][0]), abs(value - st.ranges[name][1]))
+                            <= 0.01 * (st.ranges[name][1] - st.ranges[name][0])),
+        })
+        fixed.update(rec.parameters)
+    return fixed, results_stages
+
+
+def _interval_ends(stages, calibrator, spec, evaluator, show, out) -> dict:
+    """The single-granule stages again at each end of every effect's strength interval:
+    {effect: {"low": {strength, parameters}, "high": {...}}}. The repose stage is not rerun
+    (two more multi-fidelity stages would triple its cost); its parameters keep the solution
+    set's spread at the calibrated strength."""
+    single = [st for st in stages if st.test != "repose"]
+    ends = {}
+    for name, (lo, hi) in spec["effect_intervals"].items():
+        ends[name] = {}
+        for side, s in (("low", lo), ("high", hi)):
+            fx = {**spec["effects"], name: s}
+            if s <= 0.0:
+                fx.pop(name)
+            fixed, _ = _run_stages(single, calibrator, spec, fx, evaluator, show, out, tag=f"@{name}={s:.6g}")
+            ends[name][side] = {"strength": s, "parameters": fixed}
+    return ends
+
+
+def _fit(stages, fixed: dict, spec: dict, results_stages, evaluator, show) -> dict:
+    """Every test at the card's values (zbgym.campaign.fit), judged against its measurement."""
+    from ..study import STUDY_CALIBRATED
+
+    card = {**STUDY_CALIBRATED, **fixed}
+    fx = spec["effects"]
+    random_granule = any(EFFECTS[e].random for e in fx)
+    tasks = fit_tasks(stages, card, fx, random_granule, spec["fit_runs"], SEED_STRIDE * spec["seed"])
+    flat = [t for ts in tasks.values() for t in ts]
+    bar = None
+    if show and flat:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(flat), desc="fit at the card's values", unit=" run", file=sys.stderr)
+    rows = {}
+    try:
+        done = evaluator.run(flat)  # one batch: the pool runs them all at once
+    finally:
+        if bar is not None:
+            bar.update(len(flat))
+            bar.close()
+    k = 0
+    for test, ts in tasks.items():
+        rows[test] = done[k:k + len(ts)]
+        k += len(ts)
+    tolerances = {st.test: env_target(st.env_id, fit_kwargs(st, card, fx))[1] for st in stages}
+    spreads, reasons = {}, {}
+    for r in results_stages:
+        if r["test"] == "repose":
+            if r.get("check"):
+                spreads["repose"] = {"runs": r["check"]["runs"], "mean": r["check"]["mean"], "se": r["check"]["se"],
+                                     "z": r["check"]["z"], "what": "paper runs spread over the solution set"}
+            if spec["fit_runs"] == 0:
+                reasons["repose"] = ("no converged pile at the card's values (--fit-runs 0; --quick's default): "
+                                     + ("its values fit the fast bench only" if not r["corrected"] else
+                                        "only the solution set's check runs"))
+    return fit_status(stages, rows, tolerances, fx, spreads, reasons)
+
+
+def _bar(show, st, spec, tag=""):
     if not show:
         return None
     from tqdm import tqdm
 
     total = spec["budget"] if st.test != "repose" else sum(spec["repose_budget"])
-    return tqdm(total=total, desc=f"{st.test} ({', '.join(st.varied)})", unit=" eval", file=sys.stderr)
+    return tqdm(total=total, desc=f"{st.test}{tag} ({', '.join(st.varied)})", unit=" eval", file=sys.stderr)
 

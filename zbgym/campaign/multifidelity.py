@@ -40,6 +40,8 @@ from scipy import stats
 
 from calibrators.reference import ReferenceSurface, sobol_design
 
+from ..effects import EFFECTS
+from ..synth import REPOSE_STIFFNESS_SCALE
 from .driver import build_calibrator
 from .evaluate import make_task
 
@@ -190,7 +192,8 @@ def _farthest(candidates: np.ndarray, chosen: list, bounds, n: int) -> list:
 
 
 def run_repose_stage(stage, calibrator_name: str, n_low: int, n_high: int, batch: int, evaluator,
-                     fixed: dict, seed: int, seed_base: int, pictures_dir=None, bar=None) -> dict:
+                     fixed: dict, seed: int, seed_base: int, pictures_dir=None, bar=None,
+                     effects: dict | None = None) -> dict:
     names = list(stage.varied)
     bounds = np.array([stage.ranges[n] for n in names], dtype=np.float64)
     space = {n: stage.ranges[n] for n in names}
@@ -198,6 +201,12 @@ def run_repose_stage(stage, calibrator_name: str, n_low: int, n_high: int, batch
     low_kwargs = {"fidelity": LOW, "target": T, "ranges": space, "fixed_parameters": fixed}
     high_kwargs = {"fidelity": HIGH, "target": T, "ranges": space, "fixed_parameters": fixed,
                    "conditions": dict(stage.conditions)}
+    if effects:
+        low_kwargs["effects"] = high_kwargs["effects"] = dict(effects)
+        if any(EFFECTS[e].random for e in effects):
+            # The fast preset's granules are too soft for clumps and mixed sizes: they overlap
+            # past the engine's limit while the fill settles (zbgym.synth.REPOSE_STIFFNESS_SCALE).
+            low_kwargs["conditions"] = {"stiffness_scale": REPOSE_STIFFNESS_SCALE}
     env_id = stage.env_id
     low_X, low_y, high = [], [], []  # high: dicts of x, value, f, key, phase
     counts = {"low": 0, "high": 0}

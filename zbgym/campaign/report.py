@@ -12,8 +12,7 @@ from .. import __version__
 from ..material import MaterialCard
 from ..study import PARAMETER_NAMES, STUDY_CALIBRATED, STUDY_SWEEP_RANGES
 from . import figures
-
-UNITS = {"drop": "mm", "slip": "deg", "roll": "mm", "repose": "deg"}
+from .fit import UNITS, describe, summary_lines
 
 
 def _fmt(v, digits=4):
@@ -21,7 +20,8 @@ def _fmt(v, digits=4):
 
 
 def write_outputs(out: Path, stages, results, parameters: dict, spec: dict, label: str, counts: dict,
-                  seconds: float, campaign_seconds: float, pool_desc: str, command, vtk) -> dict:
+                  seconds: float, campaign_seconds: float, pool_desc: str, command, vtk, fit: dict | None = None,
+                  interval_ends: dict | None = None, origin: str | None = None) -> dict:
     figs = out / "figures"
     tests, uncertainty, stage_json = [], {}, []
     for st, r in zip(stages, results):
@@ -60,15 +60,29 @@ def write_outputs(out: Path, stages, results, parameters: dict, spec: dict, labe
             stage_json.append({k: v for k, v in r.items()} | {"figures": {"stage": png}})
     calibrated = {n: parameters[n] for n in PARAMETER_NAMES if n in parameters}
     full = {**STUDY_CALIBRATED, **calibrated}
+    effect_spread = _effect_spread(interval_ends or {}, calibrated)
+    uncertainty = {n: _combine(uncertainty.get(n), effect_spread.get(n)) for n in PARAMETER_NAMES}
+    by_test = {t["test"]: t for t in (fit or {}).get("tests", [])}
+    for t in tests:  # "simulated" is the card's own: the stages' checks stay beside it
+        f = by_test.get(t["test"])
+        if f is not None:
+            t["stage_check"] = {"simulated": t["simulated"], "simulated_se": t.get("simulated_se")}
+            t.update(simulated=f["simulated"], simulated_se=f["simulated_se"], simulated_runs=f["runs"],
+                     tolerance=f["tolerance"], z=f["z"], met=f["met"])
     provenance = {"zbgym_version": __version__, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                   "data": label, "data_sha256": spec["data_sha256"], "calibrator": spec["calibrator"],
                   "seed": spec["seed"], "command": command,
                   "calibrated": sorted(calibrated), "from_study": sorted(set(PARAMETER_NAMES) - set(calibrated)),
                   "repose": next(({"corrected": r["corrected"], "fidelity": "paper" if r["corrected"] else "fast"}
                                   for r in results if r["test"] == "repose"), None)}
-    card = MaterialCard(full, uncertainty={n: uncertainty.get(n) for n in PARAMETER_NAMES}, provenance=provenance)
+    provenance["effects_from"] = origin
+    intervals = {k: list(v) for k, v in spec.get("effect_intervals", {}).items()}
+    card = MaterialCard(full, uncertainty={n: uncertainty.get(n) for n in PARAMETER_NAMES}, provenance=provenance,
+                        effects=dict(spec.get("effects", {})), effect_intervals=intervals, fit=fit)
     card.save(out / "material.json")
     res = {"parameters": full, "uncertainty": card.uncertainty,
+           "effects": card.to_dict()["effects"], "effect_spread": effect_spread, "interval_ends": interval_ends or {},
+           "fit": fit, "all_tests_met": None if fit is None else fit["all_met"], "effects_from": origin,
            "study": dict(STUDY_CALIBRATED), "calibrated": sorted(calibrated), "tests": tests,
            "stages": stage_json, "evaluations": counts, "seconds": seconds, "campaign_seconds": campaign_seconds,
            "workers": pool_desc,
@@ -79,6 +93,25 @@ def write_outputs(out: Path, stages, results, parameters: dict, spec: dict, labe
     (out / "results.json").write_text(json.dumps(res, indent=2, default=_plain) + "\n", encoding="utf-8")
     (out / "report.md").write_text(_markdown(res, stages), encoding="utf-8")
     return res
+
+
+def _effect_spread(ends: dict, calibrated: dict) -> dict:
+    """Per parameter, the standard deviation its value takes from the effects' strength
+    intervals: the calibrated values at the interval's two ends differ by D; a 95 % interval
+    spans about 2 x 1.96 s.d., so D / 3.92 (summed in quadrature over the effects)."""
+    var = {}
+    for sides in ends.values():
+        lo, hi = sides["low"]["parameters"], sides["high"]["parameters"]
+        for n in set(lo) & set(hi) & set(calibrated):
+            var[n] = var.get(n, 0.0) + ((hi[n] - lo[n]) / 3.92) ** 2
+    return {n: float(np.sqrt(v)) for n, v in var.items()}
+
+
+def _combine(a, b):
+    """Two independent standard deviations in quadrature (None: unknown, ignored)."""
+    if a is None and b is None:
+        return None
+    return float(np.hypot(a or 0.0, b or 0.0))
 
 
 def _plain(x):
@@ -111,6 +144,20 @@ def _write_vtk(folder, parameters):
 
 def _markdown(res: dict, stages) -> str:
     L = ["# Calibration report", ""]
+    if res["fit"] is not None:  # what a person needs first: does the card fit?
+        L += [summary_lines(res["fit"])[0].replace("fit: ", "**Fit at the card's values: ", 1) + "**", ""]
+        L += [f"- {describe(t)}" + (f" (the stage's check runs on the solution set: {t['solution_set_check']['mean']:.3g}"
+                                    f" +- {_fmt(t['solution_set_check']['se'], 2)} deg over "
+                                    f"{t['solution_set_check']['runs']} runs)" if t.get("solution_set_check") else "")
+              for t in res["fit"]["tests"]]
+        L += ["", f"Rule: {res['fit']['rule']}.", ""]
+    if res["effects"]:
+        L.append("Effects in the model: " + "; ".join(
+            f"{n} strength {e['strength']:.3g}" + (f" (interval {e['interval'][0]:.3g}-{e['interval'][1]:.3g})"
+                                                  if e["interval"] else "")
+            + f", {e['parameter']} {e['physical']:.4g}" for n, e in res["effects"].items())
+            + (f"; from {res['effects_from']}" if res.get("effects_from") else "") + ".")
+        L.append("")
     L.append(f"Data: `{res['data']}`. Calibrator: {res['spec']['calibrator']}, seed {res['spec']['seed']}, "
              f"{res['spec']['budget']} evaluations per single-parameter stage, repose "
              f"{res['spec']['repose_budget'][0]} fast + {res['spec']['repose_budget'][1]} paper runs, "
@@ -130,21 +177,31 @@ def _markdown(res: dict, stages) -> str:
     L += ["", "Uncertainties: single-parameter stages propagate the standard error of the measured mean "
           "through the response curve's slope (none where the file gives no spread); the repose parameters' "
           "are the spread of the solution set below (one angle fixes one combination of three parameters, "
-          "not each).", "", "## Simulated against measured", "",
-          "| test | measured (mean +- s.d., n) | simulated at the calibrated values | difference |", "|---|---|---|---|"]
+          "not each)." + (" An effect's strength interval adds, in quadrature, each single-granule parameter's "
+                          "spread between the interval's ends (D / 3.92 for the two ends' difference D): "
+                          + ", ".join(f"{n} {v:.2g}" for n, v in res["effect_spread"].items()) + "; the repose "
+                          "stage was run at the calibrated strength only." if res["effect_spread"] else ""),
+          "", "## Simulated against measured", "",
+          "| test | measured (mean +- s.d., n) | simulated at the card's values | the stage's own check | "
+          "difference | z | met |", "|---|---|---|---|---|---|---|"]
     for t in res["tests"]:
         unit = UNITS[t["test"]]
         meas = f"{t['measured']:.4g}" + (f" +- {t['measured_sd']:.3g}" if t["measured_sd"] else "") + f" (n = {t['n_measured']})"
+        sim = ("not run" if t.get("simulated") is None else
+               f"{t['simulated']:.4g}" + (f" +- {t['simulated_se']:.2g}" if t.get("simulated_se") else "")
+               + f" ({t.get('simulated_runs', 1)} run{'s' if t.get('simulated_runs', 1) != 1 else ''})")
+        own = t.get("stage_check", {})
         if t["test"] == "repose":
-            sim = (f"{t['simulated']:.3g} +- {_fmt(t['simulated_se'], 2)} (mean of the paper runs on the "
-                   f"solution set); predicted at the calibrated point {t['predicted']:.3g} +- {t['predicted_se']:.2g}"
-                   if t["simulated"] is not None else
-                   f"{t['predicted']:.3g} +- {t['predicted_se']:.2g} predicted ({t['fidelity']})")
-            diff = (t["simulated"] if t["simulated"] is not None else t["predicted"]) - t["measured"]
+            check = (f"{own['simulated']:.3g} +- {_fmt(own.get('simulated_se'), 2)} (paper runs spread over the "
+                     f"solution set); predicted at the card {t['predicted']:.3g} +- {t['predicted_se']:.2g}"
+                     if own.get("simulated") is not None else
+                     f"{t['predicted']:.3g} +- {t['predicted_se']:.2g} predicted ({t['fidelity']})")
         else:
-            sim = _fmt(t["simulated"])
-            diff = None if t["simulated"] is None else t["simulated"] - t["measured"]
-        L.append(f"| {t['test']} | {meas} {unit} | {sim} {unit} | {_fmt(diff, 3)} {unit} |")
+            check = _fmt(own.get("simulated"))
+        diff = None if t.get("simulated") is None else t["simulated"] - t["measured"]
+        met = {True: "yes", False: "**no**", None: "not judged"}[t.get("met")]
+        L.append(f"| {t['test']} | {meas} {unit} | {sim} {unit} | {check} {unit} | {_fmt(diff, 3)} {unit} | "
+                 f"{_fmt(t.get('z'), 2)} | {met} |")
     c = res["evaluations"]
     L += ["", f"Evaluations: {c['run']} run, {c['reused']} read back from the store, {c['failed']} failed "
           f"({c['retried']} retried with another seed), {c['lost']} lost with a worker, {c['skipped']} skipped "

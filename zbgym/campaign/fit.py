@@ -1,0 +1,135 @@
+"""Does the calibrated model fit? Every test run at the card's own values, judged against its
+measurement: the block `fit` of results.json and material.json.
+
+A stage's own check runs its test with only the values calibrated before it fixed (the
+study's procedure: the drop without friction, the repose check spread over the solution
+set). What a user loads is the card, so the fit runs each test with all six of the card's
+parameters and its effects, as `zbgym bench TEST --material material.json` does:
+
+- runs: one where the model is deterministic for the test (a sphere of one size: every seed
+  gives the same number); RANDOM_RUNS seeds where the granule is drawn anew per repeat (a
+  shape's orientation, a size spread); the repose `repose_runs` piles at the converged
+  `paper` numerics (a pile's scatter is a property of the model, about 0.5-1 deg per pile).
+- judged: z = (simulated mean - measured mean) / sqrt(se_sim^2 + se_meas^2), where a
+  standard error exists on either side; a test is met when |z| <= Z_MET or when the
+  difference lies within the stage's tolerance (the accuracy the calibrator was asked for:
+  1 % of the target for the single-granule tests, 0.25 deg for the repose). A test without
+  a run at the card (the repose of a `--quick` calibration, whose piles are not converged)
+  is not judged: met is null and the reason says why.
+
+    zbgym calibrate --out calib            # then: calib/results.json "fit", calib/report.md's top
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .evaluate import make_task
+
+UNITS = {"drop": "mm", "slip": "deg", "roll": "mm", "repose": "deg"}
+Z_MET = 2.0
+RANDOM_RUNS = 8  # seeds of a single-granule test whose granule is drawn per repeat
+REPOSE_RUNS = {"full": 4, "quick": 0}  # paper piles at the card's values
+FIT_SEED_OFFSET = 900_000  # the fit's bench seeds, apart from every stage's
+RULE = (f"met when |z| <= {Z_MET:g}, z = (simulated - measured) / sqrt(se_sim^2 + se_measured^2), or when the "
+        "difference lies within the stage's tolerance; simulated = the mean of runs at the card's own values")
+
+
+def runs_for(test: str, random_granule: bool, repose_runs: int) -> int:
+    """Runs at the card's values needed to judge `test`."""
+    if test == "repose":
+        return repose_runs
+    return RANDOM_RUNS if random_granule else 1
+
+
+def fit_kwargs(stage, card_parameters: dict, effects: dict) -> dict:
+    """The environment keyword arguments of a run at the card's values: every parameter the
+    stage does not vary fixed at the card's, its measured conditions, the card's effects."""
+    kwargs = {"target": stage.target, "ranges": dict(stage.ranges),
+              "fixed_parameters": {k: v for k, v in card_parameters.items() if k not in stage.varied},
+              "conditions": dict(stage.conditions)}
+    if effects:
+        kwargs["effects"] = dict(effects)
+    if stage.test == "repose":
+        kwargs["fidelity"] = "paper"
+    return kwargs
+
+
+def fit_tasks(stages, card_parameters: dict, effects: dict, random_granule: bool, repose_runs: int,
+              seed_base: int) -> dict:
+    """test -> the tasks of its runs at the card's values (stage name "fit")."""
+    out = {}
+    for k, st in enumerate(stages):
+        n = runs_for(st.test, random_granule, repose_runs)
+        kwargs = fit_kwargs(st, card_parameters, effects)
+        varied = {name: card_parameters[name] for name in st.varied}
+        out[st.test] = [make_task("fit", st.env_id, kwargs, varied, seed_base + FIT_SEED_OFFSET + 1000 * k + i)
+                        for i in range(n)]
+    return out
+
+
+def judge(test: str, measured: float, measured_se: float | None, values: list[float], tolerance: float) -> dict:
+    """The entry of one test: simulated mean and its standard error, z, met."""
+    if not values:
+        return {"simulated": None, "simulated_se": None, "runs": 0, "difference": None, "z": None, "met": None}
+    mean = float(np.mean(values))
+    se = float(np.std(values, ddof=1) / math.sqrt(len(values))) if len(values) > 1 else None
+    diff = mean - measured
+    var = (se or 0.0) ** 2 + (measured_se or 0.0) ** 2
+    z = diff / math.sqrt(var) if var > 0 else None
+    met = abs(diff) <= tolerance or (z is not None and abs(z) <= Z_MET)
+    return {"simulated": mean, "simulated_se": se, "runs": len(values), "difference": diff, "z": z, "met": bool(met)}
+
+
+def fit_status(stages, rows: dict, tolerances: dict, effects: dict, spreads: dict | None = None,
+               reasons: dict | None = None) -> dict:
+    """The fit block: per test its measurement, its runs at the card's values and the verdict.
+    `rows`: test -> evaluator rows; `spreads`: test -> what the stage's own check runs read
+    (the repose's solution set), reported beside the fit, not in its place; `reasons`: test ->
+    why it has no run at the card."""
+    tests = []
+    for st in stages:
+        ok = [r for r in rows.get(st.test, []) if r["status"] == "ok"]
+        failed = len(rows.get(st.test, [])) - len(ok)
+        entry = {"test": st.test, "unit": UNITS[st.test],
+                 "measured": {"mean": st.target, "sd": st.target_sd, "n": st.n, "se": st.target_se},
+                 "tolerance": tolerances[st.test],
+                 **judge(st.test, st.target, st.target_se, [r["value"] for r in ok], tolerances[st.test]),
+                 "failed_runs": failed, "seeds": [r["seed"] for r in ok],
+                 "fidelity": "paper" if st.test == "repose" else None, "effects": dict(effects)}
+        if ok:
+            entry["observable"] = ok[0]["info"]["observable"]
+        if entry["met"] is None:
+            entry["reason"] = (reasons or {}).get(st.test) or (
+                f"all {failed} runs at the card's values failed" if failed else "no run at the card's values")
+        if spreads and st.test in spreads:
+            entry["solution_set_check"] = spreads[st.test]
+        tests.append(entry)
+    not_met = [t["test"] for t in tests if t["met"] is not True]
+    return {"tests": tests, "all_met": not not_met, "not_met": not_met, "rule": RULE}
+
+
+def describe(t: dict) -> str:
+    """One clause on a test: 'repose: simulated 19.10 +- 0.40 deg at the card (4 runs) against
+    17.56 measured, z = 3.8, not met'."""
+    unit = t.get("unit", "")
+    if t.get("simulated") is None:
+        return f"{t['test']}: not judged ({t.get('reason', 'no run at the card')})"
+    sim = f"{t['simulated']:.4g}" + (f" +- {t['simulated_se']:.2g}" if t.get("simulated_se") else "")
+    z = f", z = {t['z']:.1f}" if t.get("z") is not None else ""
+    verdict = "met" if t["met"] else "not met"
+    return (f"{t['test']}: simulated {sim} {unit} at the card ({t['runs']} run{'s' if t['runs'] != 1 else ''}) "
+            f"against {t['measured']['mean']:.4g} measured{z}, {verdict}")
+
+
+def summary_lines(fit: dict) -> list[str]:
+    """The lines a person reads first: which tests the card meets, which it does not."""
+    met = [t["test"] for t in fit["tests"] if t["met"] is True]
+    lines = []
+    if fit["all_met"]:
+        lines.append(f"fit: all {len(met)} tests met at the card's values ({', '.join(met)})")
+    else:
+        lines.append(f"fit: NOT MET: {', '.join(fit['not_met'])}" + (f"; met: {', '.join(met)}" if met else ""))
+    lines += ["  " + describe(t) for t in fit["tests"]]
+    return lines
