@@ -291,8 +291,13 @@ def test_export_refuses_what_lammps_cannot_express(tmp_path, capsys):
     # type A's limit mu_r R F_n: mu_roll = 2 mu_r between two granules, mu_r on the wall
     pair = next(line for line in out.splitlines() if line.startswith("pair_coeff"))
     wall = next(line for line in out.splitlines() if line.startswith("variable zb_wall"))
-    assert pair.rstrip().endswith(f"rolling sds {pair.split()[-3]} 0.0 {2 * STUDY_CALIBRATED['mu_r_pp']:.10g}")
-    assert wall.rstrip('"').endswith(f" 0.0 {STUDY_CALIBRATED['mu_r_pw']:.10g}")
+    # (rolling sds k gamma mu_roll, then twisting sds k gamma mu_twist with mu_twist = mu_r R)
+    r = 0.5 * 5.127e-3
+    roll, twist = pair.split(" rolling sds ")[1].split(" twisting sds ")
+    assert roll.split()[2] == f"{2 * STUDY_CALIBRATED['mu_r_pp']:.10g}"
+    assert twist.split()[2] == f"{STUDY_CALIBRATED['mu_r_pp'] * r:.10g}"
+    roll_w = wall.rstrip('"').split(" rolling sds ")[1].split(" twisting sds ")[0]
+    assert roll_w.split()[2] == f"{STUDY_CALIBRATED['mu_r_pw']:.10g}"
 
 
 @pytest.mark.parametrize("content, message", [

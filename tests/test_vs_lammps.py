@@ -304,3 +304,77 @@ def test_scaling_fits_lammps_alike_from_the_same_beds():
     assert out["lammps_exponent"] == expected and 0.3 < expected < 2.5
     assert any(x.startswith("LAMMPS (best of 1 ranks at each size): cost per step ~ N^") for x in lines)
     assert out["lammps_version"].startswith("LAMMPS (") and "pair_style granular" in out["lammps_deck_key_lines"]
+
+
+# -- the bench decks of `zbgym export lammps CARD --bench` (zbgym.decks) ----------------------
+def _deck_card(effects=None, **over):
+    from zbgym.material import MaterialCard
+    from zbgym.study import STUDY_CALIBRATED
+
+    return MaterialCard({**STUDY_CALIBRATED, "e_pw": 0.354, "mu_s_pw": 0.751, "mu_r_pw": 0.0632, **over},
+                        effects=effects or {})
+
+
+def test_the_drop_deck_of_a_sphere_card_gives_the_bench_observable(tmp_path, capsys):
+    """The deck run as a user would (`zbgym export lammps CARD --bench drop --out DIR`, then
+    `lmp -in in.deck`): its zbgym-observable line against `zbgym bench drop --material CARD`
+    at the same (default) numerics. Measured: 1e-10 apart at 40 mm."""
+    from zbgym.benches import drop
+    from zbgym.cli import main
+    from zbgym.decks import OBSERVABLE_LINE
+
+    card = _deck_card()
+    card.save(tmp_path / "m.json")
+    for height in (40.0, 160.0):
+        out = tmp_path / f"deck{height:g}"
+        assert main(["export", "lammps", str(tmp_path / "m.json"), "--bench", "drop", "--out", str(out),
+                     "--condition", f"drop_height_mm={height}"]) == 0
+        log, _ = lmp.run_deck((out / "in.deck").read_text())
+        (name, value), = OBSERVABLE_LINE.findall(log)
+        ours = drop.run(conditions={"drop_height_mm": height}, material=card).value
+        assert name == "rebound_height_mm" and float(value) == pytest.approx(ours, rel=1e-6)
+    assert "rolling and twisting sds" in capsys.readouterr().out  # what is not exact, said
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_drop_deck_of_a_shape_card_runs_the_same_clump(seed):
+    """A shape card's clump as a molecule template under fix rigid/small, turned as the
+    bench turns it for `seed`, its union mass and inertia from the deck's infile. Without
+    friction the engines agree to 2e-4 (measured 0.02 % and 0.003 % at seeds 0 and 1; a
+    clump created turned at random, or its inertia summed over the overlaps, reads 7-83 %
+    off). With the card's friction, rolling and twisting (sds in LAMMPS, type A in zbgym), the
+    clump's spin-off at impact differs between the engines by 0.4-5.7 % of the rebound
+    (seeds 0-3: 0.4, 5.7, 0.6, 2.2 %; docs/calibration.md)."""
+    from zbgym.benches import drop
+    from zbgym.decks import bench_deck, run_deck
+
+    bare = _deck_card({"shape": 0.3}, mu_s_pw=0.0, mu_r_pw=0.0)
+    ours = drop.run(material=bare, seed=seed).value
+    assert run_deck(bench_deck(bare, "drop", seed=seed)) == pytest.approx(ours, rel=1e-3)
+    card = _deck_card({"shape": 0.3})
+    ours = drop.run(material=card, seed=seed).value
+    assert run_deck(bench_deck(card, "drop", seed=seed)) == pytest.approx(ours, rel=0.07)
+
+
+@pytest.mark.slow
+def test_the_roll_deck_of_a_sphere_card_gives_the_bench_observable():
+    """The roll deck (looks every 200 steps, at rest after 0.05 s below 0.1 mm/s, as the
+    bench). LAMMPS's rolling is sds, elastic below type A's torque limit: measured 0.76 %
+    apart at 45 deg, 40 mm (about 60 s of LAMMPS)."""
+    from zbgym.benches import roll
+    from zbgym.decks import bench_deck, run_deck
+
+    card = _deck_card()
+    assert run_deck(bench_deck(card, "roll")) == pytest.approx(roll.run(material=card).value, rel=0.01)
+
+
+@pytest.mark.slow
+def test_the_roll_deck_of_a_shape_card_comes_to_rest_near_the_bench():
+    """A clump on the roll bench in LAMMPS comes to rest (with type A's twisting limit: without
+    it the clump kept circling at 0.17 mm/s) 3.0 % short of zbgym's at seed 0 (sds rolling at
+    the foot's impact and on the lobes)."""
+    from zbgym.benches import roll
+    from zbgym.decks import bench_deck, run_deck
+
+    card = _deck_card({"shape": 0.08})
+    assert run_deck(bench_deck(card, "roll")) == pytest.approx(roll.run(material=card).value, rel=0.05)

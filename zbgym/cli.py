@@ -13,10 +13,11 @@
           [--repose-budget FAST,PAPER] [--workers N] [--scheduler ADDRESS] [--out DIR] [--resume]
           [--quick] [--seed N] [--range NAME=LO,HI ...] [--tests LIST] [--vtk DIR] [--json]
     zbgym export lammps MATERIAL.json [--out FILE]
+    zbgym export lammps MATERIAL.json --bench drop|roll --out DIR [--seed N] [--condition NAME=VALUE ...] [--json]
     zbgym compete [--envs Drop,Slip,Roll,Repose] [--calibrators LIST] [--seeds N] [--budget N] ...
 
 Exit codes: 0 success; 2 bad input (one line naming the problem and the accepted range);
-1 a simulation that failed (the message says why).
+1 a simulation that failed (the message says why); 3 `calibrate --strict` with a test not met.
 """
 from __future__ import annotations
 
@@ -167,7 +168,14 @@ def build_parser() -> argparse.ArgumentParser:
     e = sub.add_parser("export", help="write a material card for another engine")
     e.add_argument("engine", help="lammps")
     e.add_argument("material", help="a material card (material.json)")
-    e.add_argument("--out", metavar="FILE", help="write to FILE instead of standard output")
+    e.add_argument("--out", metavar="FILE|DIR", help="write to FILE instead of standard output (with --bench: "
+                                                     "the folder of the deck, required)")
+    e.add_argument("--bench", help="write a complete, runnable LAMMPS input of this bench with the card's model "
+                                   "(drop or roll); it prints `zbgym-observable NAME VALUE`")
+    e.add_argument("--condition", action="append", metavar="NAME=VALUE", help="with --bench: a condition of the bench")
+    e.add_argument("--seed", default="0", help="with --bench: the repeat whose granule is drawn (a shape's "
+                                               "orientation, a size), as `zbgym bench --seed` (default 0)")
+    e.add_argument("--json", action="store_true", help="with --bench: print one JSON object")
     return p
 
 
@@ -493,6 +501,10 @@ def cmd_export(a) -> int:
 
     if a.engine != "lammps":
         raise UsageError(f"unknown engine {a.engine!r}; choose: lammps")
+    if a.bench is not None:
+        return _export_deck(a)
+    if a.condition:
+        raise UsageError("--condition applies with --bench only")
     try:
         text = lammps_lines(load_material(a.material))
     except MaterialError as err:
@@ -505,6 +517,39 @@ def cmd_export(a) -> int:
             raise UsageError(f"--out {a.out}: {err.strerror}") from None
     else:
         print(text, end="")
+    return 0
+
+
+def _export_deck(a) -> int:
+    from pathlib import Path
+
+    from .decks import BENCHES, bench_deck
+    from .material import MaterialError, load_material
+
+    if a.bench not in BENCHES:
+        raise UsageError(f"--bench {a.bench!r}: decks are written for {', '.join(BENCHES)}")
+    if not a.out:
+        raise UsageError("--bench needs --out DIR, the folder the deck is written to")
+    out = Path(a.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {a.out}: exists and is not a folder")
+    if not out.expanduser().resolve().parent.is_dir():
+        raise UsageError(f"--out {a.out}: its parent folder does not exist")
+    seed = _whole(a.seed, "--seed", 0)
+    conds = _numbers(_pairs(a.condition, "--condition"), "--condition")
+    try:
+        deck = bench_deck(load_material(a.material), a.bench, conds, seed)
+    except (MaterialError, ValueError) as err:
+        raise UsageError(str(err)) from None
+    files = deck.write(out)
+    if a.json:
+        print(json.dumps({"bench": deck.bench, "observable": deck.observable, "files": [str(f) for f in files],
+                          "not_exact": deck.notes, "run": f"cd {out} && lmp -in in.deck"}))
+    else:
+        print(f"wrote {', '.join(str(f) for f in files)}; run: cd {out} && lmp -in in.deck "
+              f"(prints zbgym-observable {deck.observable} VALUE)")
+        for note in deck.notes:
+            print(f"not exact in LAMMPS: {note}")
     return 0
 
 

@@ -13,15 +13,21 @@ that outgrows one computer. The lines written:
   (zbgym.verify.lammps.equivalent_wall);
 - rolling `sds k_roll gamma_roll mu_roll` with mu_roll = mu_r R_i / R_eff (R_eff = R/2 for
   two granules, R on a wall), so that its torque limit, mu_roll R_eff F_n, equals type A's,
-  mu_r R_i F_n.
+  mu_r R_i F_n; and twisting `sds` with the same limit (type A opposes the whole relative
+  spin, its part about the contact normal too: without it a clump at rest on the roll bench
+  kept circling at 0.17 mm/s in LAMMPS).
 
 What LAMMPS cannot express exactly is written as comments: sds is a spring-dashpot-slider,
-elastic below its limit (zbgym's type A is a constant torque opposing the rolling); the
-spring is made stiff (k_roll = E* R) so that it slides after a rolling displacement of
-micrometres. A contact law other than hertz / coeff_restitution / mindlin, an adhesive
-granule, a clump or a size spread has no line here and is refused.
+elastic below its limit (zbgym's type A is a constant torque opposing the spin); the springs
+are made stiff (k_roll = E* R) so that they slide after a rolling displacement of
+micrometres, and critically damped for one granule so that a granule at rest does not rock
+on them. A contact law other than hertz / coeff_restitution / mindlin, an adhesive granule, a
+clump or a size spread has no line here and is refused; `zbgym export lammps CARD --bench
+drop|roll --out DIR` (zbgym.decks) writes a whole bench for any granule.
 """
 from __future__ import annotations
+
+import math
 
 from . import __version__
 from .dem.materials import effective_shear_modulus, effective_youngs_modulus, rayleigh_time_step
@@ -29,11 +35,22 @@ from .material import MaterialCard, MaterialError
 from .verify.lammps import equivalent_wall, tangential_damping_ratio
 
 
-def _rolling(law: str, mu_r: float, r_i: float, r_eff: float, e_star: float) -> str:
+def _rolling(law: str, mu_r: float, r_i: float, r_eff: float, e_star: float, mass: float) -> str:
+    """sds with zbgym's type A torque limit; its spring critically damped for one granule
+    (gamma_roll = 2 sqrt(k_roll m)), so that a granule at rest does not rock on it for ever
+    (type A has no spring; undamped, a clump crept at 0.17 mm/s on the roll bench's sheet).
+    Below the limit only: steady rolling slides at the limit, where the damper adds nothing."""
     if law == "none" or mu_r == 0.0:
         return ""
     mu_roll = mu_r * r_i / r_eff
-    return f" rolling sds {e_star * r_eff:.10g} 0.0 {mu_roll:.10g}"
+    k_roll = e_star * r_eff
+    # Type A opposes the whole relative spin, its part about the normal too: LAMMPS's twisting
+    # sds with the same limit, M_t = mu_twist F_n with mu_twist = mu_r R_i (a length), its
+    # spring stiff (E* R_eff^3 per radian) and critically damped for one granule.
+    k_twist = e_star * r_eff**3
+    inertia = 0.4 * mass * r_i * r_i
+    return (f" rolling sds {k_roll:.10g} {2.0 * math.sqrt(k_roll * mass):.10g} {mu_roll:.10g}"
+            f" twisting sds {k_twist:.10g} {2.0 * math.sqrt(k_twist * inertia):.10g} {mu_r * r_i:.10g}")
 
 
 def _check_law(card: MaterialCard) -> None:
@@ -60,8 +77,9 @@ def unsupported(card: MaterialCard, granule_ok: bool = False) -> list[str]:
                             "lines are written for a single-size sphere (a bench deck takes any granule: --bench)")
     notes = []
     if card.law.rolling == "A":
-        notes.append("rolling sds is a spring-dashpot-slider, elastic below its torque limit (k_roll = E* R_eff, "
-                     "so it slides after micrometres); zbgym's type A is a constant torque mu_r R_i F_n")
+        notes.append("rolling and twisting sds are spring-dashpot-sliders, elastic below their torque limits "
+                     "(stiff and critically damped, so they slide after micrometres); zbgym's type A is a constant "
+                     "torque mu_r R_i F_n against the whole relative spin")
     if card.law.damping == "power":
         notes.append("speed-dependent restitution (damping power): LAMMPS's coeff_restitution at e, exact only "
                      "at the speed of a 40 mm drop")
@@ -77,12 +95,13 @@ def contact_laws(card: MaterialCard, r: float) -> tuple[str, str]:
     e_pw, g_pw = effective_youngs_modulus(m, w), effective_shear_modulus(m, w)
     xt_pp, xt_pw = tangential_damping_ratio(e_pp, g_pp), tangential_damping_ratio(e_pw, g_pw)
     e_wall, nu_wall = equivalent_wall(e_pw, g_pw)
+    mass = card.granule.material.density * card.granule.mean_volume()
     pair = (f"hertz/material {m.youngs_modulus:.10g} {p['e_pp']:.10g} {m.poisson_ratio:.10g} "
             f"tangential mindlin NULL {xt_pp:.10g} {p['mu_s_pp']:.10g} damping coeff_restitution"
-            + _rolling(law.rolling, p["mu_r_pp"], r, r / 2, e_pp))
+            + _rolling(law.rolling, p["mu_r_pp"], r, r / 2, e_pp, mass))
     wall = (f"granular hertz/material {e_wall:.10g} {p['e_pw']:.10g} {nu_wall:.10g} "
             f"tangential mindlin NULL {xt_pw:.10g} {p['mu_s_pw']:.10g} damping coeff_restitution"
-            + _rolling(law.rolling, p["mu_r_pw"], r, r, e_pw))
+            + _rolling(law.rolling, p["mu_r_pw"], r, r, e_pw, mass))
     return pair, wall
 
 
@@ -106,10 +125,10 @@ def lammps_lines(card: MaterialCard) -> str:
 #   set type 1 diameter {g.diameter:.10g}   and   set type 1 density {m.density:.10g}
 #   fix floor all wall/gran ${{zb_wall}} zplane 0.0 NULL     (a silicone sheet at z = 0)
 # Time step: zbgym uses 20 % of the Rayleigh step, {0.2 * rayleigh:.4g} s for this granule.
-# Not exact in LAMMPS: rolling sds is a spring-dashpot-slider, elastic below its torque limit
-# (k_roll = E* R_eff here, so it slides after micrometres of rolling); zbgym's type A is a
-# constant torque mu_r R_i F_n opposing the rolling. mu_roll = mu_r R_i / R_eff makes the
-# limits equal. The wall is an equivalent wall: E and nu chosen so that LAMMPS's particle-wall
+# Not exact in LAMMPS: rolling and twisting sds are spring-dashpot-sliders, elastic below
+# their torque limits (k_roll = E* R_eff here, so they slide after micrometres; critically
+# damped for one granule); zbgym's type A is a constant torque mu_r R_i F_n opposing the
+# whole relative spin. mu_roll = mu_r R_i / R_eff and mu_twist = mu_r R_i make the limits equal. The wall is an equivalent wall: E and nu chosen so that LAMMPS's particle-wall
 # E* and G* equal those of the granule on silicone (E {w.youngs_modulus:.4g} Pa, nu {w.poisson_ratio:.4g}).
 pair_style granular
 pair_coeff 1 1 {pair}
