@@ -235,3 +235,39 @@ def test_synth_takes_contact_parameters_and_a_card(tmp_path, capsys):
     assert rc == 2 and "e_pw = 2.0 is outside" in err
     rc, _, err = _cli(["synth", "--tests", "drop", "--out", str(tmp_path / "d.csv")], capsys)
     assert rc == 2 and "synth needs the model" in err
+
+
+from zbgym.effects import EFFECTS  # noqa: E402
+
+
+@pytest.mark.parametrize("name", sorted(EFFECTS))
+def test_every_effect_travels_through_the_card_to_its_consumers(name, tmp_path):
+    """A card with the effect, written and read back: the bench, the environment and synth's
+    model run exactly the physics of the effect switched on by name, and the effect is on
+    (the sphere reads otherwise)."""
+    import gymnasium as gym
+
+    from zbgym.benches import drop
+    from zbgym.synth import material_model
+
+    params = {**STUDY_CALIBRATED, "e_pw": 0.354}
+    path = MaterialCard(params, effects={name: 0.5}).save(tmp_path / "m.json")
+    card = load_material(path)
+    assert card.effects == {name: 0.5}
+    from zbgym.benches import roll
+
+    # each effect where it acts: type C on the roll, the speed's restitution away from 40 mm
+    bench = roll if name == "rolling_type_c" else drop
+    cond = {"drop_height_mm": 160.0} if name == "restitution_speed" else None
+    seed = 3
+    want = bench.run(params, cond, seed=seed, effects={name: 0.5}).value
+    assert bench.run(conditions=cond, material=card, seed=seed).value == want
+    assert abs(want - bench.run(params, cond, seed=seed).value) > 1e-3 * abs(want)
+    env = gym.make("zbgym/Drop-v0", material=path)
+    env.reset(seed=0)
+    info = env.step(env.unwrapped.to_action({"e_pw": 0.354}))[4]
+    assert info["rebound_height_mm"] == pytest.approx(
+        drop.run({**params, "e_pw": info["parameters"]["e_pw"]}, seed=info["seed"], effects={name: 0.5}).value,
+        rel=1e-12)
+    env.close()
+    assert material_model(path, None, None) == (card.parameters, {name: 0.5})
