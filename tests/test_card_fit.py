@@ -271,3 +271,27 @@ def test_every_effect_travels_through_the_card_to_its_consumers(name, tmp_path):
         rel=1e-12)
     env.close()
     assert material_model(path, None, None) == (card.parameters, {name: 0.5})
+
+
+def test_diagnose_from_a_card_adds_the_candidates_to_its_model(tmp_path):
+    """A second effect on top of the first: drop data of a card's model (air drag 0.4) with
+    speed-dependent restitution on top, diagnosed from the card, name the restitution and
+    find its strength; every run of the diagnosis carries the card's drag and its e_pw axis
+    only (the card's other parameters fixed)."""
+    from zbgym.diagnosis import diagnose
+    from zbgym.synth import synthesize
+
+    card = MaterialCard({**STUDY_CALIBRATED, "mu_s_pw": 0.5}, effects={"air_drag": 0.4})
+    table = synthesize({"restitution_speed": 0.6}, tests=("drop",), repeats=5, seed=4, material=card)
+    res = diagnose(table, effects=["restitution_speed", "air_drag", "shape"], quick=True, tests=["drop"],
+                   out_dir=tmp_path / "d", material=card)
+    assert res["effects"] == ["restitution_speed", "shape"]  # the card's own effect is no candidate
+    assert res["verdict"] == "restitution_speed"
+    top = res["ranking"][0]
+    assert top["strength_interval"][0] <= 0.6 <= top["strength_interval"][1]
+    assert res["base"]["effects"] == {"air_drag": 0.4} and res["base"]["parameters"]["mu_s_pw"] == 0.5
+    import pandas as pd
+
+    runs = pd.read_csv(tmp_path / "d" / "runs" / "drop.csv")
+    assert all(json.loads(e).get("air_drag") == 0.4 for e in runs["effects"])
+    assert all(json.loads(p)["mu_s_pw"] == 0.5 for p in runs["parameters"])

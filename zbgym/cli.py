@@ -3,15 +3,16 @@
     zbgym bench drop|slip|roll|repose --set NAME=VALUE ... [--condition NAME=VALUE ...]
           [--effect NAME=S | PARAMETER=VALUE ...] [--fidelity paper|fast|tiny] [--seed N]
           [--json] [--png FILE]
-    zbgym synth --effect NAME[=S] | none [--effect ...] [--tests drop,roll,slip,repose]
+    zbgym synth --effect NAME[=S] | none [--effect ...] [--set NAME=V ...] [--material CARD] [--tests LIST]
           [--conditions FILE] [--repeats 5] [--noise-sd TEST=SD ...] [--seed N]
           [--fidelity fast] [--workers N] --out FILE [--json]
     zbgym diagnose FILE [--effects all|LIST] [--tests LIST] [--fidelity F] [--budget N] [--workers N]
-                   [--scheduler ADDRESS] [--out DIR] [--quick] [--plan]
+                   [--scheduler ADDRESS] [--out DIR] [--quick] [--plan] [--material CARD]
           [--noise-sd TEST=SD ...] [--seed N] [--json]
     zbgym calibrate [--data FILE] [--calibrator gpbo|rsm|grid|random] [--budget N]
           [--repose-budget FAST,PAPER] [--workers N] [--scheduler ADDRESS] [--out DIR] [--resume]
           [--quick] [--seed N] [--range NAME=LO,HI ...] [--tests LIST] [--vtk DIR] [--json]
+          [--effect NAME[=S] ... | --from-diagnosis DIR] [--fit-runs N] [--strict]
     zbgym export lammps MATERIAL.json [--out FILE]
     zbgym export lammps MATERIAL.json --bench drop|roll --out DIR [--seed N] [--condition NAME=VALUE ...] [--json]
     zbgym compete [--envs Drop,Slip,Roll,Repose] [--calibrators LIST] [--seeds N] [--budget N] ...
@@ -128,6 +129,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--plan", action="store_true",
                    help="simulate nothing: print the bench runs it would make, how many DIR/runs holds, and the "
                         "rest's cost estimated from the cached runs' times")
+    d.add_argument("--material", metavar="FILE", help="a material card: the candidates are added to its model (its "
+                                                      "parameters and effects) instead of the study's sphere")
     d.add_argument("--json", action="store_true", help="print one JSON object")
 
     from calibrators import CALIBRATORS
@@ -333,12 +336,20 @@ def cmd_diagnose(a) -> int:
     seed = _whole(a.seed, "--seed", 0)
     noise = _numbers(_pairs(a.noise_sd, "--noise-sd"), "--noise-sd")
     tests = None if a.tests is None else [t.strip() for t in a.tests.split(",") if t.strip()]
+    material = None
+    if a.material:
+        from .material import MaterialError, load_material
+
+        try:
+            material = load_material(a.material)
+        except MaterialError as err:
+            raise UsageError(str(err)) from None
     if a.plan:
-        return _diagnosis_plan(a, table, effects, tests, budget, workers)
+        return _diagnosis_plan(a, table, effects, tests, budget, workers, material)
     try:
         result = diagnose(table, effects=effects, quick=a.quick, workers=workers, out_dir=a.out, noise_sd=noise,
                           budget=budget, seed=seed, progress=None, name=a.file, tests=tests, fidelity=a.fidelity,
-                          scheduler=a.scheduler)
+                          scheduler=a.scheduler, material=material)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if a.json:
@@ -355,7 +366,7 @@ def cmd_diagnose(a) -> int:
     return 0
 
 
-def _diagnosis_plan(a, table, effects, tests, budget, workers) -> int:
+def _diagnosis_plan(a, table, effects, tests, budget, workers, material=None) -> int:
     from pathlib import Path
 
     from .diagnosis import plan_diagnosis
@@ -363,7 +374,7 @@ def _diagnosis_plan(a, table, effects, tests, budget, workers) -> int:
     cache = Path(a.out) / "runs"
     try:
         p = plan_diagnosis(table, effects=effects, quick=a.quick, tests=tests, fidelity=a.fidelity, budget=budget,
-                           cache_dir=cache if cache.is_dir() else None, workers=workers)
+                           cache_dir=cache if cache.is_dir() else None, workers=workers, material=material)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     costs = p.pop("costs")

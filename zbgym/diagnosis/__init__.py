@@ -57,10 +57,11 @@ NEEDS_REPOSE = ("rolling_type_c", "size_spread")
 
 
 def check_inputs(table, effects=None, noise_sd=None, budget=None, quick=False, tests=None,
-                 fidelity=REPOSE_FIDELITY):
+                 fidelity=REPOSE_FIDELITY, material=None):
     """(the tests diagnosed, tests left out, effects, noise s.d. per test, the plan): every
     input judged before any simulation. `tests`: those to diagnose (default: the file's, but
-    repose only when named, for its cost)."""
+    repose only when named, for its cost); `material`: a card whose model (its parameters and
+    effects) the candidates are added to, instead of the study's sphere."""
     present = list(dict.fromkeys(table["test"]))
     if tests is None:
         tests = [t for t in present if t in DEFAULT_TESTS]
@@ -82,6 +83,15 @@ def check_inputs(table, effects=None, noise_sd=None, budget=None, quick=False, t
         raise ValueError(f"unknown repose fidelity {fidelity!r}; choose one of: {', '.join(FIDELITIES)}")
     skipped = [t for t in present if t not in tests]
     effects = candidate_effects(effects)
+    base_effects, base_parameters = {}, {}
+    if material is not None:
+        from ..synth import material_model
+
+        base_parameters, base_effects = material_model(material, None, None)
+        effects = tuple(e for e in effects if e not in base_effects)  # a card's own effect is no candidate
+        if not effects:
+            raise ValueError(f"every candidate effect is already in the card ({', '.join(base_effects)}); "
+                             "name others with --effects")
     noise = {t: NOISE_SD[t] for t in tests}
     for t, v in (noise_sd or {}).items():
         if t not in NOISE_SD:
@@ -91,23 +101,24 @@ def check_inputs(table, effects=None, noise_sd=None, budget=None, quick=False, t
         noise[t] = float(v)
     measured = {t: table[table["test"] == t].to_dict("records") for t in tests}
     data = {t: pool(t, rows, noise[t]) for t, rows in measured.items()}
-    plan = Plan({t: simulated_conditions(t, data[t].conditions) for t in tests}, effects, quick, fidelity)
+    plan = Plan({t: simulated_conditions(t, data[t].conditions) for t in tests}, effects, quick, fidelity,
+                base_effects, base_parameters)
     if budget is not None and plan.runs() > budget:
         raise ValueError(f"the diagnosis needs {plan.runs()} bench runs, more than --budget {budget}; "
-                         f"raise the budget, use --quick ({Plan(plan.tests, effects, True, fidelity).runs()} runs) "
+                         f"raise the budget, use --quick ({Plan(plan.tests, effects, True, fidelity, base_effects, base_parameters).runs()} runs) "
                          f"or name fewer effects")
     return tests, skipped, effects, noise, data, plan
 
 
 def plan_diagnosis(table, effects=None, quick: bool = False, tests=None, fidelity: str = REPOSE_FIDELITY,
-                   budget: int | None = None, cache_dir=None, workers: int = 1) -> dict:
+                   budget: int | None = None, cache_dir=None, workers: int = 1, material=None) -> dict:
     """What diagnose() with these arguments would simulate, simulating nothing: the inputs
     judged as diagnose() judges them, then its runs per test and effect, those `cache_dir`
     already holds and the estimated cost of the rest (zbgym.diagnosis.cost), as
     {"tests", "effects", "quick", "costs" (a DataFrame), **totals}."""
     from .cost import plan_costs, summary
 
-    tests, skipped, effects, _, _, plan = check_inputs(table, effects, None, budget, quick, tests, fidelity)
+    tests, skipped, effects, _, _, plan = check_inputs(table, effects, None, budget, quick, tests, fidelity, material)
     costs = plan_costs(plan, cache_dir)
     return {"tests": tests, "skipped_tests": skipped, "effects": list(effects), "quick": quick,
             "costs": costs, **summary(costs, workers)}
@@ -149,7 +160,7 @@ def candidate_effects(effects=None) -> tuple:
 def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, noise_sd=None,
              budget: int | None = None, seed: int = 0, progress: bool | None = None,
              name: str = "the measurements", cache_dir=None, tests=None, fidelity: str = REPOSE_FIDELITY,
-             scheduler: str | None = None) -> dict:
+             scheduler: str | None = None, material=None) -> dict:
     """Diagnose a measurement table (zbgym.measurements); returns the result as a dict (and,
     with out_dir, writes report.md, figures and diagnosis.json there, its runs under
     out_dir/runs). `cache_dir` keeps the runs elsewhere: they depend only on the conditions,
@@ -159,7 +170,8 @@ def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, 
     `workers`: local processes (a count) or a zbgym.pool.WorkerPool to run in; `scheduler`: a
     Dask scheduler's address (tcp://HOST:PORT), to run the simulations on its cluster."""
     t0 = time.perf_counter()
-    tests, skipped, effects, noise, data, plan = check_inputs(table, effects, noise_sd, budget, quick, tests, fidelity)
+    tests, skipped, effects, noise, data, plan = check_inputs(table, effects, noise_sd, budget, quick, tests, fidelity,
+                                                              material)
     # One pool for every batch of runs (spawned once; a scheduler is reached before any work).
     with pool_for(workers, scheduler) as pool:
         cache = cache_dir
@@ -171,13 +183,17 @@ def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, 
             digest = hashlib.sha256(table.drop(columns=["line", "note"], errors="ignore").to_csv(index=False).encode())
             claim(out_dir, {"file": name, "sha256": digest.hexdigest(),
                             "options": {"effects": list(effects), "quick": quick, "noise_sd": noise, "seed": seed,
-                                        "tests": list(tests), "fidelity": fidelity}})
+                                        "tests": list(tests), "fidelity": fidelity,
+                                        **({"base": {"effects": plan.base_effects,
+                                                     "parameters": plan.base_parameters}}
+                                           if plan.base_effects or plan.base_parameters else {})}})
             if cache is None:
                 cache = Path(out_dir) / "runs"
         if cache is not None:
             Path(cache).mkdir(parents=True, exist_ok=True)
         runs = run_plan(plan, pool, cache, progress)
-        surfaces = {e: {t: Surface(t, e, runs[t], plan.bench_conditions(t), quick) for t in tests}
+        surfaces = {e: {t: Surface(t, e, runs[t], plan.bench_conditions(t), quick, base_effects=plan.base_effects,
+                                   base_parameters=plan.base_parameters) for t in tests}
                     for e in ("none", *effects)}
         notes = []
         if not all(s.usable for s in surfaces["none"].values()):
@@ -249,6 +265,7 @@ def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, 
             "after": after,
             "tests": tests, "skipped_tests": skipped, "effects": list(effects), "notes": notes,
             "noise_sd": noise, "quick": quick, "runs": plan.runs() + refinement_runs, "fidelity": fidelity,
+            "base": {"effects": plan.base_effects, "parameters": plan.base_parameters},
             "calibrated": {t: CALIBRATION[t].parameter for t in tests},
         }
         result["seconds"] = time.perf_counter() - t0
@@ -325,7 +342,8 @@ def _refine_strength(m: Model, f, plan: Plan, runs: dict, data: dict, numerical:
         for t, df in new.items():
             runs[t] = pd.concat([runs[t], df], ignore_index=True)
         added += want
-        surfaces = {t: (Surface(t, m.effect, runs[t], plan.bench_conditions(t), plan.quick, extra_strengths=added)
+        surfaces = {t: (Surface(t, m.effect, runs[t], plan.bench_conditions(t), plan.quick, extra_strengths=added,
+                                base_effects=plan.base_effects, base_parameters=plan.base_parameters)
                         if t in cheap else m.surfaces[t]) for t in data}
         if not all(s.usable for s in surfaces.values()):
             break  # a refinement run failed: keep the last usable surfaces

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.interpolate import PchipInterpolator
@@ -196,11 +196,24 @@ class Plan:
     effects: tuple
     quick: bool
     fidelity: str = REPOSE_FIDELITY  # the repose bench's preset (its numerics)
+    # The model the candidates are added to (a material card's: zbgym diagnose --material):
+    # its effects, on in every run, and its contact parameters, all but each test's own.
+    # Empty: the study's sphere, the bench's defaults.
+    base_effects: dict = field(default_factory=dict)
+    base_parameters: dict = field(default_factory=dict)
 
     def runs_per_node(self, effect: str, test: str) -> int:
         cal = CALIBRATION[test]
-        random = effect != "none" and EFFECTS[effect].random
+        random = (effect != "none" and EFFECTS[effect].random) or any(EFFECTS[e].random for e in self.base_effects)
         return (cal.random_seeds or SEEDS) if random else cal.seeds
+
+    def _parameter_sets(self, test: str) -> list[dict]:
+        cal = CALIBRATION[test]
+        others = {k: v for k, v in self.base_parameters.items() if k != cal.parameter}
+        return [{**others, cal.parameter: float(v)} for v in cal.grid(self.quick)]
+
+    def _effect_set(self, effect: str | None = None, strength: float = 0.0) -> dict:
+        return dict(self.base_effects) if effect is None else {**self.base_effects, effect: float(strength)}
 
     def seeds(self, test: str, k: int) -> list[list[int]]:
         """k seeds for each of the test's conditions (condition_seeds), in their order."""
@@ -212,11 +225,11 @@ class Plan:
     def calls(self):
         """(test, parameter sets, effect sets, seeds) of every sweep call."""
         for test in self.tests:
-            cal = CALIBRATION[test]
-            params = [{cal.parameter: float(v)} for v in cal.grid(self.quick)]
+            params = self._parameter_sets(test)
             groups = {}
             for effect in ("none", *self.effects):
-                sets = [{}] if effect == "none" else [{effect: s} for s in strength_nodes(effect, self.quick, test)]
+                sets = ([self._effect_set()] if effect == "none" else
+                        [self._effect_set(effect, s) for s in strength_nodes(effect, self.quick, test)])
                 groups.setdefault(self.runs_per_node(effect, test), []).extend(sets)
             for k, sets in groups.items():
                 yield test, params, sets, self.seeds(test, k)
@@ -227,8 +240,8 @@ class Plan:
         for test in self.tests:
             cal = CALIBRATION[test]
             if not cal.costly:
-                yield (test, [{cal.parameter: float(v)} for v in cal.grid(self.quick)],
-                       [{effect: float(s)} for s in strengths], self.seeds(test, self.runs_per_node(effect, test)))
+                yield (test, self._parameter_sets(test), [self._effect_set(effect, s) for s in strengths],
+                       self.seeds(test, self.runs_per_node(effect, test)))
 
     def runs(self, calls=None) -> int:
         """Bench runs of `calls` (as calls() or refinement_calls() yield them; default every call)."""
@@ -281,9 +294,14 @@ class Surface:
     """Mean and scatter of one test's observable at its simulated conditions, against the
     calibrated parameter (on its axis) and one effect's strength."""
 
-    def __init__(self, test: str, effect: str, runs, conditions: list[dict], quick: bool, extra_strengths=()):
+    def __init__(self, test: str, effect: str, runs, conditions: list[dict], quick: bool, extra_strengths=(),
+                 base_effects: dict | None = None, base_parameters: dict | None = None):
         """`conditions`: the bench conditions simulated (Plan.bench_conditions);
-        `extra_strengths`: strength nodes beyond the grid's (Plan.refinement_calls)."""
+        `extra_strengths`: strength nodes beyond the grid's (Plan.refinement_calls);
+        `base_effects`, `base_parameters`: the model every run of the diagnosis starts from
+        (Plan.base_effects, Plan.base_parameters); runs of another base model are left out."""
+        base = dict(base_effects or {})
+        fixed = {k: v for k, v in (base_parameters or {}).items() if k != CALIBRATION[test].parameter}
         cal = CALIBRATION[test]
         self.test, self.effect, self.cal = test, effect, cal
         self.keys = [condition_key(test, c) for c in conditions]
@@ -302,10 +320,18 @@ class Surface:
         node_s, node_t = {}, {}
         for text in ok["effects"].unique():
             effects = json.loads(text)
+            if any(effects.get(k) != v for k, v in base.items()):
+                node_s[text] = None  # a run of another base model
+                continue
+            effects = {k: v for k, v in effects.items() if k not in base}
             node_s[text] = (where_s.get(0.0) if not effects else
                             where_s.get(float(effects[effect])) if set(effects) == {effect} else None)
         for text in ok["parameters"].unique():
-            t = float(cal.to_axis(json.loads(text)[cal.parameter]))
+            given = json.loads(text)
+            if any(given.get(k) != v for k, v in fixed.items()):
+                node_t[text] = None
+                continue
+            t = float(cal.to_axis(given[cal.parameter]))
             j = int(np.argmin(np.abs(self.theta_nodes - t)))
             node_t[text] = j if abs(self.theta_nodes[j] - t) <= 1e-9 else None
         conditions_of = zip(*(ok[k].to_numpy(dtype=float).tolist() for k in experiment_conditions(test)))
