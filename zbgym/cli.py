@@ -212,14 +212,7 @@ def cmd_synth(a) -> int:
         raise UsageError("synth needs the model: --effect NAME[=S] (or none) and/or --material FILE")
     effects = _synth_effects(a.effect) if a.effect else {}
     parameters = _numbers(_pairs(a.set, "--set"), "--set")
-    material = None
-    if a.material:
-        from .material import MaterialError, load_material
-
-        try:
-            material = load_material(a.material)
-        except MaterialError as err:
-            raise UsageError(str(err)) from None
+    material = _card(a.material) if a.material else None
     tests = [t.strip() for t in a.tests.split(",") if t.strip()]
     repeats = _whole(a.repeats, "--repeats", 1, 100)
     seed = _whole(a.seed, "--seed", 0)
@@ -269,12 +262,7 @@ def cmd_bench(a) -> int:
     conds = _numbers(_pairs(a.condition, "--condition"), "--condition")
     extra = {"effects": _numbers(_pairs(a.effect, "--effect"), "--effect")}
     if a.material:
-        from .material import MaterialError, load_material
-
-        try:
-            extra["material"] = load_material(a.material)  # warns here, once, if the card does not fit
-        except MaterialError as err:
-            raise UsageError(str(err)) from None
+        extra["material"] = _card(a.material)
     if a.fidelity is not None:
         if a.bench != "repose":
             raise UsageError("--fidelity applies to the repose bench only")
@@ -311,6 +299,17 @@ def cmd_bench(a) -> int:
     return 0
 
 
+def _card(path):
+    """The material card at `path` (bad input: a UsageError); it warns here, once, naming the
+    tests it does not fit."""
+    from .material import MaterialError, load_material
+
+    try:
+        return load_material(path)
+    except MaterialError as err:
+        raise UsageError(str(err)) from None
+
+
 def _check_writable(path):
     """Fail before a long run, not after it, when the picture cannot be written."""
     from pathlib import Path
@@ -336,14 +335,7 @@ def cmd_diagnose(a) -> int:
     seed = _whole(a.seed, "--seed", 0)
     noise = _numbers(_pairs(a.noise_sd, "--noise-sd"), "--noise-sd")
     tests = None if a.tests is None else [t.strip() for t in a.tests.split(",") if t.strip()]
-    material = None
-    if a.material:
-        from .material import MaterialError, load_material
-
-        try:
-            material = load_material(a.material)
-        except MaterialError as err:
-            raise UsageError(str(err)) from None
+    material = _card(a.material) if a.material else None
     if a.plan:
         return _diagnosis_plan(a, table, effects, tests, budget, workers, material)
     try:
@@ -535,7 +527,7 @@ def _export_deck(a) -> int:
     from pathlib import Path
 
     from .decks import BENCHES, bench_deck
-    from .material import MaterialError, load_material
+    from .material import MaterialError
 
     if a.bench not in BENCHES:
         raise UsageError(f"--bench {a.bench!r}: decks are written for {', '.join(BENCHES)}")
@@ -548,8 +540,9 @@ def _export_deck(a) -> int:
         raise UsageError(f"--out {a.out}: its parent folder does not exist")
     seed = _whole(a.seed, "--seed", 0)
     conds = _numbers(_pairs(a.condition, "--condition"), "--condition")
+    card = _card(a.material)
     try:
-        deck = bench_deck(load_material(a.material), a.bench, conds, seed)
+        deck = bench_deck(card, a.bench, conds, seed)
     except (MaterialError, ValueError) as err:
         raise UsageError(str(err)) from None
     files = deck.write(out)
