@@ -295,3 +295,34 @@ def test_diagnose_from_a_card_adds_the_candidates_to_its_model(tmp_path):
     runs = pd.read_csv(tmp_path / "d" / "runs" / "drop.csv")
     assert all(json.loads(e).get("air_drag") == 0.4 for e in runs["effects"])
     assert all(json.loads(p)["mu_s_pw"] == 0.5 for p in runs["parameters"])
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--bench", "slip", "--out", "D"], "decks are written for drop, roll"),
+    (["--bench", "drop"], "--bench needs --out DIR"),
+    (["--bench", "drop", "--out", "FILE"], "exists and is not a folder"),
+    (["--bench", "drop", "--out", "D", "--seed", "-1"], "--seed must be a whole number >= 0"),
+    (["--bench", "drop", "--out", "D", "--condition", "bogus=1"], "unknown condition 'bogus'"),
+    (["--bench", "drop", "--out", "D", "--condition", "drop_height_mm=9000"], "drop_height_mm"),
+    (["--condition", "drop_height_mm=40"], "--condition applies with --bench only"),
+])
+def test_bad_deck_options_are_one_line_exit_2(extra, message, tmp_path, capsys):
+    card = MaterialCard(dict(STUDY_CALIBRATED)).save(tmp_path / "m.json")
+    (tmp_path / "FILE").write_text("")
+    extra = [str(tmp_path / x) if x in ("D", "FILE") else x for x in extra]
+    rc, _, err = _cli(["export", "lammps", str(card), *extra], capsys)
+    assert rc == 2 and message in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "D").exists()
+
+
+def test_a_bad_card_for_diagnose_or_synth_is_exit_2(tmp_path, capsys):
+    bad = tmp_path / "m.json"
+    bad.write_text('{"format": "zbgym-material/1", "parameters": {}}')
+    for args in (["diagnose", str(tmp_path / "x.csv"), "--material", str(bad)],
+                 ["synth", "--material", str(bad), "--out", str(tmp_path / "s.csv")]):
+        if args[0] == "diagnose":
+            from zbgym.measurements import study_measurements, write_measurements
+
+            write_measurements(study_measurements(), tmp_path / "x.csv")
+        rc, _, err = _cli(args, capsys)
+        assert rc == 2 and "lacks the parameters" in err, err

@@ -266,17 +266,18 @@ def _fit(stages, fixed: dict, spec: dict, results_stages, evaluator, show) -> di
     random_granule = any(EFFECTS[e].random for e in fx)
     tasks = fit_tasks(stages, card, fx, random_granule, spec["fit_runs"], SEED_STRIDE * spec["seed"])
     flat = [t for ts in tasks.values() for t in ts]
-    bar = None
+    bar, told = None, evaluator.on_row
     if show and flat:
         from tqdm import tqdm
 
         bar = tqdm(total=len(flat), desc="fit at the card's values", unit=" run", file=sys.stderr)
+        evaluator.on_row = lambda row: bar.update(1)  # as each run lands (a pile takes minutes)
     rows = {}
     try:
         done = evaluator.run(flat)  # one batch: the pool runs them all at once
     finally:
+        evaluator.on_row = told
         if bar is not None:
-            bar.update(len(flat))
             bar.close()
     k = 0
     for test, ts in tasks.items():
