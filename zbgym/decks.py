@@ -271,12 +271,16 @@ jump SELF look
 print "zbgym: the granule still moves after {roll.MAX_TIME:g} s"
 quit 1
 label rest
-# the final contact point: the mean x of the spheres touching the sheet
+# the final contact point: the mean x of the spheres touching the sheet; a granule at rest
+# before it is wholly past the foot (on the slope, or wedged in the corner) travelled 0
 variable touch atom "z < radius*1.01"
 variable cxa atom "x*v_touch"
+variable past atom "x-radius"
 compute cx all reduce sum v_cxa v_touch
-thermo_style custom step c_cx[1] c_cx[2]
+compute foot all reduce min v_past
+thermo_style custom step c_cx[1] c_cx[2] c_foot
 run 0 post no
+if "$(c_foot) <= 0.0 || $(c_cx[2]) < 0.5" then "print 'zbgym-observable rolling_distance_mm 0'" "quit"
 variable distance equal c_cx[1]/c_cx[2]
 print "zbgym-observable rolling_distance_mm $(v_distance*1000:%.12g)"
 """
