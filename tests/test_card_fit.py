@@ -273,6 +273,7 @@ def test_every_effect_travels_through_the_card_to_its_consumers(name, tmp_path):
     assert material_model(path, None, None) == (card.parameters, {name: 0.5})
 
 
+@pytest.mark.slow  # 16-20 s: a whole quick diagnosis
 def test_diagnose_from_a_card_adds_the_candidates_to_its_model(tmp_path):
     """A second effect on top of the first: drop data of a card's model (air drag 0.4) with
     speed-dependent restitution on top, diagnosed from the card, name the restitution and
