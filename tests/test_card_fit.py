@@ -107,6 +107,10 @@ def test_judge_meets_within_the_tolerance_or_two_standard_errors():
     j = judge("repose", 17.56, None, [19.0, 19.6, 20.4, 19.8], 0.25)  # se 0.29: z ~ 7
     assert not j["met"] and j["simulated_se"] == pytest.approx(np.std([19.0, 19.6, 20.4, 19.8], ddof=1) / 2)
     assert judge("repose", 17.56, None, [], 0.25)["met"] is None
+    # runs that barely scatter (a clump board's slip): inside the tolerance, whatever z says
+    j = judge("slip", 37.04, None, [37.02, 37.0201, 37.0199], 0.37)
+    assert j["met"] and j["judged_by"] == "tolerance" and abs(j["z"]) > 100
+    assert judge("drop", 4.69, 0.3, [5.2], 0.0469)["judged_by"] == "z"
 
 
 def test_the_repose_fit_runs_several_seeds_at_the_cards_point(tmp_path):

@@ -72,14 +72,19 @@ def fit_tasks(stages, card_parameters: dict, effects: dict, random_granule: bool
 def judge(test: str, measured: float, measured_se: float | None, values: list[float], tolerance: float) -> dict:
     """The entry of one test: simulated mean and its standard error, z, met."""
     if not values:
-        return {"simulated": None, "simulated_se": None, "runs": 0, "difference": None, "z": None, "met": None}
+        return {"simulated": None, "simulated_se": None, "runs": 0, "difference": None, "z": None, "met": None,
+                "judged_by": None}
     mean = float(np.mean(values))
     se = float(np.std(values, ddof=1) / math.sqrt(len(values))) if len(values) > 1 else None
     diff = mean - measured
     var = (se or 0.0) ** 2 + (measured_se or 0.0) ** 2
     z = diff / math.sqrt(var) if var > 0 else None
-    met = abs(diff) <= tolerance or (z is not None and abs(z) <= Z_MET)
-    return {"simulated": mean, "simulated_se": se, "runs": len(values), "difference": diff, "z": z, "met": bool(met)}
+    within = abs(diff) <= tolerance
+    met = within or (z is not None and abs(z) <= Z_MET)
+    # What decided: the tolerance where the difference lies inside it (a z of runs that barely
+    # scatter, a clump board's slip, says nothing more), else z.
+    return {"simulated": mean, "simulated_se": se, "runs": len(values), "difference": diff, "z": z, "met": bool(met),
+            "judged_by": "tolerance" if within or z is None else "z"}
 
 
 def fit_status(stages, rows: dict, tolerances: dict, effects: dict, spreads: dict | None = None,
@@ -117,7 +122,10 @@ def describe(t: dict) -> str:
     if t.get("simulated") is None:
         return f"{t['test']}: not judged ({t.get('reason', 'no run at the card')})"
     sim = f"{t['simulated']:.4g}" + (f" +- {t['simulated_se']:.2g}" if t.get("simulated_se") else "")
-    z = f", z = {t['z']:.1f}" if t.get("z") is not None else ""
+    if t.get("judged_by") == "tolerance":
+        z = f", {'within' if t['met'] else 'outside'} its tolerance {t['tolerance']:.3g}"
+    else:
+        z = f", z = {t['z']:.1f}" if t.get("z") is not None else ""
     verdict = "met" if t["met"] else "not met"
     return (f"{t['test']}: simulated {sim} {unit} at the card ({t['runs']} run{'s' if t['runs'] != 1 else ''}) "
             f"against {t['measured']['mean']:.4g} measured{z}, {verdict}")
