@@ -373,6 +373,7 @@ def _surrogate(args):
                           timeout=600, cwd=script.parents[1])
 
 
+@pytest.mark.slow  # about 26 s: two whole surrogate studies in subprocesses
 def test_surrogate_script_json_and_its_determinism(tmp_path):
     """The surrogate Repose comparison (scripts/surrogate_repose.py) on the shipped reference:
     its --json shape, errors that are errors, and the same numbers from one or two processes."""

@@ -106,6 +106,7 @@ def test_the_decomposition_profile_times_two_beds_that_do_not_interact():
         assert all(len(v) == 1 and np.isfinite(v[0]) and v[0] > 0 for v in rates.values())
 
 
+@pytest.mark.slow  # about 40 s: compiles a counted copy of the kernel
 def test_the_counted_kernel_ends_on_the_kernels_bits_and_its_counters_add_up():
     import numba
 
