@@ -15,8 +15,8 @@ a size spread's diameter) is drawn as the bench draws it for `seed`, so the deck
 same granule as `zbgym bench drop --material CARD --seed N`. What LAMMPS cannot express is
 named in the deck's comments and returned as `notes`.
 
-Tested against zbgym's benches (tests/test_vs_lammps.py): the drop of a sphere card and of a
-shape card, the roll of a sphere card.
+Tested against zbgym's benches (tests/test_vs_lammps.py): the drop and the roll of a sphere
+card and of a shape card (the measured gaps: docs/calibration.md).
 """
 from __future__ import annotations
 

@@ -106,13 +106,11 @@ def contact_laws(card: MaterialCard, r: float) -> tuple[str, str]:
 
 
 def lammps_lines(card: MaterialCard) -> str:
-    notes = unsupported(card)
+    unsupported(card)  # refuses what has no line here; its notes are the comments below
     if card.law.damping != "coeff_restitution":
         raise MaterialError(f"export lammps: damping {card.law.damping} has no LAMMPS line here; "
                             "only coeff_restitution (a bench deck approximates it: --bench)")
-    del notes
     g = card.granule
-    p = card.parameters
     m, w = g.material, card.wall
     r = g.diameter / 2
     pair, wall = contact_laws(card, r)
