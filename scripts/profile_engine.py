@@ -44,18 +44,10 @@ alone; it checks that no pair or near-wall entry joins the two beds. docs/engine
 
     python scripts/profile_engine.py --decomposition --particles 4000 --steps 1000 --repeats 8 [--json]
 
---regions runs the settled bed on a copy of the kernel with cycle counters in its three
-parallel passes (zbgym.verify.regions): each pass's wall time and each thread's busy time in
-it, per step, on 1 and 2 threads; a thread's wall less busy is its wait for the other.
+--regions runs the settled bed with the kernel's own pass counters on (zbgym.verify.regions):
+each pass's wall time per step, on 1 and 2 threads.
 
     python scripts/profile_engine.py --regions [--particles 4000] [--steps 20000] [--repeats 5] [--json]
-
---pair-pass takes the pair forces' pass apart (zbgym.verify.pair_pass): the settled bed's force
-evaluation on the kernel and on copies with the vectorised law, the copy of its results, the
-gather of its inputs, the clearing of pairs leaving contact and the whole pass taken out in
-turn (--repeats alternating rounds); each part's cost is the difference of two stages.
-
-    python scripts/profile_engine.py --pair-pass [--particles 4000] [--repeats 5] [--threads T] [--json]
 """
 from __future__ import annotations
 
@@ -66,7 +58,7 @@ import sys
 import numba
 import numpy as np
 
-from zbgym.verify import pair_pass, profile, regions
+from zbgym.verify import profile, regions
 
 
 def _pairs(items, option) -> dict:
@@ -81,11 +73,9 @@ def _pairs(items, option) -> dict:
 
 
 def _show_regions(result):
-    print(f"the settled bed, {result['particles']} granules, {result['steps']} steps; us per step, "
-          "each pass's wall time (each thread's busy time in it):")
+    print(f"the settled bed, {result['particles']} granules, {result['steps']} steps; us per step, each pass's wall time:")
     for r in result["rounds"]:
-        cells = [f"{name} {v['wall_us']:.0f} ({'/'.join(f'{b:.0f}' for b in v['busy_us'])})"
-                 for name, v in r["passes"].items()]
+        cells = [f"{name} {us:.0f}" for name, us in r["passes_us"].items()]
         print(f"  {r['threads']} thread{'s' if r['threads'] > 1 else ' '}  {r['particle_steps_per_s'] / 1e6:5.2f} M  "
               f"step {r['step_us']:5.0f}:  " + ",  ".join(cells) +
               f",  rest of kernel {r['kernel_outside_passes_us']:.0f},  outside it {r['outside_kernel_us']:.0f}")
@@ -130,28 +120,9 @@ def main(argv=None) -> int:
                     help="the second thread's gain on one bed of 2 x --particles and on two beds of --particles side "
                          "by side, one per thread (--repeats rounds)")
     ap.add_argument("--regions", action="store_true",
-                    help="each parallel pass's wall time and each thread's busy time in it, 1 and 2 threads "
-                         "(--repeats times; a counted copy of the kernel, compiled on start)")
-    ap.add_argument("--pair-pass", action="store_true",
-                    help="the pair forces' pass taken apart: copies of the kernel without the law, the copy of its "
-                         "results, the gather, the clearing and the pass (--repeats rounds; compiled on start)")
+                    help="each pass's wall time, 1 and 2 threads (--repeats times; the kernel's own counters)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
-    if a.pair_pass:
-        if not (a.particles >= 8 and a.repeats >= 1):
-            print("error: --particles must be >= 8 and --repeats >= 1", file=sys.stderr)
-            return 2
-        if a.threads:
-            numba.set_num_threads(a.threads)
-        result = pair_pass.pair_pass(a.particles, a.repeats, log=(lambda m: None) if a.json else print)
-        if a.json:
-            print(json.dumps(result))
-        else:
-            print(f"the settled bed, {a.particles} granules ({result['pairs']} pairs, {result['contacts']} in contact), "
-                  f"{numba.get_num_threads()} thread(s): a force evaluation {result['evaluation_us']:.0f} us, of which")
-            for name, us in result["part_us"].items():
-                print(f"  {name:58s} {us:6.0f} us  ({100 * us / result['evaluation_us']:4.1f} %)")
-        return 0
     if (a.regions or a.processes or a.decomposition) and not (a.particles >= 8 and a.steps >= 100 and a.repeats >= 1):
         print("error: --particles must be >= 8, --steps >= 100 and --repeats >= 1", file=sys.stderr)
         return 2

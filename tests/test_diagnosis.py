@@ -687,13 +687,14 @@ def test_a_false_alarm_study_draws_only_none_and_gives_each_rate_an_exact_interv
 @pytest.mark.parametrize("quick", [True, False])
 @pytest.mark.parametrize("effect", list(ALL_EFFECTS))
 def test_a_verdict_the_blind_checks_cannot_trust_is_flagged(effect, quick):
-    from zbgym.diagnosis import NEEDS_REPOSE, verdict_notes
+    from zbgym.diagnosis import verdict_notes
     from zbgym.diagnosis.surface import strength_nodes
+    from zbgym.effects import EFFECTS
 
-    assert set(NEEDS_REPOSE) <= set(ALL_EFFECTS) and verdict_notes(None, ["drop"], quick) == []
+    assert verdict_notes(None, ["drop"], quick) == []
     strong = {"effect": effect, "strength": 0.9}
     flagged = verdict_notes(strong, ["drop", "roll"], quick)
-    assert len(flagged) == (effect in NEEDS_REPOSE)
+    assert len(flagged) == EFFECTS[effect].needs_repose
     if flagged:
         assert effect in flagged[0] and "--tests drop,roll,repose" in flagged[0]
     assert verdict_notes(strong, ["drop", "roll", "repose"], quick) == []

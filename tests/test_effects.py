@@ -8,7 +8,7 @@ import pytest
 from zbgym import effects
 from zbgym.benches import BENCHES
 from zbgym.granule import Granule
-from zbgym.study import GRANULE, GRANULE_DIAMETER, STUDY_GRANULE
+from zbgym.study import GRANULE, GRANULE_DIAMETER, STUDY_CALIBRATED, STUDY_GRANULE
 
 # Repose at `tiny` is too small for a real pile, but it runs every phase of the procedure.
 KW = {"repose": {"fidelity": "tiny"}}
@@ -113,3 +113,72 @@ def test_adhesion_without_jkr_is_refused():
 
     with pytest.raises(ValueError, match="jkr"):
         drop.run(granule=replace(STUDY_GRANULE, work_of_adhesion=0.01))
+
+
+# -- the declarations: every consumer reads them ---------------------------------------------
+@pytest.mark.parametrize("effect", sorted(effects.EFFECTS))
+def test_every_declared_effect_is_handled_by_every_consumer(effect, tmp_path):
+    from zbgym.diagnosis import verdict_notes
+    from zbgym.diagnosis.surface import strength_nodes
+    from zbgym.dem import EngineConfig
+    from zbgym.material import MaterialCard, load_material
+
+    e = effects.EFFECTS[effect]
+    # apply: the declared change happens, at the declared physical value, and nothing at S = 0.
+    g, c = effects.apply({effect: 0.5}, STUDY_GRANULE, None)
+    assert (g, c) != (STUDY_GRANULE, EngineConfig())
+    assert effects.apply({e.parameter: e.physical(0.5)}, STUDY_GRANULE, None) == (g, c)
+    assert effects.apply({effect: 0.0}, STUDY_GRANULE, None) == (STUDY_GRANULE, EngineConfig())
+    # the diagnosis: its grids are the declaration's; a verdict is flagged as declared.
+    full, quick = e.strengths
+    assert strength_nodes(effect, False) == full and strength_nodes(effect, True) == quick
+    notes = verdict_notes({"effect": effect, "strength": 0.9}, ["drop", "roll"], False)
+    assert any("without the repose" in n for n in notes) == e.needs_repose
+    # the material card: a card with the effect carries its granule and law, and reloads equal.
+    card = MaterialCard(dict(STUDY_CALIBRATED), effects={effect: 0.5})
+    assert (card.granule, card.law) == (g, c.law) and card.drag_coefficient == c.body_forces.drag_coefficient
+    again = load_material(card.save(tmp_path / "card.json"), warn=False)
+    assert (again.effects, again.granule, again.law) == (card.effects, card.granule, card.law)
+
+
+# A seventh effect, declared here and nowhere else (docs/effects.md, "Adding an effect"): a
+# denser gas around the granules, which acts through the drag.
+def _heavier_air(value, change):
+    from dataclasses import replace
+
+    return replace(change, forces=replace(change.forces, air_density=value))
+
+
+@pytest.fixture
+def seventh_effect():
+    e = effects.register(effects.Effect("dense_air", "air_density", "kg/m^3", 1.204, 100.0,
+                                        "a denser gas around the granules", _heavier_air))
+    yield e
+    effects.unregister(e.name)
+
+
+def test_an_effect_declared_in_a_test_module_reaches_the_benches_the_diagnosis_and_the_card(seventh_effect, tmp_path):
+    from zbgym.benches import drop
+    from zbgym.diagnosis.surface import strength_nodes
+    from zbgym.material import MaterialCard, load_material
+
+    on = {"air_drag": 0.5, "dense_air": 0.5}
+    g, config = effects.apply(on, STUDY_GRANULE, None)
+    assert config.body_forces.air_density == pytest.approx(seventh_effect.physical(0.5))
+    # Drag grows with the gas's density: the rebound falls further.
+    assert drop.run(seed=0, effects=on).value < drop.run(seed=0, effects={"air_drag": 0.5}).value
+    assert effects.resolve({"air_density": 50.0}) == {"dense_air": pytest.approx((50.0 - 1.204) / (100.0 - 1.204))}
+    assert strength_nodes("dense_air", True) == effects.STRENGTHS[1]
+    card = MaterialCard(dict(STUDY_CALIBRATED), effects=on)
+    assert load_material(card.save(tmp_path / "card.json"), warn=False).effects == on
+    with pytest.raises(ValueError, match="already declared"):
+        effects.register(seventh_effect)
+    with pytest.raises(ValueError, match="ascend within"):
+        effects.register(effects.Effect("bad", "bad_p", "", 0.0, 1.0, "", _heavier_air, strengths=((0.5, 0.2), (1.0,))))
+
+
+def test_a_card_with_the_seventh_effect_runs_it(seventh_effect):
+    from zbgym.material import MaterialCard
+
+    card = MaterialCard(dict(STUDY_CALIBRATED), effects={"air_drag": 0.5, "dense_air": 0.5})
+    assert card.engine_config().body_forces.air_density == pytest.approx(seventh_effect.physical(0.5))

@@ -175,3 +175,10 @@ def test_effects_resolve_by_strength_or_physical_parameter():
         effects.resolve({"shape": 1.5})
     with pytest.raises(ValueError, match="given twice"):
         effects.resolve({"air_drag": 0.5, "drag_coefficient": 1.0})
+
+
+def test_every_effect_on_reproduces_the_stored_kernel_bit_for_bit():
+    from . import kernel_cases
+
+    stored = json.loads((Path(__file__).parent / "data" / "kernel_reference.json").read_text())
+    assert kernel_cases.compute() == stored

@@ -106,60 +106,30 @@ def test_the_decomposition_profile_times_two_beds_that_do_not_interact():
         assert all(len(v) == 1 and np.isfinite(v[0]) and v[0] > 0 for v in rates.values())
 
 
-@pytest.mark.slow  # about 40 s: compiles a counted copy of the kernel
-def test_the_counted_kernel_ends_on_the_kernels_bits_and_its_counters_add_up():
-    import numba
-
+@pytest.mark.parametrize("parallel", [False, True])
+def test_a_profiled_run_ends_on_the_kernels_bits_and_its_counters_add_up(parallel):
+    from zbgym.dem import EngineConfig
     from zbgym.verify import regions
 
-    threads, before = min(2, numba.config.NUMBA_NUM_THREADS), numba.get_num_threads()
-    numba.set_num_threads(threads)
-    try:
-        plain, counted = bed_simulation(300), bed_simulation(300)
-        for sim in (plain, counted):
-            sim.run_for(0.02)
-        busy, wall = regions.count(counted)
-        plain.run(300)
-        counted.run(300)
-    finally:
-        numba.set_num_threads(before)
+    plain, counted = (bed_simulation(300, config=EngineConfig(parallel=parallel)) for _ in range(2))
+    for sim in (plain, counted):
+        sim.run_for(0.02)
+    wall = regions.count(counted)
+    plain.run(300)
+    counted.run(300)
     for name in ("b_pos", "b_vel", "b_angmom", "pair_hist", "pair_out"):
         assert np.array_equal(getattr(plain, name), getattr(counted, name)), name
     assert counted.steps == plain.steps and counted.n_rebuilds == plain.n_rebuilds
     passes = wall[:len(regions.PASSES)]
-    assert (passes > 0).all() and passes.sum() < wall[regions.KERNEL]
-    # Each thread works within each pass; every thread that ran was counted, and no other.
-    assert (busy[:threads, :len(regions.PASSES)] > 0).all()
-    assert (busy[:threads, :len(regions.PASSES)] <= passes).all()
-    assert not busy[threads:].any()
-
-
-def test_the_counted_kernel_refuses_a_kernel_without_its_anchors(monkeypatch):
-    from zbgym.verify import regions
-
-    monkeypatch.setattr(regions, "_COUNTED", None)
-    monkeypatch.setattr(regions, "_EDITS", regions._EDITS + (("no such line in kernels.py\n", ""),))
-    with pytest.raises(RuntimeError, match="no such line"):
-        regions.counted_kernel()
-
-
-def test_the_pair_pass_stages_take_out_one_part_each_and_refuse_a_kernel_without_their_anchors(monkeypatch):
-    from zbgym.verify import pair_pass
-
-    sources = pair_pass.stage_sources()
-    assert len(sources) == len(pair_pass.STAGES)
-    # Each stage removes what the stage before kept: no two sources are alike, and the first no
-    # longer calls the law where the kernel does, the last has no pair loop left.
-    assert len(set(sources)) == len(sources)
-    assert "common_law_chunk(chunk, part" not in sources[0]
-    assert "for part in prange(n_parts):" not in sources[-1]
-    monkeypatch.setattr(pair_pass, "STAGES", pair_pass.STAGES + (("nothing", (("no such line in kernels.py\n", "", 1),)),))
-    with pytest.raises(RuntimeError, match="no such line"):
-        pair_pass.stage_sources()
+    # Every pass but a call's first drift (which the fused drift replaces within a call) ran
+    # at every step; the passes lie within the calls.
+    assert (passes[1:] > 0).all() and passes.sum() < wall[regions.P_KERNEL]
+    plain.profile_wall[:] = 0
+    plain.run(10)
+    assert not plain.profile_wall.any()  # not profiling: no counter moves
 
 
 @pytest.mark.parametrize("argv, names", [
-    (["--pair-pass", "--repeats", "0"], "--repeats"),
     (["--regions", "--steps", "50"], "--steps"),
     (["--regions", "--repeats", "0"], "--repeats"),
     (["--processes", "--particles", "4"], "--particles"),

@@ -4,7 +4,12 @@ An effect has a strength S in [0, 1] (0 = absent, the study's sphere model) mapp
 onto a documented physical range, and is set either way: `{"air_drag": 0.5}` or by its
 physical parameter, `{"drag_coefficient": 5.0}`. `apply` turns a set of effects into the
 granule description and engine settings every bench takes, so an effect acts the same way in
-all four benches. Adding an effect is one `Effect` entry here.
+all four benches. An effect is one `Effect` declaration: its physical parameter and range,
+how it changes the granule, the contact law or the body forces (`change`), the strengths the
+diagnosis simulates it at, whether the diagnosis needs the repose to trust it, and whether it
+is nested. `apply`, the diagnosis, the synthesis and the material card read only those;
+`register` adds one (docs/effects.md shows a worked example, tests/test_effects.py checks
+every declared effect against every consumer).
 
 | effect | physical parameter(s) at S = 1 | what changes |
 |---|---|---|
@@ -32,9 +37,28 @@ effect's flag this way).
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Callable
 
 from .dem import EngineConfig
 from .granule import Granule
+
+# The diagnosis's strength grids (full, quick): the default, and one for an effect that is
+# not nested and moves most near S = 0 (a node at 0.05: a clump's mean rebound falls from the
+# sphere's to a third of it already at S = 0.05 and then barely moves, so nodes from 0.25 up
+# would misplace a weak shape).
+STRENGTHS = ((0.25, 0.5, 0.75, 1.0), (0.5, 1.0))
+LOW_STRENGTHS = ((0.05, 0.25, 0.5, 0.75, 1.0), (0.05, 0.25, 0.5, 1.0))
+CLUMP_SPHERES = 3
+
+
+@dataclass(frozen=True)
+class Change:
+    """What an effect changes, as the benches take it: the granule, the contact law, the
+    body forces (each replaced by `change`)."""
+
+    granule: Granule
+    law: object  # dem.ContactLaw
+    forces: object  # dem.BodyForces
 
 
 @dataclass(frozen=True)
@@ -45,11 +69,18 @@ class Effect:
     low: float  # its value at S = 0
     high: float  # its value at S = 1
     description: str
+    # change(physical value, Change) -> Change: the effect switched on at that value.
+    change: Callable
     # Draws something new per repeat (a shape's orientation, a size): a model with it on has
     # run-to-run scatter even for one granule.
     random: bool = False
     # S -> 0 gives back the sphere model continuously (False: any S > 0 switches a model).
     nested: bool = True
+    # The strengths the diagnosis simulates (full grid, quick grid), each ascending in (0, 1].
+    strengths: tuple = STRENGTHS
+    # The blind checks could not tell it from noise without the repose (docs/diagnosis.md,
+    # "False alarms"): a verdict for it without a repose measurement is flagged.
+    needs_repose: bool = False
 
     def physical(self, strength: float) -> float:
         return self.low + strength * (self.high - self.low)
@@ -58,25 +89,58 @@ class Effect:
         return (value - self.low) / (self.high - self.low)
 
 
-EFFECTS = {e.name: e for e in (
+def _law(c: Change, **fields) -> Change:
+    coefficients = {**c.law.coefficients, **fields.pop("coefficients", {})}
+    return replace(c, law=replace(c.law, coefficients=coefficients, **fields))
+
+
+EFFECTS: dict[str, Effect] = {}
+
+
+def register(effect: Effect) -> Effect:
+    """Add an effect to the catalogue (every consumer reads it from there); its name and
+    physical parameter must be new."""
+    if effect.name in EFFECTS or effect.parameter in _BY_PARAMETER:
+        raise ValueError(f"effect {effect.name!r} or its parameter {effect.parameter!r} is already declared")
+    for grid in effect.strengths:
+        if not grid or list(grid) != sorted(set(grid)) or not (0.0 < grid[0] and grid[-1] <= 1.0):
+            raise ValueError(f"effect {effect.name}: a strength grid must ascend within (0, 1], got {grid}")
+    EFFECTS[effect.name] = effect
+    _BY_PARAMETER[effect.parameter] = effect
+    return effect
+
+
+def unregister(name: str) -> None:
+    """Take a registered effect out again (a test's own effect)."""
+    effect = EFFECTS.pop(name)
+    del _BY_PARAMETER[effect.parameter]
+
+
+_BY_PARAMETER: dict[str, Effect] = {}
+for _effect in (
     Effect("shape", "aspect_ratio", "", 1.0, 2.0,
            "multi-sphere clump (3 spheres on a line) of length/width 1 + S, random orientation per repeat",
-           random=True, nested=False),
+           lambda v, c: replace(c, granule=replace(c.granule, aspect_ratio=v, spheres=CLUMP_SPHERES)),
+           random=True, nested=False, strengths=LOW_STRENGTHS),
     Effect("size_spread", "size_sd", "", 0.0, 0.2,
-           "log-normal diameters about 5.127 mm with relative s.d. 0.2 S", random=True),
+           "log-normal diameters about 5.127 mm with relative s.d. 0.2 S",
+           lambda v, c: replace(c, granule=replace(c.granule, size_sd=v)), random=True, needs_repose=True),
     Effect("cohesion", "work_of_adhesion", "J/m^2", 0.0, 0.02,
            "JKR adhesion, work of adhesion Gamma = 0.02 S J/m^2 (EDEM surface energy Gamma / 2)",
-           nested=False),
+           lambda v, c: _law(replace(c, granule=replace(c.granule, work_of_adhesion=v)), normal="jkr"),
+           nested=False, strengths=LOW_STRENGTHS),
     Effect("restitution_speed", "speed_exponent", "", 0.0, 0.2,
-           "restitution falling with impact speed, 1 - e ~ v^(0.2 S); S = 1 is Kuwabara-Kono"),
+           "restitution falling with impact speed, 1 - e ~ v^(0.2 S); S = 1 is Kuwabara-Kono",
+           lambda v, c: _law(c, damping="power", coefficients={"speed_exponent": v})),
+    # Not nested, and its surfaces cannot start lower: with almost no damping a roll never ends.
     Effect("rolling_type_c", "rolling_damping", "", 0.0, 1.0,
            "type C (elastic-plastic spring-dashpot) rolling with damping ratio S instead of type A",
-           nested=False),
+           lambda v, c: _law(c, rolling="C", coefficients={"rolling_damping": v}), nested=False, needs_repose=True),
     Effect("air_drag", "drag_coefficient", "", 0.0, 10.0,
-           "quadratic air drag, C_d = 10 S on the equivalent sphere's frontal area"),
-)}
-CLUMP_SPHERES = 3
-_BY_PARAMETER = {e.parameter: e for e in EFFECTS.values()}
+           "quadratic air drag, C_d = 10 S on the equivalent sphere's frontal area",
+           lambda v, c: replace(c, forces=replace(c.forces, drag_coefficient=v))),
+):
+    register(_effect)
 
 
 def resolve(effects: dict | None) -> dict[str, float]:
@@ -108,23 +172,12 @@ def resolve(effects: dict | None) -> dict[str, float]:
 
 
 def apply(effects: dict | None, granule: Granule, config: EngineConfig | None) -> tuple[Granule, EngineConfig]:
-    """The granule and engine settings with the effects switched on (strength 0: unchanged)."""
-    s = {k: v for k, v in resolve(effects).items() if v > 0.0}
+    """The granule and engine settings with the effects switched on (strength 0: unchanged),
+    each by its own declared change, in the catalogue's order."""
+    strengths = resolve(effects)
     config = config or EngineConfig()
-    law, forces = config.law, config.body_forces
-    if "shape" in s:
-        granule = replace(granule, aspect_ratio=EFFECTS["shape"].physical(s["shape"]), spheres=CLUMP_SPHERES)
-    if "size_spread" in s:
-        granule = replace(granule, size_sd=EFFECTS["size_spread"].physical(s["size_spread"]))
-    if "cohesion" in s:
-        granule = replace(granule, work_of_adhesion=EFFECTS["cohesion"].physical(s["cohesion"]))
-        law = replace(law, normal="jkr")
-    if "restitution_speed" in s:
-        law = replace(law, damping="power", coefficients={
-            **law.coefficients, "speed_exponent": EFFECTS["restitution_speed"].physical(s["restitution_speed"])})
-    if "rolling_type_c" in s:
-        law = replace(law, rolling="C", coefficients={
-            **law.coefficients, "rolling_damping": EFFECTS["rolling_type_c"].physical(s["rolling_type_c"])})
-    if "air_drag" in s:
-        forces = replace(forces, drag_coefficient=EFFECTS["air_drag"].physical(s["air_drag"]))
-    return granule, replace(config, law=law, body_forces=forces)
+    c = Change(granule, config.law, config.body_forces)
+    for name, effect in EFFECTS.items():
+        if strengths.get(name, 0.0) > 0.0:
+            c = effect.change(effect.physical(strengths[name]), c)
+    return c.granule, replace(config, law=c.law, body_forces=c.forces)

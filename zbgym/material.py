@@ -87,8 +87,12 @@ class MaterialCard:
         """The caller's engine settings (or the defaults) with the card's contact law and body
         forces: the card fixes the physics, the caller the numerics."""
         config = config or EngineConfig()
-        return replace(config, law=self.law,
-                       body_forces=replace(config.body_forces, drag_coefficient=self.drag_coefficient))
+        config = replace(config, law=self.law,
+                         body_forces=replace(config.body_forces, drag_coefficient=self.drag_coefficient))
+        # Every body force the effects declare (applying them again is idempotent).
+        from . import effects as fx
+
+        return fx.apply(self.effects, self.granule, config)[1]
 
     def not_met(self) -> list[dict]:
         """The fit's entries of the tests the card does not meet (met false, or not judged)."""

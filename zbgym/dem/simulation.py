@@ -18,6 +18,7 @@ from .materials import Interaction, InteractionTable, Material, rayleigh_time_st
 from .model import M_H_ROLLING, M_H_TANGENTIAL, M_NORMAL, M_WIDTH, NORMAL_JKR, BodyForces, ContactLaw, assemble, jkr_separation_overlap
 from .neighbors import INDEX, build_pairs, cell_grid, empty_cells, incidence, morton_order, reduced_pairs, transfer_history
 from .walls import pack_walls, speed_bounds
+from .state import PROFILE_SLOT, Bodies, Law, Pairs, Settings, Spheres, Walls, Work
 
 
 class SimulationError(RuntimeError):
@@ -87,9 +88,11 @@ _ENTRIES: dict = {}
 
 def _argument_types(args) -> tuple:
     """What numba's type of each kernel argument depends on, cheaply: an array's dtype,
-    dimensions, layout, writeability and alignment; a scalar's Python type."""
+    dimensions, layout, writeability and alignment; a scalar's Python type; a record's
+    (state.Bodies, ...) type and its fields'."""
     return tuple((a.dtype.str, a.ndim, a.flags.c_contiguous, a.flags.f_contiguous, a.flags.writeable, a.flags.aligned)
-                 if isinstance(a, np.ndarray) else type(a) for a in args)
+                 if isinstance(a, np.ndarray) else (type(a), _argument_types(a)) if isinstance(a, tuple) else type(a)
+                 for a in args)
 
 
 @contextmanager
@@ -226,6 +229,10 @@ class Simulation:
         self._failed: str | None = None
         self._entry = None  # the kernel's compiled entry point, after the first call
         self._no_watch = np.zeros(kernels.WATCH_LENGTH)  # the watch argument when none is kept
+        # The passes' profile counters (state.Work.wall), filled while `profiling` is set
+        # (zbgym.verify.regions sets it).
+        self.profiling = False
+        self.profile_wall = np.zeros(PROFILE_SLOT, dtype=np.int64)
         self._watch, self._watch_body = None, -1  # run_until_apex's, for a resumed watch
         self._rebuilds_unsorted = 0
         if self.config.spatial_sort:
@@ -306,6 +313,21 @@ class Simulation:
         """Into how many parts the pair forces' rows are cut: one per thread in use."""
         return numba.get_num_threads() if self._parallel else 1
 
+    def _records(self, parts, watch_body=-1, watch=None) -> tuple:
+        """The kernel's grouped state (state.Bodies, ... Settings) from this simulation's arrays."""
+        bodies = Bodies(*(getattr(self, "b_" + f) for f in Bodies._fields))
+        spheres = Spheres(*(getattr(self, "s_" + f) for f in Spheres._fields))
+        pairs = Pairs(self.row_start, self.pair_j, self.pair_reduced, self.pair_hist, self.inc_start, self.inc_pair,
+                      self.pair_out)
+        walls = Walls(self.w_type, self.w_geom0, self.w_motion, self.w_mparam, self.w_material, self.w_now, self.w_hist,
+                      self.w_speed, self.w_tau_build, self.sw_count, self.sw_wall)
+        work = Work(self.moved_flags, self.chunk, self.chunk_pair, self.row_cut, self.row_busy,
+                    self._no_watch if watch is None else watch, self.profile_wall)
+        settings = Settings(self.dt, self.gravity, self.lo, self.hi, self.skin, self.reach, self.use_pairs,
+                            float(self.config.max_overlap_fraction), self.chunked_law, parts, watch_body,
+                            self.profiling)
+        return bodies, spheres, pairs, walls, Law(self.model, self.coef), work, settings
+
     def _kernel_call(self, n_steps, mode, watch_body=-1, watch=None):
         parts = self._parts()
         if parts > self.row_busy.shape[0]:  # the kernel cuts evenly at once (the last entry: -1 parts)
@@ -314,20 +336,7 @@ class Simulation:
             # Each part's chunk of contacts for the vectorised law (contact.common_law_chunk).
             self.chunk = np.zeros((parts, CHUNK_FIELDS * CHUNK))
             self.chunk_pair = np.zeros((parts, CHUNK), dtype=np.int64)
-        args = (
-            n_steps, mode, self.time, self.dt, self.gravity, self.b_drag,
-            self.b_pos, self.b_vel, self.b_quat, self.b_angmom, self.b_omega, self.b_mass, self.b_inv_mass,
-            self.b_inv_inertia, self.b_i_scalar, self.b_inv_i_scalar, self.b_inv_i_sphere, self.b_sph_start, self.b_force, self.b_torque,
-            self.b_status, self.b_bad_value,
-            self.s_body, self.s_offset, self.s_radius, self.s_material, self.s_pos, self.s_vel,
-            self.s_force, self.s_torque, self.s_pos_build, self.s_disp2, self.s_overlap, self.s_pos_wbuild, self.s_disp2w,
-            self.moved_flags, self.row_start, self.pair_j, self.pair_reduced, self.pair_hist, self.inc_start, self.inc_pair, self.pair_out,
-            self.w_type, self.w_geom0, self.w_motion, self.w_mparam, self.w_material, self.w_now, self.w_hist,
-            self.w_speed, self.w_tau_build, self.sw_count, self.sw_wall,
-            self.model, self.coef,
-            self.lo, self.hi, self.ncell, self.cell_size, self.skin, self.reach, self.use_pairs,
-            float(self.config.max_overlap_fraction), watch_body, self._no_watch if watch is None else watch,
-            self.chunked_law, self.chunk, self.chunk_pair, parts, self.row_cut, self.row_busy)
+        args = (n_steps, mode, self.time) + self._records(parts, watch_body, watch)
         if self._entry is None:
             key = (self._kernel.py_func.__name__, _argument_types(args))
             self._entry = _ENTRIES.get(key)

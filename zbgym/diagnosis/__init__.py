@@ -49,11 +49,6 @@ QUICK_SURFACE_DRAWS = 100
 # strength nodes, on this grid (no two nodes closer).
 REFINE_ROUNDS = 3
 REFINE_STEP = 0.01
-# Effects the blind checks could not tell from noise without the repose: from drop, roll and
-# slip, type C rolling was never found and a size spread only near S = 1 (a recalibrated
-# sphere absorbs them), and the two named 10 of the 15 false alarms on 500 files of the sphere
-# model (docs/diagnosis.md, "False alarms"). Such a verdict without the repose is flagged.
-NEEDS_REPOSE = ("rolling_type_c", "size_spread")
 
 
 def check_inputs(table, effects=None, noise_sd=None, budget=None, quick=False, tests=None,
@@ -126,13 +121,13 @@ def plan_diagnosis(table, effects=None, quick: bool = False, tests=None, fidelit
 
 def verdict_notes(winner: dict | None, tests, quick: bool) -> list[str]:
     """What to bear in mind about the winner (a ranking entry, None for the verdict none): an
-    effect the blind checks cannot trust without the repose (NEEDS_REPOSE), and a strength at
+    effect the blind checks cannot trust without the repose (Effect.needs_repose), and a strength at
     the lowest node of an effect that is not nested (no weaker one was simulated, so its
     interval is cut there: every type C false alarm of the study sat at the quick grid's 0.5)."""
     if winner is None:
         return []
     effect, notes = winner["effect"], []
-    if effect in NEEDS_REPOSE and "repose" not in tests:
+    if EFFECTS[effect].needs_repose and "repose" not in tests:
         notes.append(f"{effect}: without the repose the blind checks found it rarely or never, and it named most "
                      f"false alarms on files of the sphere model (docs/diagnosis.md, \"False alarms\"); a repose "
                      f"measurement (--tests {','.join(tests)},repose) would confirm or reject it")

@@ -100,17 +100,6 @@ CALIBRATION = {
 SUPPORTED_TESTS = tuple(CALIBRATION)
 # Diagnosed only when asked (`tests=`): a repose run costs seconds to minutes, not milliseconds.
 DEFAULT_TESTS = tuple(t for t in SUPPORTED_TESTS if t != "repose")
-STRENGTHS = (0.25, 0.5, 0.75, 1.0)
-QUICK_STRENGTHS = (0.5, 1.0)
-# Shape and cohesion are not nested in the sphere (zbgym.effects), so their surfaces start at
-# their lowest node, and they get one near 0: a clump's mean rebound falls from the sphere's to
-# a third of it already at S = 0.05 and then barely moves, so nodes from 0.25 up would misplace
-# a weak shape. (Type C rolling, not nested either, cannot: with almost no damping a roll never
-# ends.)
-_LOW_NODES = ((0.05, 0.25, 0.5, 0.75, 1.0), (0.05, 0.25, 0.5, 1.0))
-EFFECT_STRENGTHS = {"shape": _LOW_NODES, "cohesion": _LOW_NODES}
-
-
 def strength_nodes(effect: str, quick: bool, test: str | None = None) -> tuple:
     """The strengths at which the diagnosis simulates an effect (full or quick grid) in a
     test. A costly test's grid is coarser: the grid's ends in a quick run, the quick grid and
@@ -118,7 +107,7 @@ def strength_nodes(effect: str, quick: bool, test: str | None = None) -> tuple:
     one strength; a nested effect's lower end is the sphere, S = 0)."""
     if effect == "none":
         return ()
-    full, fast = EFFECT_STRENGTHS.get(effect, (STRENGTHS, QUICK_STRENGTHS))
+    full, fast = EFFECTS[effect].strengths
     grid = fast if quick else full
     if test is None or not CALIBRATION[test].costly:
         return grid
