@@ -22,7 +22,6 @@ import warnings
 
 from numba import njit
 from numba.core.errors import NumbaPerformanceWarning
-from numba.np.ufunc.parallel import _launch_threads
 
 from . import passes
 from .cycles import cycles
@@ -30,12 +29,6 @@ from .passes import flag_moved, lists_watch, scatter_chunk, shared_coefficients 
 from .rotation import quat_to_matrix  # noqa: F401 (Simulation's)
 from .state import (LEFT_DOMAIN, MOVED_FLAGS_LENGTH, NO_CONTACT, NON_FINITE, OK, OVERLAP, P_BODIES, P_DRIFT,  # noqa: F401
                     P_PAIRS, P_SUMS, P_WALLS, PAIR_OUT_WIDTH, PAIRS_MOVED, REBUILD, WALLS_MOVED, WATCHED)
-
-# The profile counters' get_thread_id is a symbol of numba's threading layer, which numba
-# registers only when it starts its threads: a kernel loaded from the cache in a process that
-# has not started them would call address 0 (a lone granule's process crashed so). Starting
-# them costs idle threads, nothing per call.
-_launch_threads()
 
 PRIME = 1  # mode: compute forces at the current state, no motion
 RESUME = 2  # mode: continue a step whose drift was done before a rebuild
