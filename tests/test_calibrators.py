@@ -20,16 +20,6 @@ def quad(x):
     return 3 + 2 * x[:, 0] - x[:, 0] ** 2 + (0.1 * x[:, 1] if x.shape[1] > 1 else 0)
 
 
-def instances(space, seed):
-    out = []
-    for name, C in CALIBRATORS.items():
-        if name == "grid" and len(space) > 1:
-            continue
-        out.append(C(space, 3.5, seed=seed))
-    out.append(GPBO(space, 3.5, seed=seed, mode="error"))
-    return out
-
-
 def drive(cal, n=14, batch=1):
     proposals = []
     while len(proposals) < n:
@@ -39,16 +29,21 @@ def drive(cal, n=14, batch=1):
     return proposals
 
 
+def _instance(name, space, seed):
+    if name == "gpbo-error":
+        return GPBO(space, 3.5, seed=seed, mode="error")
+    return CALIBRATORS[name](space, 3.5, seed=seed)
+
+
 @pytest.mark.parametrize("space", [SPACE_1D, SPACE_2D], ids=["1d", "2d"])
-@pytest.mark.parametrize("index", range(5))
-def test_contract(space, index):
-    cals = instances(space, seed=11)
-    if index >= len(cals):
-        pytest.skip("calibrator does not take this space")
-    cal = cals[index]
+@pytest.mark.parametrize("name", [*sorted(CALIBRATORS), "gpbo-error"])
+def test_contract(space, name):
+    if name == "grid" and len(space) > 1:
+        pytest.skip("grid + curve fit fits one parameter")
+    cal = _instance(name, space, 11)
     for batch in (1, 3):
-        again = instances(space, seed=11)[index]
-        props = drive(cal if batch == 1 else instances(space, seed=5)[index], 12, batch)
+        again = _instance(name, space, 11)
+        props = drive(cal if batch == 1 else _instance(name, space, 5), 12, batch)
         lo = np.array([b[0] for b in space.values()])
         hi = np.array([b[1] for b in space.values()])
         P = np.array(props)
@@ -343,7 +338,18 @@ def test_compete_json_and_resume(tmp_path):
     for r in rows.values():
         assert set(r) == {"calibrator", "env", "evals_to_target_median", "final_error_median", "vs_random_p"}
         assert r["final_error_median"] >= 0
-    assert rows[("random", "Drop")]["vs_random_p"] is None and 0 <= rows[("gpbo", "Drop")]["vs_random_p"] <= 1
+    assert rows[("random", "Drop")]["vs_random_p"] is None
+    # gpbo's p against random: the one-sided Mann-Whitney U of the two final errors per seed,
+    # recomputed from the curves the competition wrote.
+    from scipy.stats import mannwhitneyu
+
+    curves = pd.read_csv(tmp_path / "curves.csv")
+    final = curves[curves.n == curves.n.max()].sort_values("seed")
+    errs = {c: final[final.calibrator == c]["error"].tolist() for c in ("gpbo", "random")}
+    assert len(errs["gpbo"]) == len(errs["random"]) == 2
+    assert rows[("gpbo", "Drop")]["vs_random_p"] == pytest.approx(
+        mannwhitneyu(errs["gpbo"], errs["random"], alternative="less").pvalue, rel=1e-12)
+    assert rows[("gpbo", "Drop")]["final_error_median"] == pytest.approx(float(np.median(errs["gpbo"])), rel=1e-12)
     for f in ("convergence.png", "table.md", "curves.csv"):
         assert (tmp_path / f).stat().st_size > 0
     assert len(list((tmp_path / "campaigns").glob("Drop-*.csv"))) == 4

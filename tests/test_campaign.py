@@ -124,19 +124,17 @@ def _count(db: Path) -> int:
 
 
 def test_kill_9_then_resume_recomputes_nothing_and_ends_identically(tmp_path):
+    from zbgym.campaign.evaluate import KILL_AFTER_ENV
+
     args = [sys.executable, "-m", "zbgym.cli", "calibrate", *QUICK, "--tests", "drop,slip", "--json"]
     env = {**os.environ, "NUMBA_NUM_THREADS": "1"}
     killed = tmp_path / "killed"
-    proc = subprocess.Popen(args + ["--out", str(killed)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    deadline = time.time() + 240
-    while _count(killed / "campaign.sqlite") < 11 and time.time() < deadline and proc.poll() is None:
-        time.sleep(0.05)
-    assert proc.poll() is None, "the campaign ended before it could be killed"
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    # The campaign kills itself (SIGKILL) right after storing its 11th evaluation, mid-stage.
+    died = subprocess.run(args + ["--out", str(killed)], env={**env, KILL_AFTER_ENV: "11"}, capture_output=True)
+    assert died.returncode == -signal.SIGKILL
     stored = _count(killed / "campaign.sqlite")
     total = 2 * 8 + 2 + 2  # the stages, their checks, the fit at the card's values
-    assert 11 <= stored < total
+    assert stored == 11
     resumed = subprocess.run(args + ["--out", str(killed), "--resume"], env=env, capture_output=True, text=True)
     assert resumed.returncode == 0, resumed.stderr
     r1 = json.loads(resumed.stdout)

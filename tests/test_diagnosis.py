@@ -761,7 +761,7 @@ def test_the_winners_strength_is_refined_off_the_quick_grid(tmp_path, monkeypatc
     # quick grid's strength nodes (0, 0.5, 1): interpolated between them the surfaces read
     # 0.115 with an interval that misses the truth. With nodes added at the estimate and
     # the interval's ends the interval holds it, and the verdict and statistic stay.
-    import zbgym.diagnosis as dg
+    import zbgym.diagnosis.procedure as dg
 
     truth = 0.0667
     table = synthesize({"air_drag": truth}, ("drop", "roll"), repeats=5, seed=3023)

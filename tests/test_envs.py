@@ -96,7 +96,12 @@ def test_pickling(env_id):
     env.reset(seed=3)
     env.step(env.action_space.sample())
     clone = pickle.loads(pickle.dumps(env))
-    assert clone.unwrapped.target == env.unwrapped.target
+    # The clone is the same environment: the same next step, bit for bit, from the same state.
+    assert (clone.unwrapped.target, clone.unwrapped.ranges) == (env.unwrapped.target, env.unwrapped.ranges)
+    action = env.action_space.sample()
+    obs, reward, *_, info = env.step(action)
+    obs2, reward2, *_, info2 = clone.step(action)
+    assert obs.tobytes() == obs2.tobytes() and reward == reward2 and info2["seed"] == info["seed"]
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)

@@ -9,8 +9,8 @@ import pytest
 
 from zbgym import effects
 from zbgym.dem import BodyForces, ContactLaw, EngineConfig, Interaction, Plane, Simulation, make_sphere
-from zbgym.dem.model import (dimensionless_restitution, jkr_force_from_overlap,
-                             jkr_pull_off_force, jkr_separation_overlap, power_dashpot_constant,
+from zbgym.dem.contact import jkr_force_from_overlap, jkr_separation_overlap
+from zbgym.dem.model import (dimensionless_restitution, jkr_pull_off_force, power_dashpot_constant,
                              power_law_restitution)
 from zbgym.study import GRANULE, SILICONE
 
@@ -182,3 +182,69 @@ def test_every_effect_on_reproduces_the_stored_kernel_bit_for_bit():
 
     stored = json.loads((Path(__file__).parent / "data" / "kernel_reference.json").read_text())
     assert kernel_cases.compute() == stored
+
+
+# -- the sub-model declarations: every consumer reads them -----------------------------------
+from zbgym.dem.model import SLOTS, SUB_MODELS  # noqa: E402
+
+DECLARED = [(slot, name) for slot in SLOTS for name in SUB_MODELS[slot]]
+
+
+def _one_contact(law_codes, cf):
+    """contact_force (Python) on a sliding, spinning, overlapping contact with history."""
+    from zbgym.dem.contact import contact_force
+
+    h = (1e-6, -2e-6, 0.0, 1e-9, 2e-9, 0.0, 0.0)
+    return np.array(contact_force.py_func(h, law_codes, cf, 0.0, 0.0, 1.0, 2e-5, 0.01, 0.02, -0.3, 5.0, -3.0, 1.0,
+                                          1.2e-3, 2e-5, 2.5e-3, 1e8, 1e8, 1e-7))
+
+
+@pytest.mark.parametrize("slot, name", DECLARED, ids=[f"{s}-{n}" for s, n in DECLARED])
+def test_every_declared_sub_model_is_handled_by_every_consumer(slot, name):
+    from zbgym.dem.materials import InteractionTable
+    from zbgym.dem.model import COLUMNS, M_DAMPING, M_NORMAL, M_ROLLING, M_TANGENTIAL, assemble, lammps_counterparts
+    sm = SUB_MODELS[slot][name]
+    law = ContactLaw(**{slot: name})
+    table = InteractionTable([GRANULE], {(0, 0): Interaction(0.5, 0.3, 0.02, work_of_adhesion=0.01)})
+    model, coef = assemble(law, table)
+    at = {"normal": M_NORMAL, "damping": M_DAMPING, "tangential": M_TANGENTIAL, "rolling": M_ROLLING}[slot]
+    assert model[at] == sm.code and law.history_width == sum(law.sub_model(s).history for s in SLOTS)
+    # its columns are filled, and only when it is chosen
+    default = assemble(ContactLaw(), table)[1]
+    for column in sm.columns:
+        c = COLUMNS.index(column)
+        assert np.all(coef[:, :, c] != 0) and np.all(default[:, :, c] == 0), column
+    # the contact law dispatches on its code: finite, and not another sub-model's result
+    codes = tuple(int(v) for v in model)
+    out = _one_contact(codes, tuple(coef[0, 0]))
+    assert np.all(np.isfinite(out))
+    for other in SUB_MODELS[slot]:
+        if other != name:
+            m2, c2 = assemble(ContactLaw(**{slot: other}), table)
+            assert not np.array_equal(out, _one_contact(tuple(int(v) for v in m2), tuple(c2[0, 0]))), other
+    # the vectorised path: chosen exactly when declared, and then the same bits as contact by contact
+    from .test_engine import _two_material_bed
+
+    sims = [_two_material_bed(law) for _ in range(2)]
+    assert sims[0].chunked_law == sm.vectorised == law.vectorised
+    if sm.vectorised:
+        sims[1].chunked_law = False
+        for sim in sims:
+            sim.run_for(0.25)  # fallen and settling: about 2 contacts a granule
+        assert sims[0].mean_contacts() > 1.5
+        for field_name in ("b_pos", "b_vel", "b_angmom", "pair_hist"):
+            np.testing.assert_array_equal(getattr(sims[0], field_name), getattr(sims[1], field_name), err_msg=field_name)
+    # the LAMMPS export: refused by name exactly when it declares no counterpart
+    missing, notes = lammps_counterparts(law)
+    assert any(m.startswith(f"{slot} {name}") for m in missing) == (sm.lammps is None)
+    assert (sm.lammps_note in notes) == (sm.lammps is not None and bool(sm.lammps_note))
+
+
+@pytest.mark.parametrize("slot", SLOTS)
+def test_a_code_no_branch_handles_gives_non_finite_forces_not_another_law(slot):
+    from zbgym.dem.materials import InteractionTable
+    from zbgym.dem.model import M_DAMPING, M_NORMAL, M_ROLLING, M_TANGENTIAL, assemble
+
+    model, coef = assemble(ContactLaw(), InteractionTable([GRANULE], {(0, 0): Interaction(0.5, 0.3, 0.02)}))
+    model[{"normal": M_NORMAL, "damping": M_DAMPING, "tangential": M_TANGENTIAL, "rolling": M_ROLLING}[slot]] = 99
+    assert not np.all(np.isfinite(_one_contact(tuple(int(v) for v in model), tuple(coef[0, 0]))))

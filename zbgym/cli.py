@@ -67,16 +67,28 @@ def _numbers(pairs: dict[str, str], what: str) -> dict[str, float]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .benches import BENCHES
-
     p = _Parser(prog="zbgym", description="DEM calibration of Sichuan pepper granules")
     sub = p.add_subparsers(dest="command", parser_class=_Parser)
+    _bench_parser(sub)
+    _synth_parser(sub)
+    _diagnose_parser(sub)
+    _calibrate_parser(sub)
+    sub.add_parser("compete", help="the calibrator competition (zbgym compete --help)", add_help=False)
+
+    _export_parser(sub)
+    return p
+
+def _bench_parser(sub):
+    """zbgym bench."""
+    from .effects import EFFECTS
+
+    from .benches import BENCHES
+
     b = sub.add_parser("bench", help="run one bench test and print its observable")
     b.add_argument("bench", help=f"one of: {', '.join(BENCHES)}")
     b.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help=f"contact parameter ({', '.join(PARAMETER_NAMES)})")
     b.add_argument("--condition", action="append", metavar="NAME=VALUE", help="condition variable of the bench")
-    from .effects import EFFECTS
 
     b.add_argument("--effect", action="append", metavar="NAME=S",
                    help=f"switch on an unmodelled effect at strength S in [0, 1] ({', '.join(EFFECTS)}), "
@@ -89,7 +101,13 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.add_argument("--png", metavar="FILE", help="write the bench's picture (repose: side view with fitted lines)")
 
-    from .synth import DEFAULT_TESTS, NOISE_SD, REPOSE_FIDELITY  # noqa: F811
+
+def _synth_parser(sub):
+    """zbgym synth."""
+    from .effects import EFFECTS
+    from .synth import NOISE_SD, REPOSE_FIDELITY
+
+    from .synth import DEFAULT_TESTS
 
     s = sub.add_parser("synth", help="write a synthetic measurement file: the sphere model plus effects, with noise")
     s.add_argument("--effect", action="append", metavar="NAME[=S]",
@@ -110,6 +128,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", default="1", help="runs at once, in processes (default 1)")
     s.add_argument("--out", required=True, metavar="FILE", help="the measurement file to write (CSV)")
     s.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _diagnose_parser(sub):
+    """zbgym diagnose."""
+    from .effects import EFFECTS
+    from .synth import NOISE_SD, REPOSE_FIDELITY
 
     d = sub.add_parser("diagnose", help="where the sim-to-real gap lies and which unmodelled effect closes it")
     d.add_argument("file", help="a measurement file (docs/measurements.md)")
@@ -132,6 +156,11 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--material", metavar="FILE", help="a material card: the candidates are added to its model (its "
                                                       "parameters and effects) instead of the study's sphere")
     d.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _calibrate_parser(sub):
+    """zbgym calibrate."""
+    from .effects import EFFECTS
 
     from calibrators import CALIBRATORS
 
@@ -166,7 +195,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--strict", action="store_true", help="exit 3 when any test is not met at the card's values")
     c.add_argument("--json", action="store_true", help="print one JSON object")
 
-    sub.add_parser("compete", help="the calibrator competition (zbgym compete --help)", add_help=False)
+
+def _export_parser(sub):
+    """zbgym export."""
 
     e = sub.add_parser("export", help="write a material card for another engine")
     e.add_argument("engine", help="lammps")
@@ -179,7 +210,6 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--seed", default="0", help="with --bench: the repeat whose granule is drawn (a shape's "
                                                "orientation, a size), as `zbgym bench --seed` (default 0)")
     e.add_argument("--json", action="store_true", help="with --bench: print one JSON object")
-    return p
 
 
 def _whole(text, what, low, high=None):

@@ -32,7 +32,7 @@ import math
 from . import __version__
 from .dem.materials import effective_shear_modulus, effective_youngs_modulus, rayleigh_time_step
 from .material import MaterialCard, MaterialError
-from .verify.lammps import equivalent_wall, tangential_damping_ratio
+from .dem.model import equivalent_wall, lammps_counterparts, tangential_damping_ratio
 
 
 def _rolling(law: str, mu_r: float, r_i: float, r_eff: float, e_star: float, mass: float) -> str:
@@ -54,36 +54,20 @@ def _rolling(law: str, mu_r: float, r_i: float, r_eff: float, e_star: float, mas
 
 
 def _check_law(card: MaterialCard) -> None:
-    law = card.law
-    if (law.normal, law.tangential) != ("hertz", "mindlin") or law.damping not in ("coeff_restitution", "power") \
-            or law.clamp_normal:
-        raise MaterialError(f"export lammps: contact law {law.normal}/{law.damping}/{law.tangential}"
-                            f"{' with clamping' if law.clamp_normal else ''} has no LAMMPS line here; "
-                            "only hertz / coeff_restitution / mindlin")
-    if law.rolling not in ("A", "none"):
-        raise MaterialError(f"export lammps: rolling type {law.rolling} has no LAMMPS equivalent; use type A or none")
-    if card.granule.work_of_adhesion > 0:
-        raise MaterialError("export lammps: adhesion (the cohesion effect) is not written yet: LAMMPS's jkr "
-                            "normal model is not mapped to zbgym's")
+    missing, _ = lammps_counterparts(card.law)
+    if missing:
+        raise MaterialError(f"export lammps: the card's contact law has no LAMMPS line for: {'; '.join(missing)}")
 
 
 def unsupported(card: MaterialCard, granule_ok: bool = False) -> list[str]:
-    """What the card holds that LAMMPS runs only approximately (comments of a deck); raises
-    MaterialError for what it cannot run at all."""
+    """What the card holds that LAMMPS runs only approximately (comments of a deck, from the
+    sub-models' declarations); raises MaterialError for what it cannot run at all."""
     _check_law(card)
     g = card.granule
     if not granule_ok and (not g.is_sphere or g.size_sd > 0):
         raise MaterialError("export lammps: the card's granule is a clump or has a size spread; the material "
                             "lines are written for a single-size sphere (a bench deck takes any granule: --bench)")
-    notes = []
-    if card.law.rolling == "A":
-        notes.append("rolling and twisting sds are spring-dashpot-sliders, elastic below their torque limits "
-                     "(stiff and critically damped, so they slide after micrometres); zbgym's type A is a constant "
-                     "torque mu_r R_i F_n against the whole relative spin")
-    if card.law.damping == "power":
-        notes.append("speed-dependent restitution (damping power): LAMMPS's coeff_restitution at e, exact only "
-                     "at the speed of a 40 mm drop")
-    return notes
+    return lammps_counterparts(card.law)[1]
 
 
 def contact_laws(card: MaterialCard, r: float) -> tuple[str, str]:

@@ -17,6 +17,7 @@ import gymnasium as gym
 import numpy as np
 
 from calibrators import CALIBRATORS
+from calibrators.driver import ask_tell
 
 from .evaluate import make_task
 
@@ -49,26 +50,27 @@ def run_stage(stage_name: str, env_id: str, env_kwargs: dict, calibrator, budget
     evaluation, in order: n, parameters, value, status, recommendation after the batch)."""
     target, tolerance, observable = env_target(env_id, env_kwargs)
     history = []
-    best = math.inf
-    while len(history) < budget:
-        xs = calibrator.ask(min(batch, budget - len(history)))
+    best = [math.inf]
+
+    def evaluate(xs):
         tasks = [make_task(stage_name, env_id, env_kwargs, dict(zip(calibrator.names, x)),
                            seed_base + len(history) + i) for i, x in enumerate(xs)]
-        rows = evaluator.run(tasks)
-        ok = [(x, r) for x, r in zip(xs, rows) if r["status"] == "ok"]
-        if ok:
-            calibrator.tell([x for x, _ in ok], [r["value"] for _, r in ok])
+        return evaluator.run(tasks)
+
+    def after(xs, rows):
         rec = calibrator.recommend()
         for x, r in zip(xs, rows):
             if r["status"] == "ok":
-                best = min(best, abs(r["value"] - target))
+                best[0] = min(best[0], abs(r["value"] - target))
             history.append({"n": len(history) + 1, "parameters": dict(zip(calibrator.names, x)),
                             "value": r["value"], "status": r["status"], "error": r["error"], "key": r["key"],
                             "seconds": r["seconds"], "recommendation": dict(rec.parameters),
                             "predicted": rec.predicted})
         if bar is not None:
             bar.update(len(xs))
-            bar.set_postfix_str(f"best |sim - target| {best:.3g} (tolerance {tolerance:.3g})")
+            bar.set_postfix_str(f"best |sim - target| {best[0]:.3g} (tolerance {tolerance:.3g})")
+
+    ask_tell(calibrator, evaluate, budget, batch, after)
     return history
 
 

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
+import signal
 import time
 
 from .. import __version__
@@ -24,6 +26,9 @@ from ..pool import WorkerLost
 
 RETRY_SEED_STEP = 1_000_003
 LOST_WORKER_RETRIES = 2
+# Fault injection (the resume test's): with this variable set to N, the process that stores the
+# evaluations kills itself (SIGKILL: no clean-up, as `kill -9`) right after storing its N-th.
+KILL_AFTER_ENV = "ZBGYM_KILL_AFTER_EVALUATIONS"
 
 
 def task_key(task: dict) -> str:
@@ -91,6 +96,7 @@ class Evaluator:
         self.pool = pool
         self.on_row = on_row
         self.counts = {"run": 0, "reused": 0, "failed": 0, "retried": 0, "lost": 0, "skipped": 0}
+        self._kill_after = int(os.environ.get(KILL_AFTER_ENV, "0") or 0)
 
     def _run(self, tasks: list[dict]) -> dict:
         """key -> row for every task, running those not stored yet."""
@@ -110,6 +116,8 @@ class Evaluator:
                     self.store.put(row)  # on disk before anything uses it
                     rows[row["key"]] = row
                     self.counts["run"] += 1
+                    if self._kill_after and self.counts["run"] >= self._kill_after:
+                        os.kill(os.getpid(), signal.SIGKILL)
                     if self.on_row is not None:
                         self.on_row(row)
             except WorkerLost as err:

@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
+from calibrators.driver import ask_tell
 from calibrators.reference import ReferenceSurface, sobol_design
 
 from ..effects import EFFECTS
@@ -194,165 +195,180 @@ def _farthest(candidates: np.ndarray, chosen: list, bounds, n: int) -> list:
 def run_repose_stage(stage, calibrator_name: str, n_low: int, n_high: int, batch: int, evaluator,
                      fixed: dict, seed: int, seed_base: int, pictures_dir=None, bar=None,
                      effects: dict | None = None) -> dict:
-    names = list(stage.varied)
-    bounds = np.array([stage.ranges[n] for n in names], dtype=np.float64)
-    space = {n: stage.ranges[n] for n in names}
-    T = stage.target
-    low_kwargs = {"fidelity": LOW, "target": T, "ranges": space, "fixed_parameters": fixed}
-    high_kwargs = {"fidelity": HIGH, "target": T, "ranges": space, "fixed_parameters": fixed,
-                   "conditions": dict(stage.conditions)}
-    if effects:
-        low_kwargs["effects"] = high_kwargs["effects"] = dict(effects)
-        if any(EFFECTS[e].random for e in effects):
-            # The fast preset's granules are too soft for clumps and mixed sizes: they overlap
-            # past the engine's limit while the fill settles (zbgym.synth.REPOSE_STIFFNESS_SCALE).
-            low_kwargs["conditions"] = {"stiffness_scale": REPOSE_STIFFNESS_SCALE}
-    env_id = stage.env_id
-    low_X, low_y, high = [], [], []  # high: dicts of x, value, f, key, phase
-    counts = {"low": 0, "high": 0}
+    """The multi-fidelity repose stage: a Sobol design of `fast` piles, a first batch of
+    `paper` piles spread over the surrogate's range, the calibrator against the target mapped
+    onto the fast piles' scale (the one ask/tell loop), `paper` piles on the predicted
+    solution set, and the result."""
+    st = _ReposeRuns(stage, n_low, n_high, batch, evaluator, fixed, seed, seed_base, pictures_dir, bar, effects)
+    low = st.design()
+    link = st.spread(low)
+    t_low = st.T if link is None else link.inverse(st.T)
+    cal = build_calibrator(calibrator_name, st.space, t_low, seed)
+    cal.tell(np.array(st.low_X), np.array(st.low_y))
+    ask_tell(cal, st.run_low, n_low - st.n_design, batch)
+    low = st.surface()
+    while n_high > 0 and st.counts["high"] < n_high:
+        st.run_high(st.solution_points(calibrator_name, low, min(batch, n_high - st.counts["high"])), "set")
+    return st.result(calibrator_name, low)
 
-    def run_low(X):
-        tasks = [make_task("repose", env_id, low_kwargs, dict(zip(names, map(float, x))),
-                           seed_base + counts["low"] + i) for i, x in enumerate(X)]
-        rows = evaluator.run(tasks)
+
+class _ReposeRuns:
+    """The repose stage's runs at both fidelities and the surfaces made of them."""
+
+    def __init__(self, stage, n_low, n_high, batch, evaluator, fixed, seed, seed_base, pictures_dir, bar, effects):
+        self.stage, self.n_low, self.n_high, self.batch, self.evaluator = stage, n_low, n_high, batch, evaluator
+        self.seed, self.seed_base, self.pictures_dir, self.bar = seed, seed_base, pictures_dir, bar
+        self.names = list(stage.varied)
+        self.bounds = np.array([stage.ranges[n] for n in self.names], dtype=np.float64)
+        self.space = {n: stage.ranges[n] for n in self.names}
+        self.T = stage.target
+        self.low_kwargs = {"fidelity": LOW, "target": self.T, "ranges": self.space, "fixed_parameters": fixed}
+        self.high_kwargs = {"fidelity": HIGH, "target": self.T, "ranges": self.space, "fixed_parameters": fixed,
+                            "conditions": dict(stage.conditions)}
+        if effects:
+            self.low_kwargs["effects"] = self.high_kwargs["effects"] = dict(effects)
+            if any(EFFECTS[e].random for e in effects):
+                # The fast preset's granules are too soft for clumps and mixed sizes: they overlap
+                # past the engine's limit while the fill settles (zbgym.synth.REPOSE_STIFFNESS_SCALE).
+                self.low_kwargs["conditions"] = {"stiffness_scale": REPOSE_STIFFNESS_SCALE}
+        self.low_X, self.low_y, self.high = [], [], []  # high: dicts of x, value, phase, key, seed, ...
+        self.counts = {"low": 0, "high": 0}
+        self.n_design = max(2 * len(self.names) + 2, n_low // 2)
+
+    def run_low(self, X) -> list[dict]:
+        tasks = [make_task("repose", self.stage.env_id, self.low_kwargs, dict(zip(self.names, map(float, x))),
+                           self.seed_base + self.counts["low"] + i) for i, x in enumerate(X)]
+        rows = self.evaluator.run(tasks)
         for x, r in zip(X, rows):
-            counts["low"] += 1
+            self.counts["low"] += 1
             if r["status"] == "ok":
-                low_X.append(np.asarray(x, dtype=np.float64))
-                low_y.append(r["value"])
-        if bar is not None:
-            bar.update(len(X))
+                self.low_X.append(np.asarray(x, dtype=np.float64))
+                self.low_y.append(r["value"])
+        if self.bar is not None:
+            self.bar.update(len(X))
         return rows
 
-    def run_high(X, phase):
+    def run_high(self, X, phase: str):
         tasks = []
         for i, x in enumerate(X):
-            seed_i = seed_base + HIGH_SEED_OFFSET + counts["high"] + i
-            pic = None if pictures_dir is None else str(pictures_dir / f"repose_paper_{seed_i}.png")
-            tasks.append(make_task("repose", env_id, high_kwargs, dict(zip(names, map(float, x))), seed_i,
-                                   picture=pic))
-        rows = evaluator.run(tasks)
+            seed_i = self.seed_base + HIGH_SEED_OFFSET + self.counts["high"] + i
+            pic = None if self.pictures_dir is None else str(self.pictures_dir / f"repose_paper_{seed_i}.png")
+            tasks.append(make_task("repose", self.stage.env_id, self.high_kwargs, dict(zip(self.names, map(float, x))),
+                                   seed_i, picture=pic))
+        rows = self.evaluator.run(tasks)
         for x, t, r in zip(X, tasks, rows):
-            counts["high"] += 1
+            self.counts["high"] += 1
             if r["status"] == "ok":
-                high.append({"x": np.asarray(x, dtype=np.float64), "value": r["value"], "phase": phase,
-                             "key": r["key"], "seed": r["seed"], "picture": t["picture"],
-                             "details": r["info"].get("details", {})})
-        if bar is not None:
-            bar.update(len(X))
-            if high:
-                bar.set_postfix_str(f"paper runs {len(high)}, last {high[-1]['value']:.2f} deg")
+                self.high.append({"x": np.asarray(x, dtype=np.float64), "value": r["value"], "phase": phase,
+                                  "key": r["key"], "seed": r["seed"], "picture": t["picture"],
+                                  "details": r["info"].get("details", {})})
+        if self.bar is not None:
+            self.bar.update(len(X))
+            if self.high:
+                self.bar.set_postfix_str(f"paper runs {len(self.high)}, last {self.high[-1]['value']:.2f} deg")
 
-    def surface():
-        return ReferenceSurface(bounds, np.array(low_X), np.array(low_y), seed=seed)
+    def surface(self):
+        return ReferenceSurface(self.bounds, np.array(self.low_X), np.array(self.low_y), seed=self.seed)
 
-    def link_of(low):
-        if not high:
+    def link_of(self, low):
+        if not self.high:
             return None
-        X = np.array([h["x"] for h in high])
-        f, f_se = low.predict(X)
-        return fit_link(f, np.array([h["value"] for h in high]), f_se)
+        f, f_se = low.predict(np.array([h["x"] for h in self.high]))
+        return fit_link(f, np.array([h["value"] for h in self.high]), f_se)
 
-    def paper_surface(low, link):
-        X = np.array([h["x"] for h in high]) if high else None
-        return PaperSurface(low, link, X, np.array([h["value"] for h in high]), seed)
+    def paper_surface(self, low, link):
+        X = np.array([h["x"] for h in self.high]) if self.high else None
+        return PaperSurface(low, link, X, np.array([h["value"] for h in self.high]), self.seed)
 
-    def in_batches(points, fn, *args):
-        for i in range(0, len(points), batch):
-            fn(points[i:i + batch], *args)
+    def _in_batches(self, points, fn, *args):
+        for i in range(0, len(points), self.batch):
+            fn(points[i:i + self.batch], *args)
 
-    # 1. the low-fidelity design
-    n_design = max(2 * len(names) + 2, n_low // 2)
-    in_batches(list(sobol_design(bounds, n_design, seed=seed)), run_low)
-    if len(low_y) < 2 * len(names) + 2:
-        raise RuntimeError(f"repose stage: only {len(low_y)} of {n_design} low-fidelity runs succeeded; "
-                           "too few for a response surface")
-    low = surface()
-    link = None
-    # 2. a first paper batch spread over the surrogate's range
-    if n_high > 0:
-        h1 = min(n_high, max(2, batch))
-        Xd = np.array(low_X)
+    def design(self):
+        """1. The low-fidelity Sobol design; its surface."""
+        self._in_batches(list(sobol_design(self.bounds, self.n_design, seed=self.seed)), self.run_low)
+        if len(self.low_y) < 2 * len(self.names) + 2:
+            raise RuntimeError(f"repose stage: only {len(self.low_y)} of {self.n_design} low-fidelity runs "
+                               "succeeded; too few for a response surface")
+        return self.surface()
+
+    def spread(self, low):
+        """2. A first paper batch spread over the surrogate's range; the link it gives (None without)."""
+        if self.n_high <= 0:
+            return None
+        h1 = min(self.n_high, max(2, self.batch))
+        Xd = np.array(self.low_X)
         f, _ = low.predict(Xd)
         order = np.argsort(f, kind="stable")
         picks = [Xd[order[min(len(order) - 1, int((i + 0.5) / h1 * len(order)))]] for i in range(h1)]
-        in_batches(picks, run_high, "spread")
-        link = link_of(low)
-    # 4. the calibrator against the mapped target
-    t_low = T if link is None else link.inverse(T)
-    cal = build_calibrator(calibrator_name, space, t_low, seed)
-    cal.tell(np.array(low_X), np.array(low_y))
-    remaining = n_low - n_design
-    while remaining > 0:
-        xs = cal.ask(min(batch, remaining))
-        rows = run_low(xs)
-        ok = [(x, r["value"]) for x, r in zip(xs, rows) if r["status"] == "ok"]
-        if ok:
-            cal.tell([x for x, _ in ok], [v for _, v in ok])
-        remaining -= len(xs)
-    low = surface()
-    # 5. paper runs on the predicted solution set
-    while n_high > 0 and counts["high"] < n_high:
-        link = link_of(low)
-        t_low = T if link is None else link.inverse(T)
-        paper = paper_surface(low, link)
-        rec = (best_point(paper, T, bounds, seed) if paper.delta is not None
-               else _recommend(calibrator_name, space, t_low, seed, low_X, low_y))
-        C, mu, se, inside = solution_set(paper, T, stage.target_se or 0.0, bounds, seed)
-        k = min(batch, n_high - counts["high"])
-        chosen = [h["x"] for h in high if h["phase"] == "set"]
-        pts = []
-        if not any(np.allclose(rec, c) for c in chosen):
-            pts.append(rec)
+        self._in_batches(picks, self.run_high, "spread")
+        return self.link_of(low)
+
+    def calibrated(self, calibrator_name: str, low):
+        """The paper surface and its best point now (the calibrator's recommendation until the
+        discrepancy surface exists); the target on the fast piles' scale."""
+        link = self.link_of(low)
+        t_low = self.T if link is None else link.inverse(self.T)
+        paper = self.paper_surface(low, link)
+        x = (best_point(paper, self.T, self.bounds, self.seed) if paper.delta is not None
+             else _recommend(calibrator_name, self.space, t_low, self.seed, self.low_X, self.low_y))
+        return paper, link, t_low, x
+
+    def solution_points(self, calibrator_name: str, low, k: int) -> list:
+        """5. The next k paper points: the calibrated one (if new), then the predicted solution
+        set's points farthest from those chosen."""
+        paper, _, _, rec = self.calibrated(calibrator_name, low)
+        C, mu, se, inside = solution_set(paper, self.T, self.stage.target_se or 0.0, self.bounds, self.seed)
+        chosen = [h["x"] for h in self.high if h["phase"] == "set"]
+        pts = [] if any(np.allclose(rec, c) for c in chosen) else [rec]
         if len(pts) < k:
-            pool = C[inside] if inside.sum() >= k else C[np.argsort(np.abs(mu - T))[:64]]
-            pts += _farthest(pool, chosen + pts, bounds, k - len(pts))
-        run_high(pts, "set")
-    # 6. the result
-    link = link_of(low)
-    t_low = T if link is None else link.inverse(T)
-    paper = paper_surface(low, link)
-    x_star = (best_point(paper, T, bounds, seed) if paper.delta is not None
-              else _recommend(calibrator_name, space, t_low, seed, low_X, low_y))
-    mu_star, se_star = paper.predict(x_star[None])
-    C, mu, se, inside = solution_set(paper, T, stage.target_se or 0.0, bounds, seed)
-    sol = C[inside]
-    checks = [h["value"] for h in high if h["phase"] == "set"]
-    # Can the box reach the target at all? The predicted angle's range over it, and where
-    # the calibrated point sits (a point at a face of the box means the target lies beyond).
-    lo_i, hi_i = int(np.argmin(mu)), int(np.argmax(mu))
-    at_edge = [n for n, v, (a, b) in zip(names, x_star, bounds) if min(v - a, b - v) <= 0.01 * (b - a)]
-    reach = {"min": float(mu[lo_i]), "min_se": float(se[lo_i]), "max": float(mu[hi_i]), "max_se": float(se[hi_i]),
-             "min_at": dict(zip(names, map(float, C[lo_i]))), "max_at": dict(zip(names, map(float, C[hi_i]))),
-             "reachable": bool(mu[lo_i] - se[lo_i] <= T <= mu[hi_i] + se[hi_i]), "at_edge": at_edge}
-    out = {
-        "target": T, "target_se": stage.target_se,
-        "parameters": dict(zip(names, map(float, x_star))),
-        "predicted_angle": float(mu_star[0]), "predicted_angle_se": float(se_star[0]),
-        "paper_run_sd": (None if link is None else
-                         float(np.sqrt(paper.delta.kernel_.k2.noise_level)) if paper.delta is not None else link.s),
-        "corrected": link is not None,
-        "link": None if link is None else link.to_dict(),
-        "discrepancy": None if paper.delta is None else {
-            "runs": len(high), "kernel": str(paper.delta.kernel_),
-            "scatter_sd": float(np.sqrt(paper.delta.kernel_.k2.noise_level)),
-            "sd": float(np.sqrt(paper.delta.kernel_.k1.k1.constant_value)),
-            "length": float(paper.delta.kernel_.k1.k2.length_scale)},
-        "target_low": float(t_low),
-        "low": {"runs": counts["low"], "ok": len(low_y), "design": n_design, "angles": [float(v) for v in low_y],
-                "noise_sd": low.noise_sd, **low.cross_validate()},
-        "high_runs": [{"parameters": dict(zip(names, map(float, h["x"]))), "angle": h["value"], "phase": h["phase"],
-                       "seed": h["seed"], "picture": h["picture"],
-                       "surrogate": float(low.predict(h["x"][None])[0][0])} for h in high],
-        "check": _check(checks, T, stage.target_se),
-        "solution_set": {"fraction_of_box": float(inside.mean()), "points": len(sol),
-                         "span": {n: ([float(sol[:, i].min()), float(sol[:, i].max())] if len(sol) else None)
-                                  for i, n in enumerate(names)}},
-        "uncertainty": {n: (float(sol[:, i].std()) if len(sol) > 1 else None) for i, n in enumerate(names)},
-        "reach": reach,
-        "_surface": paper, "_low": low,
-    }
-    return out
+            pool = C[inside] if inside.sum() >= k else C[np.argsort(np.abs(mu - self.T))[:64]]
+            pts += _farthest(pool, chosen + pts, self.bounds, k - len(pts))
+        return pts
+
+    def result(self, calibrator_name: str, low) -> dict:
+        """6. The calibrated point, its prediction, the solution set, the box's reach, the runs."""
+        names, bounds, T, high, stage = self.names, self.bounds, self.T, self.high, self.stage
+        paper, link, t_low, x_star = self.calibrated(calibrator_name, low)
+        mu_star, se_star = paper.predict(x_star[None])
+        C, mu, se, inside = solution_set(paper, T, stage.target_se or 0.0, bounds, self.seed)
+        sol = C[inside]
+        checks = [h["value"] for h in high if h["phase"] == "set"]
+        # Can the box reach the target at all? The predicted angle's range over it, and where
+        # the calibrated point sits (a point at a face of the box means the target lies beyond).
+        lo_i, hi_i = int(np.argmin(mu)), int(np.argmax(mu))
+        at_edge = [n for n, v, (a, b) in zip(names, x_star, bounds) if min(v - a, b - v) <= 0.01 * (b - a)]
+        reach = {"min": float(mu[lo_i]), "min_se": float(se[lo_i]), "max": float(mu[hi_i]), "max_se": float(se[hi_i]),
+                 "min_at": dict(zip(names, map(float, C[lo_i]))), "max_at": dict(zip(names, map(float, C[hi_i]))),
+                 "reachable": bool(mu[lo_i] - se[lo_i] <= T <= mu[hi_i] + se[hi_i]), "at_edge": at_edge}
+        out = {
+            "target": T, "target_se": stage.target_se,
+            "parameters": dict(zip(names, map(float, x_star))),
+            "predicted_angle": float(mu_star[0]), "predicted_angle_se": float(se_star[0]),
+            "paper_run_sd": (None if link is None else
+                             float(np.sqrt(paper.delta.kernel_.k2.noise_level)) if paper.delta is not None else link.s),
+            "corrected": link is not None,
+            "link": None if link is None else link.to_dict(),
+            "discrepancy": None if paper.delta is None else {
+                "runs": len(high), "kernel": str(paper.delta.kernel_),
+                "scatter_sd": float(np.sqrt(paper.delta.kernel_.k2.noise_level)),
+                "sd": float(np.sqrt(paper.delta.kernel_.k1.k1.constant_value)),
+                "length": float(paper.delta.kernel_.k1.k2.length_scale)},
+            "target_low": float(t_low),
+            "low": {"runs": self.counts["low"], "ok": len(self.low_y), "design": self.n_design, "angles": [float(v) for v in self.low_y],
+                    "noise_sd": low.noise_sd, **low.cross_validate()},
+            "high_runs": [{"parameters": dict(zip(names, map(float, h["x"]))), "angle": h["value"], "phase": h["phase"],
+                           "seed": h["seed"], "picture": h["picture"],
+                           "surrogate": float(low.predict(h["x"][None])[0][0])} for h in high],
+            "check": _check(checks, T, stage.target_se),
+            "solution_set": {"fraction_of_box": float(inside.mean()), "points": len(sol),
+                             "span": {n: ([float(sol[:, i].min()), float(sol[:, i].max())] if len(sol) else None)
+                                      for i, n in enumerate(names)}},
+            "uncertainty": {n: (float(sol[:, i].std()) if len(sol) > 1 else None) for i, n in enumerate(names)},
+            "reach": reach,
+            "_surface": paper, "_low": low,
+        }
+        return out
 
 
 def _check(angles, target, target_se):

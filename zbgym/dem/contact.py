@@ -19,8 +19,8 @@ from numba import njit
 
 from .model import (COLUMNS, C_BETA, C_DAMP_D_REF, C_DAMP_EXP, C_E_STAR, C_G_STAR, C_MU_R, C_MU_S,
                     C_ROLL_DAMP, C_V_REF, C_WORK_ADH, DAMPING_POWER, DAMPING_RESTITUTION, M_CLAMP, M_DAMPING,
-                    M_NORMAL, M_ROLLING, NORMAL_HERTZ, NORMAL_JKR,
-                    ROLLING_A, ROLLING_C, ROLLING_NONE)
+                    M_NORMAL, M_ROLLING, M_TANGENTIAL, NORMAL_HERTZ, NORMAL_JKR,
+                    ROLLING_A, ROLLING_C, ROLLING_NONE, TANGENTIAL_MINDLIN)
 
 _TWO_SQRT_5_6 = 2.0 * math.sqrt(5.0 / 6.0)
 _TINY = 1e-300
@@ -230,9 +230,11 @@ def contact_force(h, model, cf, nx, ny, nz, delta, vx, vy, vz, wx, wy, wz,
     gamma = cf[C_WORK_ADH]
     if model[M_NORMAL] == NORMAL_JKR:
         f_el, s_n, a, x = jkr_normal(e_star, r_eff, delta, gamma, h[6])
-    else:
+    elif model[M_NORMAL] == NORMAL_HERTZ:
         f_el, s_n, a = hertz_normal(e_star, r_eff, delta)
         x = 0.0
+    else:
+        f_el = s_n = a = x = math.nan
     s_t = 8.0 * cf[C_G_STAR] * a
     vn = vx * nx + vy * ny + vz * nz
     if model[M_DAMPING] == DAMPING_POWER:
@@ -240,10 +242,12 @@ def contact_force(h, model, cf, nx, ny, nz, delta, vx, vy, vz, wx, wy, wz,
                             cf[C_DAMP_D_REF], cf[C_V_REF])
         # Tangential dashpot in EDEM's proportion to the normal one, sqrt(S_t / S_n).
         c_t = c_n * math.sqrt(s_t / s_n) if s_n > 0.0 else 0.0
-    else:
+    elif model[M_DAMPING] == DAMPING_RESTITUTION:
         beta = cf[C_BETA]
         c_n = dashpot_coefficient(beta, s_n, m_eff)
         c_t = dashpot_coefficient(beta, s_t, m_eff)
+    else:
+        c_n = c_t = math.nan
     fn = f_el - c_n * vn
     if model[M_CLAMP] and fn < 0.0:
         fn = 0.0
@@ -256,8 +260,11 @@ def contact_force(h, model, cf, nx, ny, nz, delta, vx, vy, vz, wx, wy, wz,
     vtx = vx - vn * nx
     vty = vy - vn * ny
     vtz = vz - vn * nz
-    ftx, fty, ftz, hx, hy, hz = mindlin_tangential(h[0], h[1], h[2], nx, ny, nz, vtx, vty, vtz,
-                                                   s_t, c_t, cf[C_MU_S] * fn_abs, dt)
+    if model[M_TANGENTIAL] == TANGENTIAL_MINDLIN:
+        ftx, fty, ftz, hx, hy, hz = mindlin_tangential(h[0], h[1], h[2], nx, ny, nz, vtx, vty, vtz,
+                                                       s_t, c_t, cf[C_MU_S] * fn_abs, dt)
+    else:  # every slot: a code no branch handles gives non-finite values, which the kernel reports
+        ftx = fty = ftz = hx = hy = hz = math.nan
 
     rolling = model[M_ROLLING]
     sx, sy, sz = h[3], h[4], h[5]
@@ -267,8 +274,10 @@ def contact_force(h, model, cf, nx, ny, nz, delta, vx, vy, vz, wx, wy, wz,
         mx, my, mz, sx, sy, sz = rolling_type_c(sx, sy, sz, nx, ny, nz, wx, wy, wz,
                                                 cf[C_MU_R], fn_abs, r_eff, s_n, inv_ir,
                                                 cf[C_ROLL_DAMP], dt)
-    else:
+    elif rolling == ROLLING_NONE:
         mx, my, mz = 0.0, 0.0, 0.0
+    else:
+        mx = my = mz = math.nan
     # JKR's history: sqrt(a), the next step's start (jkr_normal) and the "made" flag (> 0).
     made = x
     return (fn * nx + ftx, fn * ny + fty, fn * nz + ftz, ftx, fty, ftz, mx, my, mz,
@@ -304,15 +313,6 @@ def pair_torques(nx, ny, nz, tx, ty, tz, mx, my, mz, arm_i, arm_j):
             -arm_j * cx - mx, -arm_j * cy - my, -arm_j * cz - mz)
 
 
-@njit(cache=True)
-def chunk_law_applies(model):
-    """Whether the pair forces of `model` (the kernel's table) go through common_law_chunk:
-    Hertz with the restitution dashpot, Mindlin, rolling none or A, clamped or not. Other laws
-    (JKR, the power dashpot, rolling C) are computed contact by contact with contact_force."""
-    return (model[M_NORMAL] == NORMAL_HERTZ and model[M_DAMPING] == DAMPING_RESTITUTION
-            and (model[M_ROLLING] == ROLLING_NONE or model[M_ROLLING] == ROLLING_A))
-
-
 # A chunk: CHUNK contacts that the kernel gathers (the fields G_*), then common_law_chunk turns
 # into the pair's outputs (O_*), in place. Field f of contact c sits at f * CHUNK + c of the
 # thread's row, one array for inputs and outputs: LLVM then sees every access at a constant
@@ -331,7 +331,7 @@ CHUNK_FIELDS = 42
 @njit(cache=True, error_model="numpy")  # a division by zero in a case not selected must not raise
 def common_law_chunk(chunk, part, n, dt, roll_a, clamp):
     """contact_force for the first n contacts gathered in row `part` of `chunk` (the fields
-    G_*), with the sub-models chunk_law_applies names; writes each contact's output row (F on
+    G_*), with the sub-models declared `vectorised` (model.SUB_MODELS); writes each contact's output row (F on
     i, torque on i, torque on j, overlap / smaller radius) and new tangential displacement.
 
     The same sub-model functions in the same order as contact_force, without its branches on
@@ -388,3 +388,17 @@ def common_law_chunk(chunk, part, n, dt, roll_a, clamp):
         chunk[part, O_H * CHUNK + c] = hx
         chunk[part, (O_H + 1) * CHUNK + c] = hy
         chunk[part, (O_H + 2) * CHUNK + c] = hz
+
+
+# -- the kernel's JKR functions, called from Python ----------------------------------------
+def jkr_separation_overlap(work_of_adhesion: float, r_eff: float, e_star: float) -> float:
+    """The (negative) overlap at which a JKR contact breaks under displacement control (m):
+    the kernel's own function, called from Python."""
+    return jkr_break_overlap.py_func(e_star, r_eff, work_of_adhesion)
+
+
+def jkr_force_from_overlap(work_of_adhesion: float, r_eff: float, e_star: float, delta: float):
+    """(contact radius a, elastic force F) on the stable JKR branch at overlap delta: the
+    kernel's own solver, called from Python (the tests check it against the curve)."""
+    f, _, a, _ = jkr_normal.py_func(e_star, r_eff, delta, work_of_adhesion)
+    return a, f

@@ -25,6 +25,8 @@ from numba.core.errors import NumbaPerformanceWarning
 
 from . import passes
 from .cycles import cycles
+# The passes the loop calls, by name: _kernel compiles the loop against their compiled variants.
+from .passes import advance_bodies, pair_forces, sphere_sums, walls_and_lists  # noqa: F401
 from .passes import flag_moved, lists_watch, scatter_chunk, shared_coefficients  # noqa: F401 (the tests' names)
 from .rotation import quat_to_matrix  # noqa: F401 (Simulation's)
 from .state import (LEFT_DOMAIN, MOVED_FLAGS_LENGTH, NO_CONTACT, NON_FINITE, OK, OVERLAP, P_BODIES, P_DRIFT,  # noqa: F401

@@ -4,10 +4,13 @@ In the spirit of LAMMPS's `pair_style granular`, a `ContactLaw` names one sub-mo
 slot (normal, damping, tangential, rolling), each with named coefficients; `BodyForces`
 holds gravity and air drag. `assemble` turns both into the tables the kernel reads:
 `model` (int64: sub-model codes and history offsets, layout M_*) and `coef` (float64
-[material, material, column], columns C_*). The kernel's signature never changes when a
-sub-model is added: a new sub-model is one `@njit` function in contact.py, one `SubModel`
-entry in SUB_MODELS (its code, history width, coefficients) and, if it reads per-pair
-numbers, a column name in COLUMNS.
+[material, material, column], columns C_*). A sub-model is declared once, in SUB_MODELS: its
+code, history width, global coefficients, the per-pair columns it fills (`fill`), whether
+the vectorised path covers it, and its LAMMPS counterpart. The tables, the history layout,
+the vectorised-path choice (`ContactLaw.vectorised`) and the LAMMPS export's checks are
+derived from the declarations; its numba function lives in contact.py, dispatched on its
+code in `contact_force` (tests/test_physics_model.py holds every declaration to every
+consumer).
 
 Sub-models (SPEC section 2, and the unmodelled effects of section 5):
 - normal `hertz`: 4/3 E* sqrt(R*) delta^1.5.
@@ -59,33 +62,79 @@ REFERENCE_IMPACT_SPEED = math.sqrt(2 * 9.81 * 0.040)  # m/s: the study's 40 mm d
 @dataclass(frozen=True)
 class SubModel:
     """One sub-model: its kernel code, the contact history it keeps (floats), its global
-    coefficients with defaults and accepted ranges (low, high), and what it does."""
+    coefficients with defaults and accepted ranges (low, high), the per-pair columns it fills
+    (`fill(coef, law, table)`, beyond the columns every law reads), whether the vectorised law
+    (contact.common_law_chunk) computes it, its LAMMPS counterpart in `pair_style granular`
+    (None: none written) with what to know about it (the approximation, or why none), and
+    what it does."""
 
     code: int
-    history: int
+    history: int = 0
     coefficients: dict = field(default_factory=dict)  # name -> (default, low, high)
+    columns: tuple = ()  # per-pair columns (COLUMNS) it reads beyond BASE_COLUMNS
+    fill: object = None  # fill(coef, law, table) for those columns
+    vectorised: bool = False
+    lammps: str | None = None
+    lammps_note: str = ""
     doc: str = ""
+
+
+# The per-pair columns every law reads, filled from the interaction table.
+BASE_COLUMNS = ("e_star", "g_star", "beta", "mu_s", "mu_r")
+
+
+def _fill_adhesion(coef, law, table):
+    coef[:, :, C_WORK_ADH] = table.work_of_adhesion
+
+
+def _fill_rolling_damping(coef, law, table):
+    coef[:, :, C_ROLL_DAMP] = law.coefficient("rolling_damping")
+
+
+def _fill_power_dashpot(coef, law, table):
+    p = law.coefficient("speed_exponent")
+    coef[:, :, C_DAMP_EXP] = 0.25 + 1.25 * p
+    coef[:, :, C_V_REF] = law.coefficient("reference_speed")
+    n = coef.shape[0]
+    for a in range(n):
+        for b in range(n):
+            if table.defined[a, b]:
+                coef[a, b, C_DAMP_D_REF] = power_dashpot_constant(float(table.restitution[a, b]), p)
 
 
 SUB_MODELS = {
     "normal": {
-        "hertz": SubModel(NORMAL_HERTZ, 0, doc="Hertz, 4/3 E* sqrt(R*) delta^1.5"),
-        # One float: 1 while the contact exists (it outlives zero overlap).
-        "jkr": SubModel(NORMAL_JKR, 1, doc="JKR adhesion; Gamma per pair (Interaction.work_of_adhesion)"),
+        "hertz": SubModel(NORMAL_HERTZ, vectorised=True, lammps="hertz/material",
+                          doc="Hertz, 4/3 E* sqrt(R*) delta^1.5"),
+        # One float: the contact radius's root while the contact exists (it outlives zero overlap).
+        "jkr": SubModel(NORMAL_JKR, 1, columns=("work_of_adhesion",), fill=_fill_adhesion,
+                        lammps_note="LAMMPS's jkr normal model is not mapped to zbgym's yet",
+                        doc="JKR adhesion; Gamma per pair (Interaction.work_of_adhesion)"),
     },
     "damping": {
-        "coeff_restitution": SubModel(DAMPING_RESTITUTION, 0, doc="EDEM's dashpot: e at every speed"),
+        "coeff_restitution": SubModel(DAMPING_RESTITUTION, vectorised=True, lammps="damping coeff_restitution",
+                                      doc="EDEM's dashpot: e at every speed"),
         "power": SubModel(DAMPING_POWER, 0, {"speed_exponent": (0.2, 0.0, 0.2),
-                                              "reference_speed": (REFERENCE_IMPACT_SPEED, 1e-3, 100.0)},
+                                             "reference_speed": (REFERENCE_IMPACT_SPEED, 1e-3, 100.0)},
+                          columns=("damping_exponent", "damping_d_ref", "reference_speed"), fill=_fill_power_dashpot,
+                          lammps="damping coeff_restitution",
+                          lammps_note="speed-dependent restitution (damping power): LAMMPS's coeff_restitution at e, "
+                                      "exact only at the speed of a 40 mm drop",
                           doc="C delta^n dashpot: e falls with impact speed (Kuwabara-Kono at 0.2)"),
     },
     "tangential": {
-        "mindlin": SubModel(TANGENTIAL_MINDLIN, 3, doc="Mindlin no-slip with Coulomb cap"),
+        "mindlin": SubModel(TANGENTIAL_MINDLIN, 3, vectorised=True, lammps="tangential mindlin",
+                            doc="Mindlin no-slip with Coulomb cap"),
     },
     "rolling": {
-        "none": SubModel(ROLLING_NONE, 0, doc="no rolling resistance"),
-        "A": SubModel(ROLLING_A, 0, doc="constant directional torque mu_r F_n R"),
-        "C": SubModel(ROLLING_C, 3, {"rolling_damping": (0.3, 0.0, 10.0)},
+        "none": SubModel(ROLLING_NONE, vectorised=True, lammps="", doc="no rolling resistance"),
+        "A": SubModel(ROLLING_A, vectorised=True, lammps="rolling sds, twisting sds",
+                      lammps_note="rolling and twisting sds are spring-dashpot-sliders, elastic below their torque "
+                                  "limits (stiff and critically damped, so they slide after micrometres); zbgym's "
+                                  "type A is a constant torque mu_r R_i F_n against the whole relative spin",
+                      doc="constant directional torque mu_r F_n R"),
+        "C": SubModel(ROLLING_C, 3, {"rolling_damping": (0.3, 0.0, 10.0)}, columns=("rolling_damping",),
+                      fill=_fill_rolling_damping, lammps_note="rolling type C has no LAMMPS equivalent here",
                       doc="elastic-plastic spring-dashpot (Ai et al. 2011)"),
     },
 }
@@ -133,6 +182,12 @@ class ContactLaw:
     def history_width(self) -> int:
         return sum(self.sub_model(s).history for s in SLOTS)
 
+    @property
+    def vectorised(self) -> bool:
+        """Whether the pair forces go through the vectorised law: every chosen sub-model is
+        one it computes (contact by contact otherwise, the same bits)."""
+        return all(self.sub_model(s).vectorised for s in SLOTS)
+
 
 @dataclass(frozen=True)
 class BodyForces:
@@ -175,45 +230,18 @@ def assemble(law: ContactLaw, table) -> tuple[np.ndarray, np.ndarray]:
     model[M_WIDTH] = max(offset, 1)  # numba wants a non-empty second axis
     n = table.e_star.shape[0]
     coef = np.zeros((n, n, len(COLUMNS)))
-    coef[:, :, C_E_STAR] = table.e_star
-    coef[:, :, C_G_STAR] = table.g_star
-    coef[:, :, C_BETA] = table.beta
-    coef[:, :, C_MU_S] = table.mu_s
-    coef[:, :, C_MU_R] = table.mu_r
-    coef[:, :, C_WORK_ADH] = table.work_of_adhesion if law.normal == "jkr" else 0.0
-    if law.rolling == "C":
-        coef[:, :, C_ROLL_DAMP] = law.coefficient("rolling_damping")
-    if law.damping == "power":
-        p = law.coefficient("speed_exponent")
-        coef[:, :, C_DAMP_EXP] = 0.25 + 1.25 * p
-        coef[:, :, C_V_REF] = law.coefficient("reference_speed")
-        for a in range(n):
-            for b in range(n):
-                if table.defined[a, b]:
-                    coef[a, b, C_DAMP_D_REF] = power_dashpot_constant(float(table.restitution[a, b]), p)
+    for name in BASE_COLUMNS:
+        coef[:, :, COLUMNS.index(name)] = getattr(table, name)
+    for slot in SLOTS:
+        sm = law.sub_model(slot)
+        if sm.fill is not None:
+            sm.fill(coef, law, table)
     return model, coef
 
 
 def jkr_pull_off_force(work_of_adhesion: float, r_eff: float) -> float:
     """3/2 pi Gamma R*: the largest pull a JKR contact holds under load control (N)."""
     return 1.5 * math.pi * work_of_adhesion * r_eff
-
-
-def jkr_separation_overlap(work_of_adhesion: float, r_eff: float, e_star: float) -> float:
-    """The (negative) overlap at which a JKR contact breaks under displacement control (m):
-    the kernel's own function, called from Python."""
-    from .contact import jkr_break_overlap
-
-    return jkr_break_overlap.py_func(e_star, r_eff, work_of_adhesion)
-
-
-def jkr_force_from_overlap(work_of_adhesion: float, r_eff: float, e_star: float, delta: float):
-    """(contact radius a, elastic force F) on the stable JKR branch at overlap delta: the
-    kernel's own solver, called from Python (the tests check it against the curve)."""
-    from .contact import jkr_normal
-
-    f, _, a, _ = jkr_normal.py_func(e_star, r_eff, delta, work_of_adhesion)
-    return a, f
 
 
 # -- the speed-dependent dashpot --------------------------------------------------------
@@ -267,3 +295,33 @@ def power_law_restitution(restitution: float, speed_exponent: float, speed_ratio
     n = 0.25 + 1.25 * speed_exponent
     d = power_dashpot_constant(restitution, speed_exponent) * speed_ratio ** speed_exponent
     return dimensionless_restitution(d, n)
+
+
+# -- the LAMMPS counterparts' formulas (export.py and the comparison tests) ----------------
+def tangential_damping_ratio(e_star: float, g_star: float) -> float:
+    """LAMMPS's xt that reproduces EDEM's tangential damping: sqrt(S_t / S_n) = sqrt(4 G*/E*)."""
+    return float(np.sqrt(4.0 * g_star / e_star))
+
+
+def equivalent_wall(e_star: float, g_star: float) -> tuple[float, float]:
+    """(E, nu) of a `fix wall/gran` whose contact with a particle of the same (E, nu) has the
+    given E* and G*: LAMMPS's wall takes the particle's own values, E* = E / (2 (1 - nu^2)),
+    G* = E / (4 (1 + nu) (2 - nu)); their ratio fixes nu."""
+    r = g_star / e_star
+    nu = (4 * r - 1) / (2 * r - 1)
+    return 2 * (1 - nu * nu) * e_star, nu
+
+
+def lammps_counterparts(law: ContactLaw) -> tuple[list[str], list[str]]:
+    """(what has no LAMMPS line, notes on what LAMMPS runs only approximately) of a law, from
+    its sub-models' declarations."""
+    missing, notes = [], []
+    for slot in SLOTS:
+        sm = law.sub_model(slot)
+        if sm.lammps is None:
+            missing.append(f"{slot} {getattr(law, slot)} ({sm.lammps_note or 'no LAMMPS counterpart'})")
+        elif sm.lammps_note:
+            notes.append(sm.lammps_note)
+    if law.clamp_normal:
+        missing.append("normal-force clamping (LAMMPS's granular models do not clamp)")
+    return missing, notes

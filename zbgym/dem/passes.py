@@ -210,7 +210,7 @@ def walls_and_lists(t, spheres, walls, moved_flags, wall_moved, skin, reach):
 def pair_forces(bodies, spheres, pairs, law, work, step_dt, chunked, shared_cf, n_parts, timed):
     """3. Sphere-sphere contacts, row by row (sphere i and its partners j > i); part p takes
     rows row_cut[p]..row_cut[p + 1], cuts that kernels.balance_rows moves so that the threads
-    take equal time. With `chunked` (contact.chunk_law_applies) the contacts are gathered CHUNK
+    take equal time. With `chunked` (ContactLaw.vectorised) the contacts are gathered CHUNK
     at a time into the part's row of `chunk` and computed there by the vectorised law
     (contact.common_law_chunk), then written out (scatter_chunk); other laws go contact by
     contact (pair_contact). Both give the same bits."""

@@ -13,9 +13,9 @@ import numpy as np
 
 from . import kernels
 from .bodies import Body
-from .contact import CHUNK, CHUNK_FIELDS, chunk_law_applies
+from .contact import CHUNK, CHUNK_FIELDS, jkr_separation_overlap
 from .materials import Interaction, InteractionTable, Material, rayleigh_time_step
-from .model import M_H_ROLLING, M_H_TANGENTIAL, M_NORMAL, M_WIDTH, NORMAL_JKR, BodyForces, ContactLaw, assemble, jkr_separation_overlap
+from .model import M_H_ROLLING, M_H_TANGENTIAL, M_NORMAL, M_WIDTH, NORMAL_JKR, BodyForces, ContactLaw, assemble
 from .neighbors import INDEX, build_pairs, cell_grid, empty_cells, incidence, morton_order, reduced_pairs, transfer_history
 from .walls import pack_walls, speed_bounds
 from .state import PROFILE_SLOT, Bodies, Law, Pairs, Settings, Spheres, Walls, Work
@@ -131,6 +131,15 @@ class Simulation:
         if self.lo.shape != (3,) or self.hi.shape != (3,) or np.any(self.hi <= self.lo):
             raise ValueError("domain must be (lo, hi) with lo < hi along every axis")
 
+        rot = self._body_arrays(bodies)
+        self._sphere_arrays(bodies, rot)
+        width = self._wall_and_law_arrays()
+        self._numerics(bodies)
+        self._pair_arrays(width)
+        self._call(0, kernels.PRIME)
+
+    def _body_arrays(self, bodies):
+        """The bodies' state and mass properties; returns their rotation matrices."""
         nb = len(bodies)
         counts = np.array([len(b.radii) for b in bodies])
         if counts.sum() > np.iinfo(INDEX).max:
@@ -161,7 +170,12 @@ class Simulation:
         self.b_status = np.zeros(nb, dtype=np.int64)
         self.b_bad_value = np.zeros(nb)
         self.body_id = np.arange(nb)  # each stored body's index in `bodies` (sort_bodies, remove_bodies)
+        return rot
 
+    def _sphere_arrays(self, bodies, rot):
+        """The spheres' state, placed on their bodies."""
+        nb = len(bodies)
+        counts = np.diff(self.b_sph_start)
         self.s_body = np.repeat(np.arange(nb), counts).astype(INDEX)
         self.s_offset = np.concatenate([b.offsets for b in bodies]).astype(np.float64)
         self.s_radius = np.concatenate([b.radii for b in bodies]).astype(np.float64)
@@ -179,6 +193,9 @@ class Simulation:
         self.s_disp2w = np.full(ns, np.inf)
         self.moved_flags = np.zeros(kernels.MOVED_FLAGS_LENGTH, dtype=np.int64)
 
+    def _wall_and_law_arrays(self):
+        """The walls' tables and the contact law's; returns the history width."""
+        ns = len(self.s_radius)
         (self.w_type, self.w_geom0, self.w_motion, self.w_mparam, self.w_material) = pack_walls(self.walls)
         self.w_now = self.w_geom0.copy()
         self.w_speed = speed_bounds(self.w_motion, self.w_mparam, self.lo, self.hi)
@@ -194,7 +211,11 @@ class Simulation:
         for slot, at in (("tangential", M_H_TANGENTIAL), ("rolling", M_H_ROLLING)):
             first = int(self.model[at])
             self._swap_sign[first:first + self.config.law.sub_model(slot).history] = -1.0
+        return width
 
+    def _numerics(self, bodies):
+        """Time step, skin, cells, the kernel variant and its workspace, body forces, counters."""
+        nb, ns = len(bodies), len(self.s_radius)
         particle_materials = sorted(set(int(m) for m in self.s_material))
         self.rayleigh_time_step = min(rayleigh_time_step(float(self.s_radius[self.s_material == m].min()),
                                                          self.materials[m]) for m in particle_materials)
@@ -215,9 +236,10 @@ class Simulation:
         self.row_cut = np.zeros(0, dtype=np.int64)
         self.row_busy = np.zeros((0, kernels.ROW_BUSY_WIDTH), dtype=np.int64)
         # The common law's pair forces go through the vectorised law, a chunk of contacts at a
-        # time (contact.common_law_chunk); False computes them contact by contact, the same bits
+        # time (contact.common_law_chunk) when every sub-model is declared vectorised
+        # (model.SUB_MODELS); False computes them contact by contact, the same bits
         # (tests/test_engine.py compares the two).
-        self.chunked_law = bool(chunk_law_applies(self.model))
+        self.chunked_law = self.config.law.vectorised
         self.chunk = np.zeros((0, CHUNK_FIELDS * CHUNK))
         self.chunk_pair = np.zeros((0, CHUNK), dtype=np.int64)
         self.gravity = np.asarray(self.config.body_forces.gravity, dtype=np.float64)
@@ -238,6 +260,9 @@ class Simulation:
         if self.config.spatial_sort:
             self._take_bodies(self._spatial_order())
 
+    def _pair_arrays(self, width):
+        """The pair list and its rows (after the spatial sort, if any)."""
+        ns = len(self.s_radius)
         if self.use_pairs:
             self.row_start, self.pair_j = build_pairs(self.s_pos, self.s_radius, self.s_body, self.lo, self.cell_size,
                                                       self.ncell, self.skin + self.reach, self.cell_heads)
@@ -247,7 +272,6 @@ class Simulation:
         self.pair_reduced = reduced_pairs(self.row_start, self.pair_j, self.s_radius, self.s_body, self.b_mass)
         self.inc_start, self.inc_pair = incidence(self.row_start, self.pair_j)
         self.pair_out = np.zeros((len(self.pair_j), kernels.PAIR_OUT_WIDTH))
-        self._call(0, kernels.PRIME)
 
     def _cohesive_reach(self) -> float:
         if self.model[M_NORMAL] != NORMAL_JKR:

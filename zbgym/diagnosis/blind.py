@@ -22,7 +22,7 @@ from ..effects import EFFECTS
 from ..measurements import load_measurements, write_measurements
 from ..pool import pool_for
 from ..synth import DEFAULT_CONDITIONS, synthesize
-from . import candidate_effects, diagnose
+from .procedure import candidate_effects, diagnose
 
 NONE_SHARE = 0.25
 STRENGTH_LOW = 0.05

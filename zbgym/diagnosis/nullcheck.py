@@ -20,7 +20,7 @@ import pandas as pd
 
 from ..study import STUDY_CALIBRATED
 from ..sweep import sweep
-from . import check_inputs, p_value_any, screen
+from .procedure import check_inputs, p_value_any, screen
 from .blind import null_p_values
 from .stats import TestData
 from .surface import CALIBRATION, Surface, run_plan

@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..dem.model import equivalent_wall, tangential_damping_ratio  # noqa: F401 (the decks' formulas)
+
 
 def lmp_executable() -> str | None:
     """Path of `lmp` next to this interpreter or on PATH, or None when LAMMPS is not installed."""
@@ -35,11 +37,6 @@ def lmp_executable() -> str | None:
 def mpiexec_executable() -> str | None:
     here = Path(sys.executable).parent / "mpiexec"
     return str(here) if here.exists() else shutil.which("mpiexec")
-
-
-def tangential_damping_ratio(e_star: float, g_star: float) -> float:
-    """LAMMPS's xt that reproduces EDEM's tangential damping: sqrt(S_t / S_n) = sqrt(4 G*/E*)."""
-    return float(np.sqrt(4.0 * g_star / e_star))
 
 
 def granular_law(E, e, nu, xt, mu, mu_roll=0.0, k_roll=0.0, gamma_roll=0.0) -> str:
@@ -137,15 +134,6 @@ def read_dump(text: str) -> np.ndarray:
     start = max(i for i, line in enumerate(lines) if line.startswith("ITEM: ATOMS"))
     rows = np.array([[float(x) for x in line.split()] for line in lines[start + 1:] if line.strip()])
     return rows[np.argsort(rows[:, 0])]
-
-
-def equivalent_wall(e_star: float, g_star: float) -> tuple[float, float]:
-    """(E, nu) of a `fix wall/gran` whose contact with a particle of the same (E, nu) has the
-    given E* and G*: LAMMPS's wall takes the particle's own values, E* = E / (2 (1 - nu^2)),
-    G* = E / (4 (1 + nu) (2 - nu)); their ratio fixes nu."""
-    r = g_star / e_star
-    nu = (4 * r - 1) / (2 * r - 1)
-    return 2 * (1 - nu * nu) * e_star, nu
 
 
 def drop_rebound_mm(height_mm: float, damping: str = "coeff_restitution", coefficient: float = 0.437,
