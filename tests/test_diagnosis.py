@@ -262,8 +262,9 @@ def test_bootstrap_threshold_holds_the_false_alarm_rate_over_all_candidates():
     for _ in range(trials):
         *_, threshold, lr = run_stats(analytic_data(rng), rng, draws=150)
         alarms += max(lr) > threshold
-    # 5 % nominal over both candidates at once; 60 trials: 3 expected, 9 is p < 0.005.
-    assert alarms <= 8
+    # 5 % nominal over both candidates at once; 60 trials: 3 expected; 9 or more is p < 0.005,
+    # and none at all (p = 0.05) would be a threshold set too high.
+    assert 1 <= alarms <= 8
 
 
 def test_an_effect_is_found_with_its_strength_and_predicts_held_out_conditions():

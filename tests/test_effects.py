@@ -16,16 +16,31 @@ KW = {"repose": {"fidelity": "tiny"}}
 STRENGTH = {("cohesion", "slip"): 0.2}
 
 
+# Where each effect moves a bench's observable by more than 1 % at S = 0.5 (0.2 for cohesion on
+# the slip board), and where physics says it cannot: the slip onset is tan(angle) = mu whatever
+# the granules' shape, sizes, damping or drag, only adhesion (extra normal force) moves it; a
+# vertical drop involves no rolling; restitution_speed keeps e at the 40 mm drop, the benches'
+# default height (it moves the 160 mm drop, test_effects_move_the_drop_rebound); a Hertz
+# impact or roll with a fixed restitution is nearly scale-free, so a size spread moves them
+# by tenths of a percent. (Measured: drop 30 / 8 / 3.9 %, roll 95 / 26 / 32 / 40 %, slip 13 %;
+# every other change below 0.5 %.)
+MOVES = {"shape": {"drop", "roll"}, "size_spread": set(), "cohesion": {"drop", "roll", "slip"},
+         "restitution_speed": set(), "rolling_type_c": {"roll"}, "air_drag": {"drop", "roll"}}
+
+
 @pytest.mark.parametrize("bench", sorted(BENCHES))
 @pytest.mark.parametrize("effect", sorted(effects.EFFECTS))
-def test_every_effect_runs_in_every_bench(effect, bench):
+def test_every_effect_runs_in_every_bench_and_moves_what_its_physics_moves(effect, bench):
     m = BENCHES[bench]
     s = STRENGTH.get((effect, bench), 0.5)
     r = m.run(seed=2, effects={effect: s}, **KW.get(bench, {}))
     lo, hi = m.OBSERVABLE_RANGE
     assert math.isfinite(r.value) and lo <= r.value <= hi
-    if bench in ("drop", "roll"):  # the cheap ones: same seed, same bits
-        assert m.run(seed=2, effects={effect: s}).value == r.value
+    if bench == "repose":  # `tiny` is no real pile: its angle is no measure of an effect
+        return
+    sphere = m.run(seed=2).value
+    assert (abs(r.value / sphere - 1.0) > 0.01) == (bench in MOVES[effect]), (r.value, sphere)
+    assert m.run(seed=2, effects={effect: s}).value == r.value  # same seed, same bits
 
 
 @pytest.mark.parametrize("effect", sorted(effects.EFFECTS))
@@ -59,10 +74,15 @@ def test_an_effect_is_nested_exactly_when_a_weak_one_is_near_the_sphere(effect):
     assert (max(gaps) < 0.5) == effects.EFFECTS[effect].nested, gaps
 
 
-@pytest.mark.parametrize("effect", ["air_drag", "restitution_speed", "shape", "cohesion"])
-def test_effects_move_the_drop_rebound(effect):
+# The 160 mm rebound at S = 1, against the sphere's 29.9 mm: drag, a restitution that falls
+# with impact speed (the 160 mm impact is twice the reference's speed), a clump's three
+# contacts damped for the whole mass, and adhesion holding the granule back all lower it
+# (measured: 21.9, 23.3, 8.6 and 27.7 mm).
+@pytest.mark.parametrize("effect, at_most", [("air_drag", 0.8), ("restitution_speed", 0.85), ("shape", 0.4),
+                                             ("cohesion", 0.95)])
+def test_effects_lower_the_drop_rebound(effect, at_most):
     base = BENCHES["drop"].run(conditions={"drop_height_mm": 160}).value
-    assert BENCHES["drop"].run(conditions={"drop_height_mm": 160}, effects={effect: 1.0}, seed=3).value != base
+    assert BENCHES["drop"].run(conditions={"drop_height_mm": 160}, effects={effect: 1.0}, seed=3).value < at_most * base
 
 
 def test_air_drag_lowers_the_rebound_more_from_higher_drops():

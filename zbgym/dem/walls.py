@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 from numba import njit
@@ -34,48 +35,64 @@ def _unit(v, what: str) -> np.ndarray:
 
 
 @dataclass
-class Translation:
-    """Move at `velocity` (m/s) between t_start and t_end (s)."""
+class Motion:
+    """When a wall moves: between t_start and t_end (s), given by name."""
 
-    velocity: tuple
-    t_start: float = 0.0
-    t_end: float = math.inf
+    t_start: float = field(default=0.0, kw_only=True)
+    t_end: float = field(default=math.inf, kw_only=True)
 
     def pack(self) -> np.ndarray:
         m = np.zeros(MOTION_WIDTH)
-        m[0:3] = np.asarray(self.velocity, dtype=np.float64)
         m[6], m[7] = self.t_start, self.t_end
+        self._pack(m)
         return m
 
 
 @dataclass
-class Rotation:
+class Translation(Motion):
+    """Move at `velocity` (m/s)."""
+
+    velocity: tuple
+
+    def _pack(self, m):
+        m[0:3] = np.asarray(self.velocity, dtype=np.float64)
+
+
+@dataclass
+class Rotation(Motion):
     """Turn about the axis through `hinge_point` along `axis` at `angular_velocity` (rad/s,
-    right-handed about `axis`) between t_start and t_end (s)."""
+    right-handed about `axis`)."""
 
     hinge_point: tuple
     axis: tuple
     angular_velocity: float
-    t_start: float = 0.0
-    t_end: float = math.inf
 
-    def pack(self) -> np.ndarray:
-        m = np.zeros(MOTION_WIDTH)
+    def _pack(self, m):
         m[0:3] = np.asarray(self.hinge_point, dtype=np.float64)
         m[3:6] = _unit(self.axis, "rotation axis")
-        m[6], m[7], m[8] = self.t_start, self.t_end, self.angular_velocity
-        return m
+        m[8] = self.angular_velocity
 
 
 @dataclass
-class Plane:
+class Wall:
+    """What every wall has besides its geometry: its motion (None: static), given by name, and
+    its kind (the kernel's code), which each kind of wall names once: `class Plane(Wall, kind=PLANE)`."""
+
+    motion: Translation | Rotation | None = field(default=None, kw_only=True)
+    kind: ClassVar[int]
+
+    def __init_subclass__(cls, kind: int, **kw):
+        super().__init_subclass__(**kw)
+        cls.kind = kind
+
+
+@dataclass
+class Plane(Wall, kind=PLANE):
     """Infinite plane through `point`; granules live on the side `normal` points to."""
 
     point: tuple
     normal: tuple
     material: int
-    motion: Translation | Rotation | None = None
-    kind: int = field(default=PLANE, init=False)
 
     def pack(self) -> np.ndarray:
         g = np.zeros(GEOM_WIDTH)
@@ -85,7 +102,7 @@ class Plane:
 
 
 @dataclass
-class Rectangle:
+class Rectangle(Wall, kind=RECTANGLE):
     """Finite, two-sided rectangle: centre, in-plane unit axes u and v, half-lengths along them.
     Contacts with its face, edges and corners are all handled (closest point)."""
 
@@ -95,8 +112,6 @@ class Rectangle:
     half_u: float
     half_v: float
     material: int
-    motion: Translation | Rotation | None = None
-    kind: int = field(default=RECTANGLE, init=False)
 
     def pack(self) -> np.ndarray:
         u = _unit(self.u, "rectangle axis u")
@@ -114,7 +129,7 @@ class Rectangle:
 
 
 @dataclass
-class Cylinder:
+class Cylinder(Wall, kind=CYLINDER):
     """Thin-walled tube: base centre, unit axis, radius, height. Granules touch its inner
     surface and its rims (closest point on the finite tube)."""
 
@@ -123,8 +138,6 @@ class Cylinder:
     radius: float
     height: float
     material: int
-    motion: Translation | Rotation | None = None
-    kind: int = field(default=CYLINDER, init=False)
 
     def pack(self) -> np.ndarray:
         if not (self.radius > 0 and self.height > 0):
