@@ -373,57 +373,60 @@ def test_compete_rejects_bad_input(tmp_path, args, message):
     assert res.returncode == 2 and message in res.stderr and "Traceback" not in res.stderr
 
 
-def _surrogate(args):
-    script = SCRIPTS / "surrogate_repose.py"
-    return subprocess.run([sys.executable, str(script), *args], capture_output=True, text=True,
-                          timeout=600, cwd=script.parents[1])
+REFERENCE = SCRIPTS.parent / "docs" / "calibrators" / "repose" / "repose_reference.csv"
 
 
-@pytest.mark.slow  # about 26 s: two whole surrogate studies in subprocesses
-def test_surrogate_script_json_and_its_determinism(tmp_path):
-    """The surrogate Repose comparison (scripts/surrogate_repose.py) on the shipped reference:
-    its --json shape, errors that are errors, and the same numbers from one or two processes."""
-    import json
+@pytest.mark.slow  # about 20 s: three surrogate studies, one in two processes
+def test_the_surrogate_study_and_its_determinism(tmp_path):
+    """The surrogate Repose comparison (zbgym.verify.surrogate) on the shipped reference: its
+    shape, its figures checked against their definitions, and the same numbers from one or
+    two processes."""
+    from zbgym.verify import surrogate
 
-    one = _surrogate(["--seeds", "1", "--budget", "8", "--json"])
-    assert one.returncode == 0, one.stderr
-    out = json.loads(one.stdout)
-    assert 1.0 < out["reference_noise_sd_deg"] < 2.5  # the reference's scatter (1.54 deg)
-    assert all(r["noise_sd_deg"] == out["reference_noise_sd_deg"] for r in out["results"])
-    names = [r["calibrator"] for r in out["results"]]
-    assert names[0] == "gp" and names[-1] == "random" and "shipped" in out["results"][0]["description"]
-    for r in out["results"]:
-        assert r["median_error_deg"]["8"] >= 0 and r["final_error_iqr_deg"][0] <= r["final_error_iqr_deg"][1]
+    one = surrogate.study(REFERENCE, ["gp", "gp-kg"], 1, 8, [None], progress=False)
+    sd = one["reference_noise_sd_deg"]
+    assert 1.0 < sd < 2.5  # the reference's scatter (1.54 deg)
+    (level, rows), = one["by_level"]
+    assert level == sd and [r["calibrator"] for r in rows] == ["gp", "gp-kg", "random"]
+    assert "shipped" in rows[0]["description"]
+    for r in rows:
+        curve = r["median_error_curve_deg"]
+        assert len(curve) == 8 and r["final_errors_deg"] == [curve[-1]]  # one seed: its own curve
+        assert r["median_error_deg"][8] == curve[-1] and r["final_error_iqr_deg"] == [curve[-1], curve[-1]]
+        stays = [n for n in range(1, 9) if all(e <= 0.25 for e in curve[n - 1:])]
+        assert r["evals_to_target_median"] == (stays[0] if stays else None)
         assert (r["vs_random_p"] is None) == (r["calibrator"] == "random")
-        assert 0 <= r["seeds_astray_after_10"] <= 1
-        assert len(r["median_error_curve_deg"]) == 8 and r["final_errors_deg"] == [r["median_error_curve_deg"][-1]]
-    two = _surrogate(["--seeds", "1", "--budget", "8", "--json", "--jobs", "2"])
-    assert json.loads(two.stdout)["results"] == out["results"]
-    # A chosen few on a noise-free and a noisy bench: random search is always the baseline,
-    # and on exact data GP-BO must find the solution set within 20 evaluations (its 48-seed
-    # median is 0.001 deg there, 0.38 deg at the bench's scatter); the figure is written.
-    png = tmp_path / "noise.png"
-    quiet = _surrogate(["--seeds", "1", "--budget", "20", "--json", "--calibrators", "gp",
-                        "--noise-sd", "0,ref", "--plot", str(png)])
-    q = json.loads(quiet.stdout)
-    sd = out["reference_noise_sd_deg"]
-    assert [(r["noise_sd_deg"], r["calibrator"]) for r in q["results"]] == [
+        assert r["seeds_astray_after_10"] == 0  # 8 evaluations: none after the 10th
+    two = surrogate.study(REFERENCE, ["gp", "gp-kg"], 1, 8, [None], jobs=2, progress=False)
+    assert two["by_level"] == one["by_level"]
+    # On a noise-free and a noisy bench: random search is always the baseline, and on exact
+    # data GP-BO must find the solution set within 20 evaluations (its 48-seed median is 0.001
+    # deg there, 0.38 deg at the bench's scatter); the figure is written.
+    quiet = surrogate.study(REFERENCE, ["gp"], 1, 20, surrogate.noise_levels("0,ref"), progress=False)
+    assert [(sd_, r["calibrator"]) for sd_, rows_ in quiet["by_level"] for r in rows_] == [
         (0.0, "gp"), (0.0, "random"), (sd, "gp"), (sd, "random")]
-    assert q["results"][0]["median_error_deg"]["20"] < 0.05
+    exact, noisy = quiet["by_level"][0][1][0], quiet["by_level"][1][1][0]
+    assert exact["median_error_deg"][20] < 0.05
+    assert noisy["seeds_astray_after_10"] == int(any(e > 2.0 for e in noisy["median_error_curve_deg"][10:]))
     # at the reference's scatter the first 8 evaluations are those of the run above
-    assert q["results"][2]["median_error_curve_deg"][:8] == out["results"][0]["median_error_curve_deg"]
+    assert noisy["median_error_curve_deg"][:8] == rows[0]["median_error_curve_deg"]
+    png = tmp_path / "noise.png"
+    surrogate.plot(quiet["by_level"], png)
     assert png.stat().st_size > 10_000
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--seeds", "0"], "--seeds must be >= 1"),
-    (["--reference", "nowhere.csv"], "no reference file 'nowhere.csv'"),
-    (["--calibrators", "gp,bogus"], "unknown calibrator bogus; choose from: gp, gp-kg"),
-    (["--noise-sd", "-1"], "--noise-sd must be in [0, 10] deg, got -1.0"),
-    (["--noise-sd", "0,x"], "--noise-sd '0,x': expected comma-separated numbers in deg or ref"),
-    (["--plot", "a.pdf"], "--plot 'a.pdf': expected a .png path"),
-    (["--plot", "no/such/folder/a.png"], "its folder does not exist"),
+@pytest.mark.parametrize("call, message", [
+    (lambda s: s.study(REFERENCE, ["gp"], 0, 8, [None]), "--seeds must be >= 1"),
+    (lambda s: s.study("nowhere.csv", ["gp"], 1, 8, [None]), "no reference file 'nowhere.csv'"),
+    (lambda s: s.study(REFERENCE, ["gp", "bogus"], 1, 8, [None]), "unknown calibrator bogus; choose from: gp, gp-kg"),
+    (lambda s: s.noise_levels("-1"), "--noise-sd must be in [0, 10] deg, got -1.0"),
+    (lambda s: s.noise_levels("0,x"), "--noise-sd '0,x': expected comma-separated numbers in deg or ref"),
+    (lambda s: s.check_plot("a.pdf"), "--plot 'a.pdf': expected a .png path"),
+    (lambda s: s.check_plot("no/such/folder/a.png"), "its folder does not exist"),
 ])
-def test_surrogate_script_rejects_bad_input(args, message):
-    res = _surrogate(args)
-    assert res.returncode == 2 and message in res.stderr and "Traceback" not in res.stderr
+def test_the_surrogate_study_rejects_bad_input(call, message):
+    from zbgym.verify import surrogate
+
+    with pytest.raises(ValueError) as err:
+        call(surrogate)
+    assert message in str(err.value)
