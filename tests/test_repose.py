@@ -8,7 +8,6 @@ from zbgym.benches import repose, silhouette
 from zbgym.dem import EngineConfig, Interaction, Plane, Simulation, SimulationError, make_sphere
 from zbgym.study import GRANULE, SILICONE, STUDY_GRANULE
 from zbgym.dem.model import M_WIDTH
-from .helpers import load_script
 
 R = 2.5635e-3
 
@@ -169,14 +168,11 @@ def test_strongly_damped_corner_of_the_box_runs():
     assert 5.0 < res.value < 30.0 and res.details["pile_still"]
 
 
-def _scatter_script():
-    return load_script("repose_scatter")
-
-
-def test_scatter_script_fits_the_power_law_it_is_given():
-    """scripts/repose_scatter.py's summary on made-up runs whose s.d. falls exactly as N^-1/2
+def test_scatter_study_fits_the_power_law_it_is_given():
+    """zbgym.verify.repose_scatter's summary on made-up runs whose s.d. falls exactly as N^-1/2
     and whose cost grows as N: the fit returns those exponents and the N for 0.5 deg."""
-    mod = _scatter_script()
+    from zbgym.verify import repose_scatter as mod
+
     base = np.array([-1.0, 1.0, -1.0, 1.0])  # s.d. of these 4 = 2 / sqrt(3)
     runs = []
     for n in (600, 2400, 9600):
@@ -194,30 +190,38 @@ def test_scatter_script_fits_the_power_law_it_is_given():
     assert need["seconds_per_run"] == pytest.approx(0.02 * 600 * (1.2 / 0.5) ** 2)
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--sizes", "6x"], "--sizes must be granule counts in [20, 20000]"),
-    (["--seeds", "1"], "--seeds must be >= 2"),
-    (["--point", "e_pp=2"], "e_pp = 2.0 is outside its physical range"),
-    (["--point", "foo=1"], "--point 'foo=1': expected NAME=VALUE"),
-    (["--point", "e_pp=high"], "--point 'e_pp=high': expected NAME=VALUE"),
-    (["--sheet-factor", "1"], "--sheet-factor must be in [1.5, 20]"),
-    (["--lift-speed", "0"], "lift_speed_mm_s = 0.0 is outside its accepted range"),
-    (["--csv", "no/such/folder/runs.csv"], "its folder does not exist"),
+@pytest.mark.parametrize("options, message", [
+    ({"sizes_text": "6x"}, "--sizes must be granule counts in [20, 20000]"),
+    ({"seeds": 1}, "--seeds must be >= 2"),
+    ({"point_text": "e_pp=2"}, "e_pp = 2.0 is outside its physical range"),
+    ({"point_text": "foo=1"}, "--point 'foo=1': expected NAME=VALUE"),
+    ({"point_text": "e_pp=high"}, "--point 'e_pp=high': expected NAME=VALUE"),
+    ({"sheet_factor": 1.0}, "--sheet-factor must be in [1.5, 20]"),
+    ({"lift_speed": 0.0}, "lift_speed_mm_s = 0.0 is outside its accepted range"),
+    ({"csv": "no/such/folder/runs.csv"}, "its folder does not exist"),
 ])
-def test_scatter_script_rejects_bad_input(args, message, capsys):
-    assert _scatter_script().main(args) == 2
-    err = capsys.readouterr().err
-    assert message in err and "Traceback" not in err
+def test_scatter_study_rejects_bad_input(options, message):
+    from zbgym.verify import repose_scatter
+
+    good = {"sizes_text": "600", "seeds": 8, "jobs": 1, "sheet_factor": 5.0, "point_text": repose_scatter.DEFAULT_POINT}
+    with pytest.raises(ValueError) as err:
+        repose_scatter.check(**{**good, **options})
+    assert message in str(err.value)
 
 
-def test_scatter_script_runs_the_bench(capsys):
-    import json
+def test_scatter_study_runs_the_bench():
+    from zbgym.verify import repose_scatter
 
-    assert _scatter_script().main(["--sizes", "300", "--seeds", "2", "--json"]) == 0
-    out = json.loads(capsys.readouterr().out)
-    (row,) = out["sizes"]
-    assert row["n_granules"] == 300 and row["seeds"] == 2 and 0 < row["angle_mean_deg"] < 45
-    assert row["angle_sd_deg"] > 0 and row["seconds_median"] > 0 and out["fit"] is None
+    sizes, point = repose_scatter.check("300", 2, 1, 5.0, repose_scatter.DEFAULT_POINT)
+    runs, (row,), fit = repose_scatter.study(sizes, 2, point, progress=False)
+    # Each run is the bench's own at the study's conditions and seeds, and the row their summary.
+    for r in runs:
+        again = repose.run(point, repose_scatter.conditions(300, 5.0), seed=r["seed"], fidelity="fast")
+        assert r["angle_deg"] == again.value
+    angles = [r["angle_deg"] for r in runs]
+    assert row["n_granules"] == 300 and row["seeds"] == 2 and fit is None
+    assert row["angle_mean_deg"] == pytest.approx(np.mean(angles), rel=1e-12)
+    assert row["angle_sd_deg"] == pytest.approx(np.std(angles, ddof=1), rel=1e-12) and row["angle_sd_deg"] > 0
 
 
 def test_a_large_granule_presses_a_small_one_deep_into_the_silicone_at_any_step():
