@@ -222,18 +222,15 @@ def test_every_declared_sub_model_is_handled_by_every_consumer(slot, name):
         if other != name:
             m2, c2 = assemble(ContactLaw(**{slot: other}), table)
             assert not np.array_equal(out, _one_contact(tuple(int(v) for v in m2), tuple(c2[0, 0]))), other
-    # the vectorised path: chosen exactly when declared, and then the same bits as contact by contact
-    from .test_engine import _two_material_bed
+    # the vectorised path: chosen exactly when declared; a vectorised sub-model is in one of the
+    # laws tests/test_engine.py holds to the contact-by-contact bits on a settling bed
+    from zbgym.dem.scenes import bed_simulation
 
-    sims = [_two_material_bed(law) for _ in range(2)]
-    assert sims[0].chunked_law == sm.vectorised == law.vectorised
+    from .test_engine import VECTOR_LAWS
+
+    assert bed_simulation(8, config=EngineConfig(law=law)).chunked_law == sm.vectorised == law.vectorised
     if sm.vectorised:
-        sims[1].chunked_law = False
-        for sim in sims:
-            sim.run_for(0.25)  # fallen and settling: about 2 contacts a granule
-        assert sims[0].mean_contacts() > 1.5
-        for field_name in ("b_pos", "b_vel", "b_angmom", "pair_hist"):
-            np.testing.assert_array_equal(getattr(sims[0], field_name), getattr(sims[1], field_name), err_msg=field_name)
+        assert any(getattr(vlaw, slot) == name for vlaw, _ in VECTOR_LAWS.values())
     # the LAMMPS export: refused by name exactly when it declares no counterpart
     missing, notes = lammps_counterparts(law)
     assert any(m.startswith(f"{slot} {name}") for m in missing) == (sm.lammps is None)
