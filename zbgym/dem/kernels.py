@@ -18,10 +18,8 @@ from __future__ import annotations
 
 import math
 import types
-import warnings
 
 from numba import njit
-from numba.core.errors import NumbaPerformanceWarning
 
 from . import passes
 from .cycles import cycles
@@ -250,9 +248,9 @@ def _variant(fn, name: str, namespace: dict, **options):
 # The serial loop runs numba's parallel pipeline with every parallel transformation off:
 # `prange` stays a plain loop, but its copy propagation removes the copies of the grouped
 # arguments that inlining the passes makes (102 against 192 ns a lone granule's step).
-# numba warns that such a loop has nothing parallel in it: that is the point.
-warnings.filterwarnings("ignore", message="(?s).*'parallel=True' was specified but no transformation",
-                        category=NumbaPerformanceWarning)
+# numba warns, when it compiles such a loop, that it has nothing parallel in it: that is the
+# point. Simulation silences exactly this warning around the call that compiles.
+NOTHING_PARALLEL = "(?s).*'parallel=True' was specified but no transformation"
 _SERIAL = dict(comprehension=False, prange=False, setitem=False, numpy=False, reduction=False, inplace_binop=False,
                stencil=False, fusion=False)
 

@@ -5,11 +5,13 @@ what went wrong and the likely cause. No loop over particles lives here.
 from __future__ import annotations
 
 import math
+import warnings
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numba
 import numpy as np
+from numba.core.errors import NumbaPerformanceWarning
 
 from . import kernels
 from .bodies import Body
@@ -365,7 +367,9 @@ class Simulation:
             key = (self._kernel.py_func.__name__, _argument_types(args))
             self._entry = _ENTRIES.get(key)
         if self._entry is None:
-            status, done, bad_body, bad_value, self.time = self._kernel(*args)
+            with warnings.catch_warnings():  # the call that may compile (kernels.NOTHING_PARALLEL)
+                warnings.filterwarnings("ignore", message=kernels.NOTHING_PARALLEL, category=NumbaPerformanceWarning)
+                status, done, bad_body, bad_value, self.time = self._kernel(*args)
             # From now on the compiled entry point of exactly these argument types: it skips
             # the dispatcher's type resolution of the 60 arguments (about 10 us a call, a fifth
             # of a roll evaluation). The types cannot change: every array the simulation
