@@ -459,26 +459,28 @@ def advance_bodies(bodies, spheres, moved_flags, gravity, lo, hi, max_overlap, h
                 b_omega[b, a] = inv_i * b_angmom[b, a]
                 s_pos[s, a] = b_pos[b, a]
                 s_vel[s, a] = b_vel[b, a]
-        else:
-            R = quat_to_matrix(b_quat, b)
-            wx, wy, wz = world_omega(R, b_inv_inertia, b_angmom, b)
-            rotate_quaternion(b_quat, b, wx, wy, wz, step_dt)
-            R = quat_to_matrix(b_quat, b)
-            r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
-            # Contacts see the half-step velocities, as in LAMMPS. Predicting the full-step
-            # velocity (v + dt/2 a) made the dashpots more accurate at 20 % of Rayleigh but
-            # let granules in static packings spin up (an explicit damping instability).
-            wx, wy, wz = world_omega(R, b_inv_inertia, b_angmom, b)
-            b_omega[b, 0], b_omega[b, 1], b_omega[b, 2] = wx, wy, wz
-            for s in range(b_sph_start[b], b_sph_start[b + 1]):
-                ox = r00 * s_offset[s, 0] + r01 * s_offset[s, 1] + r02 * s_offset[s, 2]
-                oy = r10 * s_offset[s, 0] + r11 * s_offset[s, 1] + r12 * s_offset[s, 2]
-                oz = r20 * s_offset[s, 0] + r21 * s_offset[s, 1] + r22 * s_offset[s, 2]
-                s_pos[s, 0], s_pos[s, 1], s_pos[s, 2] = b_pos[b, 0] + ox, b_pos[b, 1] + oy, b_pos[b, 2] + oz
-                s_vel[s, 0] = b_vel[b, 0] + wy * oz - wz * oy
-                s_vel[s, 1] = b_vel[b, 1] + wz * ox - wx * oz
-                s_vel[s, 2] = b_vel[b, 2] + wx * oy - wy * ox
+            # Tested here, not in a loop over its one sphere (the `paper` pile 2.5 % slower so).
+            s_disp2[s] = moved2(s_pos, s_pos_build, s)
+            s_disp2w[s] = moved2(s_pos, s_pos_wbuild, s)
+            flag_moved(s, s_disp2, s_disp2w, moved_flags, pair_limit, wall_moved, skin, nw)
+            continue
+        R = quat_to_matrix(b_quat, b)
+        wx, wy, wz = world_omega(R, b_inv_inertia, b_angmom, b)
+        rotate_quaternion(b_quat, b, wx, wy, wz, step_dt)
+        R = quat_to_matrix(b_quat, b)
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+        # Contacts see the half-step velocities, as in LAMMPS (the full-step velocity let
+        # granules in static packings spin up: an explicit damping instability).
+        wx, wy, wz = world_omega(R, b_inv_inertia, b_angmom, b)
+        b_omega[b, 0], b_omega[b, 1], b_omega[b, 2] = wx, wy, wz
         for s in range(b_sph_start[b], b_sph_start[b + 1]):
+            ox = r00 * s_offset[s, 0] + r01 * s_offset[s, 1] + r02 * s_offset[s, 2]
+            oy = r10 * s_offset[s, 0] + r11 * s_offset[s, 1] + r12 * s_offset[s, 2]
+            oz = r20 * s_offset[s, 0] + r21 * s_offset[s, 1] + r22 * s_offset[s, 2]
+            s_pos[s, 0], s_pos[s, 1], s_pos[s, 2] = b_pos[b, 0] + ox, b_pos[b, 1] + oy, b_pos[b, 2] + oz
+            s_vel[s, 0] = b_vel[b, 0] + wy * oz - wz * oy
+            s_vel[s, 1] = b_vel[b, 1] + wz * ox - wx * oz
+            s_vel[s, 2] = b_vel[b, 2] + wx * oy - wy * ox
             s_disp2[s] = moved2(s_pos, s_pos_build, s)
             s_disp2w[s] = moved2(s_pos, s_pos_wbuild, s)
             flag_moved(s, s_disp2, s_disp2w, moved_flags, pair_limit, wall_moved, skin, nw)
