@@ -238,10 +238,13 @@ def test_every_declared_sub_model_is_handled_by_every_consumer(slot, name):
 
 
 @pytest.mark.parametrize("slot", SLOTS)
-def test_a_code_no_branch_handles_gives_non_finite_forces_not_another_law(slot):
-    from zbgym.dem.materials import InteractionTable
-    from zbgym.dem.model import M_DAMPING, M_NORMAL, M_ROLLING, M_TANGENTIAL, assemble
+def test_a_declared_sub_model_without_a_kernel_branch_is_refused_at_set_up(slot, monkeypatch):
+    from zbgym.dem.contact import KERNEL_CODES
+    from zbgym.dem.model import SubModel
+    from zbgym.dem.scenes import bed_simulation
 
-    model, coef = assemble(ContactLaw(), InteractionTable([GRANULE], {(0, 0): Interaction(0.5, 0.3, 0.02)}))
-    model[{"normal": M_NORMAL, "damping": M_DAMPING, "tangential": M_TANGENTIAL, "rolling": M_ROLLING}[slot]] = 99
-    assert not np.all(np.isfinite(_one_contact(tuple(int(v) for v in model), tuple(coef[0, 0]))))
+    for name, sm in SUB_MODELS[slot].items():  # every declaration has its branch
+        assert sm.code in KERNEL_CODES[slot], name
+    monkeypatch.setitem(SUB_MODELS[slot], "untried", SubModel(99, vectorised=False))
+    with pytest.raises(ValueError, match=f"{slot} sub-model 'untried' \\(code 99\\) has no branch"):
+        bed_simulation(8, config=EngineConfig(law=ContactLaw(**{slot: "untried"})))

@@ -19,7 +19,7 @@ from numba import njit
 
 from .model import (COLUMNS, C_BETA, C_DAMP_D_REF, C_DAMP_EXP, C_E_STAR, C_G_STAR, C_MU_R, C_MU_S,
                     C_ROLL_DAMP, C_V_REF, C_WORK_ADH, DAMPING_POWER, DAMPING_RESTITUTION, M_CLAMP, M_DAMPING,
-                    M_NORMAL, M_ROLLING, M_TANGENTIAL, NORMAL_HERTZ, NORMAL_JKR,
+                    M_NORMAL, M_ROLLING, NORMAL_HERTZ, NORMAL_JKR,
                     ROLLING_A, ROLLING_C, ROLLING_NONE, TANGENTIAL_MINDLIN)
 
 _TWO_SQRT_5_6 = 2.0 * math.sqrt(5.0 / 6.0)
@@ -214,6 +214,23 @@ def rolling_type_c(mx, my, mz, nx, ny, nz, wx, wy, wz, mu_r, fn_abs, r_eff, s_n,
     return mx - c_r * rx, my - c_r * ry, mz - c_r * rz, mx, my, mz
 
 
+# The codes contact_force has a branch for, per slot: Simulation refuses a law with a declared
+# sub-model (model.SUB_MODELS) missing here, so no law is ever computed as another one. (A
+# branch per slot that returned NaN for an unknown code cost a lone granule's step 75 ns of
+# 160: these checks run once, at set-up.)
+KERNEL_CODES = {"normal": (NORMAL_HERTZ, NORMAL_JKR), "damping": (DAMPING_RESTITUTION, DAMPING_POWER),
+                "tangential": (TANGENTIAL_MINDLIN,), "rolling": (ROLLING_NONE, ROLLING_A, ROLLING_C)}
+
+
+def check_law(law) -> None:
+    """Refuse a law whose sub-model has no branch in contact_force, naming it."""
+    for slot, codes in KERNEL_CODES.items():
+        sm = law.sub_model(slot)
+        if sm.code not in codes:
+            raise ValueError(f"{slot} sub-model {getattr(law, slot)!r} (code {sm.code}) has no branch in "
+                             "zbgym.dem.contact.contact_force; add its function and branch there")
+
+
 @njit(cache=True, inline="always", error_model="numpy")  # divides in cases not selected
 def contact_force(h, model, cf, nx, ny, nz, delta, vx, vy, vz, wx, wy, wz,
                   r_eff, m_eff, arm, inv_i_sum, inv_ir, dt):
@@ -230,11 +247,9 @@ def contact_force(h, model, cf, nx, ny, nz, delta, vx, vy, vz, wx, wy, wz,
     gamma = cf[C_WORK_ADH]
     if model[M_NORMAL] == NORMAL_JKR:
         f_el, s_n, a, x = jkr_normal(e_star, r_eff, delta, gamma, h[6])
-    elif model[M_NORMAL] == NORMAL_HERTZ:
+    else:
         f_el, s_n, a = hertz_normal(e_star, r_eff, delta)
         x = 0.0
-    else:
-        f_el = s_n = a = x = math.nan
     s_t = 8.0 * cf[C_G_STAR] * a
     vn = vx * nx + vy * ny + vz * nz
     if model[M_DAMPING] == DAMPING_POWER:
@@ -242,12 +257,10 @@ def contact_force(h, model, cf, nx, ny, nz, delta, vx, vy, vz, wx, wy, wz,
                             cf[C_DAMP_D_REF], cf[C_V_REF])
         # Tangential dashpot in EDEM's proportion to the normal one, sqrt(S_t / S_n).
         c_t = c_n * math.sqrt(s_t / s_n) if s_n > 0.0 else 0.0
-    elif model[M_DAMPING] == DAMPING_RESTITUTION:
+    else:
         beta = cf[C_BETA]
         c_n = dashpot_coefficient(beta, s_n, m_eff)
         c_t = dashpot_coefficient(beta, s_t, m_eff)
-    else:
-        c_n = c_t = math.nan
     fn = f_el - c_n * vn
     if model[M_CLAMP] and fn < 0.0:
         fn = 0.0
@@ -260,11 +273,8 @@ def contact_force(h, model, cf, nx, ny, nz, delta, vx, vy, vz, wx, wy, wz,
     vtx = vx - vn * nx
     vty = vy - vn * ny
     vtz = vz - vn * nz
-    if model[M_TANGENTIAL] == TANGENTIAL_MINDLIN:
-        ftx, fty, ftz, hx, hy, hz = mindlin_tangential(h[0], h[1], h[2], nx, ny, nz, vtx, vty, vtz,
-                                                       s_t, c_t, cf[C_MU_S] * fn_abs, dt)
-    else:  # every slot: a code no branch handles gives non-finite values, which the kernel reports
-        ftx = fty = ftz = hx = hy = hz = math.nan
+    ftx, fty, ftz, hx, hy, hz = mindlin_tangential(h[0], h[1], h[2], nx, ny, nz, vtx, vty, vtz,
+                                                   s_t, c_t, cf[C_MU_S] * fn_abs, dt)
 
     rolling = model[M_ROLLING]
     sx, sy, sz = h[3], h[4], h[5]
@@ -274,10 +284,8 @@ def contact_force(h, model, cf, nx, ny, nz, delta, vx, vy, vz, wx, wy, wz,
         mx, my, mz, sx, sy, sz = rolling_type_c(sx, sy, sz, nx, ny, nz, wx, wy, wz,
                                                 cf[C_MU_R], fn_abs, r_eff, s_n, inv_ir,
                                                 cf[C_ROLL_DAMP], dt)
-    elif rolling == ROLLING_NONE:
-        mx, my, mz = 0.0, 0.0, 0.0
     else:
-        mx = my = mz = math.nan
+        mx, my, mz = 0.0, 0.0, 0.0
     # JKR's history: sqrt(a), the next step's start (jkr_normal) and the "made" flag (> 0).
     made = x
     return (fn * nx + ftx, fn * ny + fty, fn * nz + ftz, ftx, fty, ftz, mx, my, mz,

@@ -15,7 +15,7 @@ from numba.core.errors import NumbaPerformanceWarning
 
 from . import kernels
 from .bodies import Body
-from .contact import CHUNK, CHUNK_FIELDS, jkr_separation_overlap
+from .contact import CHUNK, CHUNK_FIELDS, check_law, jkr_separation_overlap
 from .materials import Interaction, InteractionTable, Material, rayleigh_time_step
 from .model import M_H_ROLLING, M_H_TANGENTIAL, M_NORMAL, M_WIDTH, NORMAL_JKR, BodyForces, ContactLaw, assemble
 from .neighbors import INDEX, build_pairs, cell_grid, empty_cells, incidence, morton_order, reduced_pairs, transfer_history
@@ -122,6 +122,7 @@ class Simulation:
     def __init__(self, bodies: list[Body], walls: list, materials: list[Material],
                  interactions: dict[tuple[int, int], Interaction], domain, config: EngineConfig | None = None):
         self.config = config or EngineConfig()
+        check_law(self.config.law)
         if not bodies:
             raise ValueError("a simulation needs at least one body")
         self.materials = list(materials)
