@@ -142,31 +142,6 @@ def clear_pair(pair_hist, pair_out, k):
 
 
 @njit(cache=True)
-def pair_contact(k, i, j, bi, bj, dx, dy, dz, d2, law, cf, inv_i_sum, roll_c, columns, s_vel, b_omega, b_mass,
-                 b_i_scalar, pair_reduced, pair_hist, pair_out, ri, rj, step_dt):
-    """One sphere-sphere contact by contact_force (the laws the vectorised path does not
-    cover): pair k's output row and new history."""
-    wix, wiy, wiz = b_omega[bi, 0], b_omega[bi, 1], b_omega[bi, 2]
-    wjx, wjy, wjz = b_omega[bj, 0], b_omega[bj, 1], b_omega[bj, 2]
-    nx, ny, nz, delta, arm_i, arm_j, vx, vy, vz = pair_kinematics(
-        dx, dy, dz, d2, ri, rj, s_vel[i, 0], s_vel[i, 1], s_vel[i, 2], s_vel[j, 0], s_vel[j, 1], s_vel[j, 2],
-        wix, wiy, wiz, wjx, wjy, wjz)
-    mi = b_mass[bi]
-    mj = b_mass[bj]
-    ii = b_i_scalar[bi]
-    ij = b_i_scalar[bj]
-    inv_ir = 1.0 / (ii + mi * arm_i * arm_i) + 1.0 / (ij + mj * arm_j * arm_j) if roll_c else 0.0
-    fx, fy, fz, tx, ty, tz, mx, my, mz, h0, h1, h2, h3, h4, h5, h6 = contact_force(
-        load_history(pair_hist, k, columns), law, cf, nx, ny, nz, delta, vx, vy, vz,
-        wix - wjx, wiy - wjy, wiz - wjz, pair_reduced[k, 0], pair_reduced[k, 1], arm_i, inv_i_sum, inv_ir, step_dt)
-    store_history(pair_hist, k, columns, (h0, h1, h2, h3, h4, h5, h6))
-    pair_out[k, 0], pair_out[k, 1], pair_out[k, 2] = fx, fy, fz
-    (pair_out[k, 3], pair_out[k, 4], pair_out[k, 5],
-     pair_out[k, 6], pair_out[k, 7], pair_out[k, 8]) = pair_torques(nx, ny, nz, tx, ty, tz, mx, my, mz, arm_i, arm_j)
-    pair_out[k, 9] = delta / min(ri, rj)
-
-
-@njit(cache=True)
 def lists_watch(t_next, moved_flags, w_speed, w_tau_build, w_motion, w_mparam):
     """Clear moved_flags before the pass that places the spheres for the step ending at
     t_next, and return the largest wall travel since the near-wall lists were built, at t_next."""
@@ -213,7 +188,7 @@ def pair_forces(bodies, spheres, pairs, law, work, step_dt, chunked, shared_cf, 
     take equal time. With `chunked` (ContactLaw.vectorised) the contacts are gathered CHUNK
     at a time into the part's row of `chunk` and computed there by the vectorised law
     (contact.common_law_chunk), then written out (scatter_chunk); other laws go contact by
-    contact (pair_contact). Both give the same bits."""
+    contact (contact_force). Both give the same bits."""
     s_body, s_radius, s_material, s_pos, s_vel = spheres.body, spheres.radius, spheres.material, spheres.pos, spheres.vel
     b_omega, b_mass, b_i_scalar, b_inv_i_scalar = bodies.omega, bodies.mass, bodies.i_scalar, bodies.inv_i_scalar
     row_start, pair_j, pair_reduced, pair_hist, pair_out = pairs.row_start, pairs.j, pairs.reduced, pairs.hist, pairs.out
@@ -251,10 +226,23 @@ def pair_forces(bodies, spheres, pairs, law, work, step_dt, chunked, shared_cf, 
                         clear_pair(pair_hist, pair_out, k)
                     continue
                 inv_i_sum = b_inv_i_scalar[bi] + b_inv_i_scalar[bj] if roll_a else 0.0
-                if not chunked:
-                    pair_contact(k, i, j, bi, bj, dx, dy, dz, d2, codes, pair_coefficients(coef, ma, mb), inv_i_sum,
-                                 roll_c, columns, s_vel, b_omega, b_mass, b_i_scalar, pair_reduced, pair_hist, pair_out,
-                                 ri, rj, step_dt)
+                if not chunked:  # contact by contact, written out: as a call, the pile 1.5x slower
+                    wix, wiy, wiz = b_omega[bi, 0], b_omega[bi, 1], b_omega[bi, 2]
+                    wjx, wjy, wjz = b_omega[bj, 0], b_omega[bj, 1], b_omega[bj, 2]
+                    nx, ny, nz, delta, arm_i, arm_j, vx, vy, vz = pair_kinematics(
+                        dx, dy, dz, d2, ri, rj, s_vel[i, 0], s_vel[i, 1], s_vel[i, 2], s_vel[j, 0], s_vel[j, 1],
+                        s_vel[j, 2], wix, wiy, wiz, wjx, wjy, wjz)
+                    inv_ir = (1.0 / (b_i_scalar[bi] + b_mass[bi] * arm_i * arm_i)
+                              + 1.0 / (b_i_scalar[bj] + b_mass[bj] * arm_j * arm_j)) if roll_c else 0.0
+                    fx, fy, fz, tx, ty, tz, mx, my, mz, h0, h1, h2, h3, h4, h5, h6 = contact_force(
+                        load_history(pair_hist, k, columns), codes, pair_coefficients(coef, ma, mb), nx, ny, nz, delta,
+                        vx, vy, vz, wix - wjx, wiy - wjy, wiz - wjz, pair_reduced[k, 0], pair_reduced[k, 1], arm_i,
+                        inv_i_sum, inv_ir, step_dt)
+                    store_history(pair_hist, k, columns, (h0, h1, h2, h3, h4, h5, h6))
+                    pair_out[k, 0], pair_out[k, 1], pair_out[k, 2] = fx, fy, fz
+                    (pair_out[k, 3], pair_out[k, 4], pair_out[k, 5], pair_out[k, 6], pair_out[k, 7],
+                     pair_out[k, 8]) = pair_torques(nx, ny, nz, tx, ty, tz, mx, my, mz, arm_i, arm_j)
+                    pair_out[k, 9] = delta / min(ri, rj)
                     continue
                 # The contact's inputs into the chunk (contact.G_*), written out: as a call LLVM
                 # does not inline, passing the arrays field by field cost more than the
@@ -276,8 +264,12 @@ def pair_forces(bodies, spheres, pairs, law, work, step_dt, chunked, shared_cf, 
                 chunk[part, G_R_EFF * CHUNK + c] = pair_reduced[k, 0]
                 chunk[part, G_M_EFF * CHUNK + c] = pair_reduced[k, 1]
                 chunk[part, G_INV_I_SUM * CHUNK + c] = inv_i_sum
-                if not shared_cf:  # filled once for all (shared_coefficients)
-                    put_coefficients(chunk, part, c, coef, ma, mb)
+                if not shared_cf:  # filled once for all (shared_coefficients); written out, as above
+                    chunk[part, G_E_STAR * CHUNK + c] = coef[ma, mb, C_E_STAR]
+                    chunk[part, G_G_STAR * CHUNK + c] = coef[ma, mb, C_G_STAR]
+                    chunk[part, G_BETA * CHUNK + c] = coef[ma, mb, C_BETA]
+                    chunk[part, G_MU_S * CHUNK + c] = coef[ma, mb, C_MU_S]
+                    chunk[part, G_MU_R * CHUNK + c] = coef[ma, mb, C_MU_R]
                 n_chunk += 1
                 if n_chunk == CHUNK:
                     common_law_chunk(chunk, part, n_chunk, step_dt, roll_a, clamp)
