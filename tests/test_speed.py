@@ -109,6 +109,7 @@ def test_the_decomposition_profile_times_two_beds_that_do_not_interact():
 @pytest.mark.parametrize("parallel", [False, True])
 def test_a_profiled_run_ends_on_the_kernels_bits_and_its_counters_add_up(parallel):
     from zbgym.dem import EngineConfig
+    from zbgym.dem.state import P_MESHES
     from zbgym.verify import regions
 
     plain, counted = (bed_simulation(300, config=EngineConfig(parallel=parallel)) for _ in range(2))
@@ -121,9 +122,11 @@ def test_a_profiled_run_ends_on_the_kernels_bits_and_its_counters_add_up(paralle
         assert np.array_equal(getattr(plain, name), getattr(counted, name)), name
     assert counted.steps == plain.steps and counted.n_rebuilds == plain.n_rebuilds
     passes = wall[:len(regions.PASSES)]
-    # Every pass but a call's first drift (which the fused drift replaces within a call) ran
-    # at every step; the passes lie within the calls.
-    assert (passes[1:] > 0).all() and passes.sum() < wall[regions.P_KERNEL]
+    # Every pass but a call's first drift (which the fused drift replaces within a call) and
+    # the mesh pass (a bed has no mesh) ran at every step; the passes lie within the calls.
+    ran = np.ones(len(passes), dtype=bool)
+    ran[[0, P_MESHES]] = False
+    assert (passes[ran] > 0).all() and passes[P_MESHES] == 0 and passes.sum() < wall[regions.P_KERNEL]
     plain.profile_wall[:] = 0
     plain.run(10)
     assert not plain.profile_wall.any()  # not profiling: no counter moves

@@ -15,6 +15,7 @@
           [--effect NAME[=S] ... | --from-diagnosis DIR] [--fit-runs N] [--strict]
     zbgym export lammps MATERIAL.json [--out FILE]
     zbgym export lammps MATERIAL.json --bench drop|roll|slip|repose --out DIR [--seed N] [--condition NAME=VALUE ...] [--json]
+    zbgym run SCENE.toml [--out DIR] [--vtk] [--vtk-every S] [--duration S] [--seed N] [--json]
     zbgym compete [--tests drop,slip,roll,repose] [--calibrators LIST] [--seeds N] [--budget N] ...
 
 Exit codes: 0 success; 2 bad input (one line naming the problem and the accepted range);
@@ -222,6 +223,15 @@ def _calibrate_parser(sub):
 def _export_parser(sub):
     """zbgym export."""
 
+    r = sub.add_parser("run", help="run a scene: a machine part (STL meshes) with the granule in it (docs/scenes.md)")
+    r.add_argument("scene", help="a scene file (TOML, format zbgym-scene/1)")
+    r.add_argument("--out", metavar="DIR", help="write samples.csv, summary.json and samples.png here "
+                                                "(default: the scene file's name beside it)")
+    r.add_argument("--vtk", action="store_true", help="write ParaView frames (granules.pvd, meshes.pvd) into DIR/vtk")
+    r.add_argument("--vtk-every", metavar="S", help="seconds between VTK frames (default: the scene's sample interval)")
+    r.add_argument("--duration", metavar="S", help="run this long after settling instead of the file's duration_s")
+    r.add_argument("--seed", help="the fill's seed instead of the file's")
+    r.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     e = sub.add_parser("export", help="write a material card for another engine")
     e.add_argument("engine", help="lammps")
     e.add_argument("material", help="a material card (material.json)")
@@ -675,6 +685,60 @@ def _export_deck(a) -> int:
     return 0
 
 
+def cmd_run(a) -> int:
+    from .scene import SceneError, load_scene
+
+    try:
+        scene = load_scene(a.scene)
+        if a.duration is not None:
+            try:
+                scene.duration = float(a.duration)
+                if not (scene.duration > 0 and math.isfinite(scene.duration)):
+                    raise ValueError
+            except ValueError:
+                raise UsageError(f"--duration must be a positive number of seconds, got {a.duration!r}") from None
+        if a.seed is not None:
+            scene.seed = _whole(a.seed, "--seed", 0, 2**31 - 1)
+        vtk_every = None
+        if a.vtk_every is not None:
+            try:
+                vtk_every = float(a.vtk_every)
+                if not vtk_every > 0:
+                    raise ValueError
+            except ValueError:
+                raise UsageError(f"--vtk-every must be a positive number of seconds, got {a.vtk_every!r}") from None
+        try:
+            scene.build()  # every refusal (a fill that does not fit, a mesh outside the domain) before the run
+        except ValueError as exc:
+            raise SceneError(f"{a.scene}: {exc}") from None
+    except (SceneError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+    out = Path(a.out) if a.out else Path(a.scene).with_suffix("")
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    result = scene.run(progress=sys.stderr.isatty(), vtk_dir=out / "vtk" if a.vtk else None, vtk_every=vtk_every)
+    result.samples.to_csv(out / "samples.csv", index=False)
+    (out / "summary.json").write_text(json.dumps(result.summary, indent=2) + "\n", encoding="utf-8")
+    from .scene.pictures import samples_figure
+
+    samples_figure(result.samples, out / "samples.png")
+    if a.json:
+        print(json.dumps(result.summary))
+    else:
+        s = result.summary
+        print(f"{s['granules_at_start']} granules, {s['simulated_s']:.3f} s simulated; {s['removed_granules']} left "
+              f"through the outlets ({s['removed_kg'] * 1e3:.1f} g)")
+        for name, v in s.items():
+            if isinstance(v, dict) and "steady_rate_kg_s" in v:
+                print(f"{name}: {v['passed_kg'] * 1e3:.1f} g through, steady rate {v['steady_rate_kg_s'] * 1e3:.2f} "
+                      f"+- {v['steady_rate_sd_kg_s'] * 1e3:.2f} g/s")
+            elif isinstance(v, dict) and "mean_power_w" in v:
+                print(f"{name}: mean power {v['mean_power_w']:.4g} W, mean torque {v['mean_torque_nm']} N m")
+        print(f"samples: {out / 'samples.csv'}, {out / 'samples.png'}; summary: {out / 'summary.json'}")
+    return 0
+
+
 def main(argv=None) -> int:
     try:
         return _main(argv)
@@ -729,7 +793,7 @@ def _dispatch(parser, args) -> int:
             parser.print_help()
             return 0
         return {"bench": cmd_bench, "synth": cmd_synth, "diagnose": cmd_diagnose, "calibrate": cmd_calibrate,
-                "export": cmd_export, "init": cmd_init}[a.command](a)
+                "export": cmd_export, "init": cmd_init, "run": cmd_run}[a.command](a)
     except UsageError as exc:
         print(f"zbgym: error: {exc}", file=sys.stderr)
         return 2

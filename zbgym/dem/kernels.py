@@ -21,14 +21,15 @@ import types
 
 from numba import njit
 
-from . import passes
+from . import mesh_pass, passes
 from .cycles import cycles
 # The passes the loop calls, by name: _kernel compiles the loop against their compiled variants.
 from .passes import advance_bodies, pair_forces, sphere_sums, walls_and_lists  # noqa: F401
+from .mesh_pass import mesh_contacts, mesh_loads, mesh_motion  # noqa: F401
 from .passes import flag_moved, lists_watch, scatter_chunk, shared_coefficients  # noqa: F401 (the tests' names)
 from .rotation import quat_to_matrix  # noqa: F401 (Simulation's)
-from .state import (LEFT_DOMAIN, MOVED_FLAGS_LENGTH, NO_CONTACT, NON_FINITE, OK, OVERLAP, P_BODIES, P_DRIFT,  # noqa: F401
-                    P_PAIRS, P_SUMS, P_WALLS, PAIR_OUT_WIDTH, PAIRS_MOVED, REBUILD, WALLS_MOVED, WATCHED)
+from .state import (LEFT_DOMAIN, MESH_CROWDED, MOVED_FLAGS_LENGTH, NO_CONTACT, NON_FINITE, OK, OVERLAP,  # noqa: F401
+                    P_BODIES, P_DRIFT, P_MESHES, P_PAIRS, P_SUMS, P_WALLS, PAIR_OUT_WIDTH, PAIRS_MOVED, REBUILD, WALLS_MOVED, WATCHED)
 
 PRIME = 1  # mode: compute forces at the current state, no motion
 RESUME = 2  # mode: continue a step whose drift was done before a rebuild
@@ -162,7 +163,7 @@ def lap(profile, wall, p, since):
     return c
 
 
-def _run_steps(n_steps, mode, t, bodies, spheres, pairs, walls, law, work, settings):
+def _run_steps(n_steps, mode, t, bodies, spheres, pairs, walls, meshes, law, work, settings):
     """Advance up to n_steps from time t (mode PRIME: only the forces at the current state);
     returns (status, steps done, offending body, its value, time).
 
@@ -175,6 +176,7 @@ def _run_steps(n_steps, mode, t, bodies, spheres, pairs, walls, law, work, setti
     moved_flags, row_cut, row_busy, watch, wall = work.moved_flags, work.row_cut, work.row_busy, work.watch, work.wall
     ns = spheres.pos.shape[0]
     nw = walls.type.shape[0]
+    lists = settings.use_pairs or meshes.motion.shape[0] > 0  # a pair list, or near-triangle lists
     prime = mode == PRIME
     pair_limit = 0.25 * skin * skin  # squared: half the skin
     wall_moved = 0.0
@@ -198,14 +200,22 @@ def _run_steps(n_steps, mode, t, bodies, spheres, pairs, walls, law, work, setti
         if not resuming:
             t += step_dt
             walls_and_lists(t, spheres, walls, moved_flags, wall_moved, skin, settings.reach)
+            mesh_motion(t, meshes, moved_flags, skin)
             c = lap(profile, wall, P_WALLS, c)
-            # The pair list holds while no sphere has moved half the skin since it was built.
-            if settings.use_pairs and moved_flags[PAIRS_MOVED]:
+            # The pair list (and the near-triangle lists) hold while no sphere has moved half the
+            # skin since they were built (and no mesh half the skin).
+            if lists and moved_flags[PAIRS_MOVED]:
                 return REBUILD, done, -1, 0.0, t
         pair_forces(bodies, spheres, pairs, law, work, step_dt, settings.chunked, shared_cf, n_parts, timed)
         c = lap(profile, wall, P_PAIRS, c)
         sphere_sums(t, bodies, spheres, pairs, walls, law, step_dt)
         c = lap(profile, wall, P_SUMS, c)
+        if meshes.motion.shape[0] > 0:
+            mesh_contacts(t, bodies, spheres, meshes, law, step_dt)
+            crowded = mesh_loads(meshes, step_dt)
+            if crowded >= 0:
+                return MESH_CROWDED, done, spheres.body[crowded], meshes.cand_count[crowded], t
+            c = lap(profile, wall, P_MESHES, c)
         # The next step's first half kick and drift join this step's second half kick: not on
         # a call's last step, so that a call returns full-step velocities, nor before a watch's
         # look, which reads the step's end state. The same operations in the same order.
@@ -232,7 +242,8 @@ def _run_steps(n_steps, mode, t, bodies, spheres, pairs, walls, law, work, setti
     return OK, done, -1, 0.0, t
 
 
-PASS_FUNCTIONS = ("advance_bodies", "walls_and_lists", "pair_forces", "sphere_sums")
+PASS_FUNCTIONS = (("advance_bodies", passes), ("walls_and_lists", passes), ("pair_forces", passes),
+                  ("sphere_sums", passes), ("mesh_motion", mesh_pass), ("mesh_contacts", mesh_pass))
 
 
 def _variant(fn, name: str, namespace: dict, **options):
@@ -262,8 +273,8 @@ def _kernel(suffix: str, parallel: bool):
     against 129 ns a step); inlined, nothing is passed. The serial loop has no reference
     counting (no NRT: the kernel allocates nothing)."""
     namespace = dict(globals())
-    compiled = {p: _variant(getattr(passes, p), f"{p}_{suffix}", passes.__dict__, inline="always", parallel=parallel)
-                for p in PASS_FUNCTIONS}
+    compiled = {p: _variant(getattr(module, p), f"{p}_{suffix}", module.__dict__, inline="always", parallel=parallel)
+                for p, module in PASS_FUNCTIONS}
     namespace.update(compiled)
     options = dict(parallel=True) if parallel else dict(parallel=_SERIAL, _nrt=False)
     return _variant(_run_steps, f"run_steps_{suffix}", namespace, **options), compiled

@@ -19,8 +19,10 @@ from .contact import CHUNK, CHUNK_FIELDS, check_law, jkr_separation_overlap
 from .materials import Interaction, InteractionTable, Material, rayleigh_time_step
 from .model import M_H_ROLLING, M_H_TANGENTIAL, M_NORMAL, M_WIDTH, NORMAL_JKR, BodyForces, ContactLaw, assemble
 from .neighbors import INDEX, build_pairs, cell_grid, empty_cells, incidence, morton_order, reduced_pairs, transfer_history
-from .walls import pack_walls, speed_bounds
-from .state import PROFILE_SLOT, Bodies, Law, Pairs, Settings, Spheres, Walls, Work
+from .mesh_pass import CAND_GEOM, LOAD_WIDTH, MESH_SLOTS, POSE_WIDTH, bin_triangles, near_triangles
+from .meshes import Mesh, mesh_speed_bounds, pack_meshes
+from .walls import pack_walls, speed_bounds, wall_travel
+from .state import PROFILE_SLOT, Bodies, Law, Meshes, Pairs, Settings, Spheres, Walls, Work
 
 
 class SimulationError(RuntimeError):
@@ -117,6 +119,8 @@ class Simulation:
     """Rigid bodies of spheres among walls, advanced by velocity Verlet.
 
     `domain` is (lo, hi): a sphere leaving it is an error (a blow-up, or a domain too small).
+    `walls` holds analytic walls (walls.py) and triangle meshes (meshes.Mesh) alike; the meshes
+    are numbered among themselves in the order given (mesh_load).
     """
 
     def __init__(self, bodies: list[Body], walls: list, materials: list[Material],
@@ -127,7 +131,15 @@ class Simulation:
             raise ValueError("a simulation needs at least one body")
         self.materials = list(materials)
         self.table = InteractionTable(self.materials, interactions)
-        self.walls = list(walls)
+        self.meshes = [w for w in walls if isinstance(w, Mesh)]
+        self.walls = [w for w in walls if not isinstance(w, Mesh)]
+        # Each given wall's place among the analytic walls or among the meshes (start_wall).
+        counts = {True: 0, False: 0}
+        self._wall_slot = []
+        for w in walls:
+            is_mesh = isinstance(w, Mesh)
+            self._wall_slot.append((is_mesh, counts[is_mesh]))
+            counts[is_mesh] += 1
         self._check_interactions(bodies)
         self.lo = np.asarray(domain[0], dtype=np.float64).copy()
         self.hi = np.asarray(domain[1], dtype=np.float64).copy()
@@ -139,6 +151,7 @@ class Simulation:
         width = self._wall_and_law_arrays()
         self._numerics(bodies)
         self._pair_arrays(width)
+        self._mesh_arrays(width)
         self._call(0, kernels.PRIME)
 
     def _body_arrays(self, bodies):
@@ -276,6 +289,64 @@ class Simulation:
         self.inc_start, self.inc_pair = incidence(self.row_start, self.pair_j)
         self.pair_out = np.zeros((len(self.pair_j), kernels.PAIR_OUT_WIDTH))
 
+    def _mesh_arrays(self, width):
+        """The meshes' tables (meshes.pack_meshes), the spheres' contact slots and the
+        near-triangle lists; empty arrays of the same kinds without meshes (one kernel)."""
+        ns, nm = len(self.s_radius), len(self.meshes)
+        if nm and self.model[M_NORMAL] == NORMAL_JKR:
+            raise ValueError("mesh walls do not take the JKR (adhesion) law yet: use analytic walls, or a card "
+                             "without adhesion")
+        for m in self.meshes:
+            lo, hi = m.vertices.min(axis=0), m.vertices.max(axis=0)
+            if np.any(hi < self.lo) or np.any(lo > self.hi):
+                raise ValueError(f"mesh {m.name!r} lies outside the domain {self.lo.tolist()}..{self.hi.tolist()} m "
+                                 f"(its box {lo.tolist()}..{hi.tolist()} m): check its units and placement")
+        t = pack_meshes(self.meshes)
+        n = ns if nm else 0
+        t.update(tri=t["tri0"].copy(), ref=t["ref0"].copy(), speed=mesh_speed_bounds(self.meshes, t["mparam"]),
+                 tau_build=np.zeros(nm), pose=np.zeros((nm, POSE_WIDTH)),
+                 near_start=np.zeros(n + 1, dtype=np.int64), near=np.zeros(0, dtype=np.int64),
+                 slot_mesh=np.full((n, MESH_SLOTS), -1, dtype=np.int64), slot_point=np.zeros((n, MESH_SLOTS, 3)),
+                 slot_hist=np.zeros((n * MESH_SLOTS, width)), cand_count=np.zeros(n, dtype=np.int64),
+                 cand_tri=np.zeros((n, MESH_SLOTS), dtype=np.int64), cand_geom=np.zeros((n, MESH_SLOTS, CAND_GEOM)),
+                 cand_slot=np.zeros((n, MESH_SLOTS), dtype=np.int64), cand_load=np.zeros((n, MESH_SLOTS, LOAD_WIDTH)),
+                 load=np.zeros((nm, LOAD_WIDTH)), impulse=np.zeros((nm, 6)), work=np.zeros(nm))
+        self._mesh = t
+        self._mesh_bins = None  # (keys, triangles) of bin_triangles; rebuilt while a mesh moves
+        if nm:
+            self._new_mesh_lists()
+
+    def _new_mesh_lists(self):
+        """Each sphere's near triangles (within its radius plus the skin) at the meshes' poses now."""
+        t = self._mesh
+        moving = bool(np.any(t["motion"] != 0))
+        inflate = float(self.s_radius.max()) + self.skin
+        if self._mesh_bins is None or moving:
+            self._mesh_bins = bin_triangles(t["tri"], self.lo, self.cell_size, np.asarray(self.ncell, dtype=np.int64),
+                                            inflate)
+        keys, tris = self._mesh_bins
+        t["near_start"], t["near"] = near_triangles(self.s_pos, self.s_radius, t["tri"], keys, tris, self.lo,
+                                                    self.cell_size, np.asarray(self.ncell, dtype=np.int64), self.skin)
+        for k in range(len(self.meshes)):
+            t["tau_build"][k] = wall_travel(self.time, k, t["motion"], t["mparam"])
+
+    def mesh_load(self, k: int) -> dict:
+        """Mesh k's load at the last step: force on it (N) and torque about its torque point (N m),
+        the power it puts into the granules (W); and since the start, the impulse (N s), angular
+        impulse (N m s) and work (J): averages over an interval are their differences over the
+        interval's length."""
+        if not 0 <= k < len(self.meshes):
+            raise ValueError(f"mesh {k} is not one of 0..{len(self.meshes) - 1}")
+        t = self._mesh
+        return {"force": t["load"][k, 0:3].copy(), "torque": t["load"][k, 3:6].copy(), "power": float(t["load"][k, 6]),
+                "impulse": t["impulse"][k, 0:3].copy(), "angular_impulse": t["impulse"][k, 3:6].copy(),
+                "work": float(t["work"][k]), "torque_point": t["ref"][k].copy()}
+
+    def mesh_triangles(self, k: int) -> np.ndarray:
+        """Mesh k's triangles where they are now, (m, 3, 3)."""
+        t = self._mesh
+        return t["tri"][t["tri_mesh"] == k].reshape(-1, 3, 3).copy()
+
     def _cohesive_reach(self) -> float:
         if self.model[M_NORMAL] != NORMAL_JKR:
             return 0.0
@@ -290,7 +361,7 @@ class Simulation:
         for m in used:
             if not 0 <= m < len(self.materials):
                 raise ValueError(f"body material id {m} is not one of 0..{len(self.materials) - 1}")
-        pairs = {(a, b) for a in used for b in used} | {(a, w.material) for a in used for w in self.walls}
+        pairs = {(a, b) for a in used for b in used} | {(a, w.material) for a in used for w in self.walls + self.meshes}
         for a, b in sorted(pairs):
             if not self.table.defined[a, b]:
                 raise ValueError(f"no Interaction given for materials {self.materials[a].name!r} "
@@ -308,6 +379,12 @@ class Simulation:
         self._new_pair_list()
 
     def _new_pair_list(self):
+        if self.meshes:
+            self._new_mesh_lists()
+        if not self.use_pairs:  # a lone granule among meshes: only its near-triangle list
+            self.s_pos_build[:] = self.s_pos
+            self.n_rebuilds += 1
+            return
         new_start, new_j = build_pairs(self.s_pos, self.s_radius, self.s_body, self.lo, self.cell_size,
                                        self.ncell, self.skin + self.reach, self.cell_heads)
         self.pair_hist = transfer_history(self.row_start, self.pair_j, self.pair_hist, new_start, new_j)
@@ -348,12 +425,13 @@ class Simulation:
                       self.pair_out)
         walls = Walls(self.w_type, self.w_geom0, self.w_motion, self.w_mparam, self.w_material, self.w_now, self.w_hist,
                       self.w_speed, self.w_tau_build, self.sw_count, self.sw_wall)
+        meshes = Meshes(*(self._mesh[f] for f in Meshes._fields))
         work = Work(self.moved_flags, self.chunk, self.chunk_pair, self.row_cut, self.row_busy,
                     self._no_watch if watch is None else watch, self.profile_wall)
         settings = Settings(self.dt, self.gravity, self.lo, self.hi, self.skin, self.reach, self.use_pairs,
                             float(self.config.max_overlap_fraction), self.chunked_law, parts, watch_body,
                             self.profiling)
-        return bodies, spheres, pairs, walls, Law(self.model, self.coef), work, settings
+        return bodies, spheres, pairs, walls, meshes, Law(self.model, self.coef), work, settings
 
     def _kernel_call(self, n_steps, mode, watch_body=-1, watch=None):
         parts = self._parts()
@@ -486,6 +564,10 @@ class Simulation:
         if status == kernels.NON_FINITE:
             return (f"non-finite position, velocity or force on {where}: the time step is too large for "
                     f"the contact stiffness, or a parameter is invalid")
+        if status == kernels.MESH_CROWDED:
+            return (f"a sphere of {where} touches {int(value)} mesh triangles at once, more than its "
+                    f"{MESH_SLOTS} contact slots: spheres generated overlapping a mesh, or a mesh with many "
+                    f"triangles meeting at a point closer together than a granule")
         if status == kernels.LEFT_DOMAIN:
             return (f"a sphere of {where} left the domain {self.lo.tolist()}..{self.hi.tolist()} m "
                     f"(coordinate {value:.4g} m): a blow-up (time step too large, or spheres generated "
@@ -520,8 +602,11 @@ class Simulation:
         if mask.all():
             raise ValueError("cannot remove every body")
         self._take_pairs(self._take_bodies(np.flatnonzero(~mask)))
-        self.inc_start, self.inc_pair = incidence(self.row_start, self.pair_j)
         self.use_pairs = self.n_bodies > 1
+        if self.meshes:  # the near-triangle lists anew, and the pair list with them (_new_mesh_lists)
+            self._new_pair_list()
+        else:
+            self.inc_start, self.inc_pair = incidence(self.row_start, self.pair_j)
         self._call(0, kernels.PRIME)
         return int(mask.sum())
 
@@ -575,6 +660,13 @@ class Simulation:
         width = self.w_hist.shape[1]
         self.w_hist = np.ascontiguousarray(self.w_hist.reshape(ns_old, nw, width)[sphere_order].reshape(-1, width))
         self.sw_wall = np.ascontiguousarray(self.sw_wall.reshape(ns_old, nw)[sphere_order].reshape(-1))
+        if self.meshes:
+            t = self._mesh
+            for name in ("slot_mesh", "slot_point", "cand_count", "cand_tri", "cand_geom", "cand_slot", "cand_load"):
+                t[name] = np.ascontiguousarray(t[name][sphere_order])
+            t["slot_hist"] = np.ascontiguousarray(
+                t["slot_hist"].reshape(ns_old, MESH_SLOTS, width)[sphere_order].reshape(-1, width))
+            t["near_start"], t["near"] = np.zeros(len(sphere_order) + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)
         sphere_index = np.full(ns_old, -1, dtype=INDEX)
         sphere_index[sphere_order] = np.arange(len(sphere_order))
         return sphere_index
@@ -603,15 +695,26 @@ class Simulation:
         self.pair_reduced = np.ascontiguousarray(reduced[rows])
         self.pair_out = np.ascontiguousarray(out[rows])
 
-    def start_wall(self, k: int):
-        """Start wall k's prescribed motion now (build it with t_start = math.inf to wait)."""
-        self.w_mparam[k, 6] = self.time
-        self.w_mparam[k, 7] = max(self.w_mparam[k, 7], self.time)
+    def _motion_row(self, k: int):
+        """Wall k (in the order given, meshes included)'s motion parameters."""
+        if not 0 <= k < len(self._wall_slot):
+            raise ValueError(f"wall {k} is not one of 0..{len(self._wall_slot) - 1}")
+        is_mesh, at = self._wall_slot[k]
+        return self._mesh["mparam"][at] if is_mesh else self.w_mparam[at]
+
+    def start_wall(self, k: int, duration: float | None = None):
+        """Start wall k's prescribed motion now (build it with t_start = math.inf to wait), for
+        `duration` seconds if given (a slide gate pulled clear); k counts the walls as given,
+        meshes included."""
+        row = self._motion_row(k)
+        row[6] = self.time
+        row[7] = max(row[7], self.time) if duration is None else self.time + float(duration)
         self.s_pos_wbuild[:] = np.inf  # the near-wall lists are rebuilt at the next step
 
     def stop_wall(self, k: int):
         """End wall k's prescribed motion now: it stays where it is."""
-        self.w_mparam[k, 7] = min(self.w_mparam[k, 7], self.time)
+        row = self._motion_row(k)
+        row[7] = min(row[7], self.time)
         self.s_pos_wbuild[:] = np.inf
 
     # -- observing -----------------------------------------------------------------------

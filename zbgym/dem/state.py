@@ -33,6 +33,17 @@ Pairs = namedtuple("Pairs", "row_start j reduced hist inc_start inc_pair out")
 # and travel at the near-wall lists' build; per sphere, its near walls near[s * nw ..] and
 # how many (near_count[s]); a history row per (sphere, wall).
 Walls = namedtuple("Walls", "type geom0 motion mparam material now hist speed tau_build near_count near")
+# Mesh walls (meshes.pack_meshes, mesh_pass.py): triangles as corner rows at time 0 and now,
+# each corner's distance from its opposite edge's line, each triangle's mesh, global edge and
+# vertex ids, and the triangles on each edge and vertex (CSR); per mesh its motion, material,
+# conveyor surface velocity, speed bound, travel at the lists' build, pose at this step, and
+# torque point at time 0 and now; per sphere its near triangles (CSR), its contact slots (mesh,
+# point, history) and this step's contacts (triangle, closest point and distance, slot, load);
+# per mesh the load of the step and its time integrals.
+Meshes = namedtuple("Meshes", "tri0 tri heights tri_mesh tri_edge tri_vert edge_start edge_tris vert_start vert_tris "
+                              "motion mparam material surface speed tau_build pose ref0 ref near_start near "
+                              "slot_mesh slot_point slot_hist cand_count cand_tri cand_geom cand_slot cand_load "
+                              "load impulse work")
 # The contact law's tables (model.assemble): sub-model codes and history offsets, and the
 # coefficients per material pair.
 Law = namedtuple("Law", "model coef")
@@ -52,6 +63,7 @@ LEFT_DOMAIN = 2
 OVERLAP = 3
 REBUILD = 4  # not an error: the pair list must be rebuilt before this step's forces
 WATCHED = 5  # not an error: the watched body met its stop condition (kernels.WATCH_*)
+MESH_CROWDED = 6  # a sphere touches more mesh triangles at once than it has slots for
 
 PAIR_OUT_WIDTH = 10  # F on i (3), torque on i (3), torque on j (3), overlap / min radius
 # pair_out[k, 9] of a pair out of contact whose zero row and cleared history are written: the
@@ -65,7 +77,7 @@ MOVED_FLAGS_LENGTH = 2
 
 # The passes in step order, as the profile counters (Work.wall) number them.
 PASSES = ("a call's first drift", "walls and lists", "pair forces", "sum per sphere and walls",
-          "per body: kick and the next drift")
-(P_DRIFT, P_WALLS, P_PAIRS, P_SUMS, P_BODIES) = range(len(PASSES))
+          "per body: kick and the next drift", "mesh contacts")
+(P_DRIFT, P_WALLS, P_PAIRS, P_SUMS, P_BODIES, P_MESHES) = range(len(PASSES))
 PROFILE_SLOT = 8  # wall's length
 P_KERNEL = PROFILE_SLOT - 1  # wall[P_KERNEL]: the whole calls' cycles (filled by the caller)

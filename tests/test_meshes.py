@@ -1,0 +1,214 @@
+"""Triangle-mesh walls against the analytic walls and against contact mechanics: a flat mesh of 2
+or 2 000 triangles is the plane (drop rebound, roll distance), a contact on a shared edge or
+vertex is counted once, history survives a passage from triangle to triangle, a concave valley
+holds two contacts, and the loads on a mesh balance the granules' weight."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from zbgym.benches import drop, roll
+from zbgym.dem import Interaction, Material, Plane, Rotation, Simulation, SimulationError, make_sphere
+from zbgym.dem.meshes import Mesh, Vibration, cylinder_mesh, plane_mesh
+from zbgym.dem.mesh_pass import closest_on_triangle
+
+GRANULE = Material("granule", 15.68e6, 0.168, 997.0)
+WALL = Material("wall", 30e6, 0.3, 1200.0)
+LAW = {(0, 0): Interaction(0.4, 0.6, 0.014), (0, 1): Interaction(0.5, 0.5, 0.02)}
+R = 2.5e-3
+BOX = ((-0.1, -0.1, -0.02), (0.1, 0.1, 0.1))
+
+
+def mesh_surfaces(monkeypatch, module, n_triangles, extent):
+    """The bench module's analytic walls (Plane, Rectangle) replaced by flat meshes of
+    n_triangles each, the plane cut to the square of half-side `extent`."""
+    def plane(point, normal, material, **kw):
+        n = np.asarray(normal, float)
+        u = np.cross(n, (0, 1, 0) if abs(n[1]) < 0.9 else (1, 0, 0))
+        return plane_mesh(point, u, np.cross(n, u), extent, extent, material, n_triangles=n_triangles, **kw)
+
+    def rectangle(center, u, v, half_u, half_v, material, **kw):
+        return plane_mesh(center, u, v, half_u, half_v, material, n_triangles=n_triangles, **kw)
+
+    monkeypatch.setattr(module, "Plane", plane)
+    if hasattr(module, "Rectangle"):
+        monkeypatch.setattr(module, "Rectangle", rectangle)
+
+
+@pytest.mark.parametrize("n_triangles", [2, 2000])
+def test_flat_mesh_gives_the_drop_rebound_of_the_plane(monkeypatch, n_triangles):
+    analytic = drop.run(seed=0)
+    mesh_surfaces(monkeypatch, drop, n_triangles, 0.6)
+    meshed = drop.run(seed=0)
+    assert meshed.value == pytest.approx(analytic.value, rel=1e-6)
+    assert meshed.details["contact_time_s"] == pytest.approx(analytic.details["contact_time_s"], rel=1e-6)
+
+
+@pytest.mark.parametrize("n_triangles", [2, 2000])
+def test_flat_mesh_gives_the_roll_distance_of_the_plane(monkeypatch, n_triangles):
+    analytic = roll.run(seed=0)
+    mesh_surfaces(monkeypatch, roll, n_triangles, 1.5)
+    meshed = roll.run(seed=0)
+    assert analytic.value > 20.0  # it rolled well across the sheet's triangles
+    assert meshed.value == pytest.approx(analytic.value, rel=1e-6)
+    assert meshed.details["time_to_rest_s"] == pytest.approx(analytic.details["time_to_rest_s"], rel=1e-6)
+
+
+def one_sphere(walls, centre, velocity=(0.0, 0.0, 0.0), spin=None):
+    sim = Simulation([make_sphere(centre, R, 0, GRANULE.density)], walls, [GRANULE, WALL], LAW, BOX)
+    sim.set_body_velocity(0, velocity, spin)
+    return sim
+
+
+def fan(n=6, radius=0.02, height=0.0):
+    """n triangles around a vertex at the origin (a pyramid of `height`: 0 is flat)."""
+    phi = 2 * np.pi * np.arange(n) / n
+    rim = np.stack([radius * np.cos(phi), radius * np.sin(phi), np.full(n, -height)], axis=1)
+    verts = np.vstack([[0.0, 0.0, 0.0], rim])
+    tris = [(0, 1 + k, 1 + (k + 1) % n) for k in range(n)]
+    return Mesh(verts, np.array(tris), 1)
+
+
+@pytest.mark.parametrize("where", ["face", "edge", "vertex"])
+def test_a_contact_on_a_shared_edge_or_vertex_is_counted_once(where):
+    # The sphere pressed 50 um into a flat fan of six triangles: on a face, on an edge two
+    # triangles share, on the vertex all six share; the force is the plane's each time.
+    at = {"face": (0.004, 0.0015, 0.0), "edge": (0.006, 0.0, 0.0), "vertex": (0.0, 0.0, 0.0)}[where]
+    centre = np.array(at) + (0, 0, R - 50e-6)
+    plane = one_sphere([Plane((0, 0, 0), (0, 0, 1), 1)], centre)
+    meshed = one_sphere([fan()], centre)
+    fz = plane.s_force[0, 2]
+    assert fz > 0.0
+    np.testing.assert_allclose(meshed.s_force[0], plane.s_force[0], rtol=1e-9, atol=1e-12 * fz)
+    assert meshed._mesh["cand_count"][0] == 1
+
+
+def test_a_convex_ridge_and_corner_hold_one_contact_a_valley_two():
+    # A pyramid's apex (convex corner): one contact of the overlap the distance gives.
+    apex = one_sphere([fan(height=0.005)], (0.0, 0.0, R - 50e-6))
+    assert apex._mesh["cand_count"][0] == 1
+    assert apex.s_force[0, 2] == pytest.approx(one_sphere([Plane((0, 0, 0), (0, 0, 1), 1)],
+                                                          (0.0, 0.0, R - 50e-6)).s_force[0, 2], rel=1e-9)
+    # A V-shaped valley along y, faces at +-45 deg: a sphere resting in it touches both faces.
+    s = 0.02
+    verts = np.array([[-s, -s, s], [-s, s, s], [0, -s, 0], [0, s, 0], [s, -s, s], [s, s, s]], float)
+    valley = Mesh(verts, np.array([(0, 2, 3), (0, 3, 1), (2, 4, 5), (2, 5, 3)]), 1)
+    depth = 50e-6
+    sim = one_sphere([valley], (0.0, 0.0, (R - depth) * math.sqrt(2)))
+    assert sim._mesh["cand_count"][0] == 2
+    assert abs(sim.s_force[0, 0]) < 1e-9 * sim.s_force[0, 2]  # symmetric
+    one_face = one_sphere([Plane((0, 0, 0), (1, 0, 1), 1)], (R - depth) * np.array([1, 0, 1]) / math.sqrt(2))
+    assert sim.s_force[0, 2] == pytest.approx(2 * one_face.s_force[0, 2], rel=1e-9)
+
+
+def test_history_carries_over_from_triangle_to_triangle():
+    # A sphere rolling across the edges of a fine flat mesh: static friction (its tangential
+    # spring, below the Coulomb cap) and the rolling resistance hold it to rolling, so the
+    # spring's history decides the force. The plane's force at every look; a spring lost at an
+    # edge would start again from zero.
+    centre = (-0.0013, 0.0007, R - 1e-6)
+    v = np.array([0.05, 0.01, 0.0])
+    spin = (-v[1] / R, v[0] / R, 0.0)
+    plane = one_sphere([Plane((0, 0, 0), (0, 0, 1), 1)], centre, v, spin)
+    meshed = one_sphere([plane_mesh((0, 0, 0), (1, 0, 0), (0, 1, 0), 0.01, 0.01, 1, n_triangles=800)], centre, v, spin)
+    crossings, slot, springs = 0, None, []
+    for _ in range(120):
+        for sim in (plane, meshed):
+            sim.run(50)
+        tri = meshed._mesh["cand_tri"][0, 0]
+        crossings += slot is not None and tri != slot
+        slot = tri
+        springs.append(np.linalg.norm(plane.w_hist[0, 0:3]))
+        np.testing.assert_allclose(meshed.s_force[0], plane.s_force[0], rtol=1e-7, atol=1e-9 * plane.s_force[0, 2])
+        np.testing.assert_allclose(meshed.b_pos[0], plane.b_pos[0], rtol=0, atol=1e-12)
+    assert crossings >= 5  # it passed from triangle to triangle
+    assert min(springs) > 0.0  # with a tangential spring throughout
+
+
+def test_loads_on_a_mesh_balance_the_weight_resting_on_it():
+    mesh = plane_mesh((0, 0, 0), (1, 0, 0), (0, 1, 0), 0.05, 0.05, 1, n_triangles=50, name="floor")
+    bodies = [make_sphere((x, y, R), R, 0, GRANULE.density) for x in (-0.01, 0.0, 0.01) for y in (-0.01, 0.01)]
+    sim = Simulation(bodies, [mesh], [GRANULE, WALL], LAW, BOX)
+    sim.run(20000)
+    load = sim.mesh_load(0)
+    weight = float(np.sum(sim.b_mass)) * 9.81
+    assert load["force"][2] == pytest.approx(-weight, rel=1e-3)
+    # Torque about the mesh's centroid (the origin): the weights at +-x balance.
+    assert abs(load["torque"][1]) < 1e-3 * weight * 0.01
+    assert load["work"] == 0.0  # a fixed mesh does no work
+    t = sim.time
+    assert load["impulse"][2] / t == pytest.approx(-weight, rel=0.05)  # averaged over the settling
+
+
+def test_a_rotating_mesh_drives_a_granule_and_reports_its_power():
+    # A sphere pressed on a turning disc by gravity: the disc's torque times its rate is the
+    # power it reports, and the power goes into the granule (it spins up).
+    disc = cylinder_mesh((0, 0, 0), (0, 0, 1), 0.05, 0.01, 1, facets=32, caps=(True, False),
+                         motion=Rotation((0, 0, 0), (0, 0, 1), 5.0))
+    sim = one_sphere([disc], (0.02, 0.0, R - 2e-6))
+    e0 = sim.kinetic_energy()
+    sim.run(20000)
+    load = sim.mesh_load(0)
+    assert load["work"] > 0.0 and sim.kinetic_energy() > e0
+    # Power into the granules = -(torque on the disc) . omega, the torque about its axis.
+    assert load["power"] != 0.0
+    assert load["power"] == pytest.approx(-5.0 * load["torque"][2], rel=1e-9)
+
+
+def test_a_conveyor_surface_sets_a_sphere_rolling_at_two_sevenths_of_its_speed():
+    # Friction at the contact leaves the angular momentum about the contact point at zero: once
+    # it rolls without slipping, v - omega r = v_belt and m v r + 2/5 m r^2 omega = 0 give
+    # v = 2/7 v_belt (no rolling resistance here, which would go on dragging it along).
+    belt = plane_mesh((0, 0, 0), (1, 0, 0), (0, 1, 0), 0.09, 0.05, 1, n_triangles=20, surface_velocity=(0.2, 0, 0))
+    law = {(0, 0): LAW[(0, 0)], (0, 1): Interaction(0.5, 0.5, 0.0)}
+    sim = Simulation([make_sphere((-0.05, 0.0, R - 1e-6), R, 0, GRANULE.density)], [belt], [GRANULE, WALL], law, BOX)
+    sim.run(int(0.2 / sim.dt))
+    assert sim.b_vel[0, 0] == pytest.approx(2 / 7 * 0.2, rel=2e-3)
+    assert sim.b_omega[0, 1] * R == pytest.approx(-5 / 7 * 0.2, rel=2e-3)
+
+
+def test_a_vibrating_mesh_moves_sinusoidally():
+    shaker = plane_mesh((0, 0, 0), (1, 0, 0), (0, 1, 0), 0.05, 0.05, 1, n_triangles=2,
+                        motion=Vibration((0, 0, 1e-3), 10.0))
+    sim = one_sphere([shaker], (0.0, 0.0, 0.05))
+    sim.run(int(0.025 / sim.dt))
+    z = sim.mesh_triangles(0)[0, 0, 2]
+    assert z == pytest.approx(1e-3 * math.sin(2 * math.pi * 10.0 * sim.time), abs=1e-9)
+
+
+def test_closest_point_regions():
+    tri = np.array([[0, 0, 0, 1, 0, 0, 0, 1, 0]], float)
+    assert closest_on_triangle(tri, 0, 0.2, 0.2, 1.0)[:3] == pytest.approx((0.2, 0.2, 0.0))
+    assert closest_on_triangle(tri, 0, -1.0, -1.0, 0.0)[:3] == pytest.approx((0, 0, 0))
+    assert closest_on_triangle(tri, 0, 1.0, 1.0, 0.0)[:3] == pytest.approx((0.5, 0.5, 0.0))
+    assert closest_on_triangle(tri, 0, 0.5, -2.0, 3.0)[:3] == pytest.approx((0.5, 0.0, 0.0))
+
+
+def test_bad_meshes_are_refused():
+    with pytest.raises(ValueError, match="zero area"):
+        Mesh(np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0]], float), np.array([[0, 1, 2]]), 1)
+    with pytest.raises(ValueError, match="names vertex 5"):
+        Mesh(np.eye(3), np.array([[0, 1, 5]]), 1)
+    far = plane_mesh((5, 5, 5), (1, 0, 0), (0, 1, 0), 0.1, 0.1, 1, name="far")
+    with pytest.raises(ValueError, match="'far' lies outside the domain"):
+        one_sphere([far], (0, 0, 0.05))
+    with pytest.raises(ValueError, match="no Interaction"):
+        Simulation([make_sphere((0, 0, 0.05), R, 0, 997.0)], [plane_mesh((0, 0, 0), (1, 0, 0), (0, 1, 0), 0.1, 0.1, 2)],
+                   [GRANULE, WALL, WALL], LAW, BOX)
+
+
+def test_a_crowded_contact_is_an_error_that_says_why():
+    # Twelve triangles meeting in a thin needle of spikes all around the sphere.
+    tris, verts = [], []
+    for k in range(12):
+        phi = 2 * np.pi * k / 12
+        d = np.array([math.cos(phi), math.sin(phi), 0.0])
+        base = len(verts)
+        verts += [tuple(0.9 * R * d + (0, 0, 0.03)), tuple(2 * R * d + (0, 0, 0.03 + R)),
+                  tuple(2 * R * d + (0, 0, 0.03 - R))]
+        tris.append((base, base + 1, base + 2))
+    spikes = Mesh(np.array(verts), np.array(tris), 1)
+    with pytest.raises(SimulationError, match="mesh triangles at once"):
+        one_sphere([spikes], (0.0, 0.0, 0.03))
