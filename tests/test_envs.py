@@ -10,16 +10,16 @@ from gymnasium.utils.env_checker import check_env
 import zbgym  # noqa: F401  (registers the environments)
 
 ENV_IDS = sorted(i for i in gym.registry if i.startswith("zbgym/"))
-# Repose runs its `tiny` preset in CI.
-KWARGS = {"zbgym/Repose-v0": {"fidelity": "tiny"}}
+# Repose and Hopper run their `tiny` presets in CI.
+KWARGS = {"zbgym/Repose-v0": {"fidelity": "tiny"}, "zbgym/Hopper-v0": {"fidelity": "tiny"}}
 
 
 def make(env_id, **kw):
     return gym.make(env_id, **{**KWARGS.get(env_id, {}), **kw})
 
 
-def test_all_four_are_registered():
-    assert ENV_IDS == ["zbgym/Drop-v0", "zbgym/Repose-v0", "zbgym/Roll-v0", "zbgym/Slip-v0"]
+def test_all_five_are_registered():
+    assert ENV_IDS == ["zbgym/Drop-v0", "zbgym/Hopper-v0", "zbgym/Repose-v0", "zbgym/Roll-v0", "zbgym/Slip-v0"]
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
@@ -53,7 +53,7 @@ def test_step_contract_and_render(env_id):
     obs, reward, terminated, truncated, info = env.step(np.zeros(env.action_space.shape, np.float32))
     assert type(reward) is float and type(terminated) is bool and type(truncated) is bool
     assert reward == pytest.approx(-info["relative_error"]) and reward <= 0
-    assert obs[0] == pytest.approx(info[env.unwrapped.bench.OBSERVABLE], rel=1e-6)
+    assert obs[0] == pytest.approx(info[env.unwrapped.observable], rel=1e-6)
     # The middle of the action box is the middle of the parameter ranges.
     for name, (lo, hi) in env.unwrapped.ranges.items():
         assert info["parameters"][name] == pytest.approx((lo + hi) / 2)

@@ -1,7 +1,7 @@
 """zbgym: DEM calibration of Sichuan pepper granules.
 
 Importing zbgym registers its Gymnasium environments: zbgym/Drop-v0, zbgym/Slip-v0,
-zbgym/Roll-v0, zbgym/Repose-v0.
+zbgym/Roll-v0, zbgym/Repose-v0 (the bench tests) and zbgym/Hopper-v0 (a hopper's design).
 """
 __version__ = "0.1.0"
 
@@ -12,6 +12,8 @@ ENV_IDS = {
     "zbgym/Slip-v0": ("zbgym.envs.slip:SlipEnv", 20),
     "zbgym/Roll-v0": ("zbgym.envs.roll:RollEnv", 20),
     "zbgym/Repose-v0": ("zbgym.envs.repose:ReposeEnv", 30),
+    # A machine-design task: the orifice of a hopper for a target discharge rate.
+    "zbgym/Hopper-v0": ("zbgym.envs.hopper:HopperEnv", 20),
 }
 
 

@@ -349,13 +349,16 @@ def _cell_index(x, lo, cell, n):
 
 
 @njit(cache=True)
-def _bin(tri, lo, cell, ncell, inflate, keys, tris, fill):
-    """bin_triangles' sweep: counts the (cell, triangle) pairs, and with `fill` writes them."""
+def _bin(tri, chosen, lo, cell, ncell, inflate, keys, tris, fill):
+    """bin_triangles' sweep: counts the (cell, triangle) pairs of the chosen triangles, and with
+    `fill` writes them."""
     nx, ny = ncell[0], ncell[1]
     reach = inflate + 0.5 * math.sqrt(3.0) * cell
     reach2 = reach * reach
     n = 0
     for k in range(tri.shape[0]):
+        if not chosen[k]:
+            continue
         c0x = _cell_index(min(tri[k, 0], tri[k, 3], tri[k, 6]) - inflate, lo[0], cell, ncell[0])
         c1x = _cell_index(max(tri[k, 0], tri[k, 3], tri[k, 6]) + inflate, lo[0], cell, ncell[0])
         c0y = _cell_index(min(tri[k, 1], tri[k, 4], tri[k, 7]) - inflate, lo[1], cell, ncell[1])
@@ -378,54 +381,65 @@ def _bin(tri, lo, cell, ncell, inflate, keys, tris, fill):
 
 
 @njit(cache=True)
-def bin_triangles(tri, lo, cell, ncell, inflate):
+def bin_triangles(tri, chosen, lo, cell, ncell, inflate):
     """The cells each triangle reaches within `inflate` (the largest sphere radius and the skin):
     cells of the grid (lo, cell, ncell) whose centre lies within inflate plus half the cell's
-    diagonal of the triangle. Returns the (cell key, triangle) pairs sorted by key (a stable
-    sort: within a cell, in triangle order). A sphere then looks in its own cell only."""
+    diagonal of the triangle, for the triangles `chosen` (a boolean per triangle). Returns the
+    (cell key, triangle) pairs sorted by key (a stable sort: within a cell, in triangle order).
+    A sphere then looks in its own cell only."""
     empty = np.empty(0, dtype=np.int64)
-    n = _bin(tri, lo, cell, ncell, inflate, empty, empty, False)
+    n = _bin(tri, chosen, lo, cell, ncell, inflate, empty, empty, False)
     keys = np.empty(n, dtype=np.int64)
     tris = np.empty(n, dtype=np.int64)
-    _bin(tri, lo, cell, ncell, inflate, keys, tris, True)
+    _bin(tri, chosen, lo, cell, ncell, inflate, keys, tris, True)
     order = np.argsort(keys, kind="mergesort")
     return keys[order], tris[order]
 
 
+@njit(cache=True)
+def _scan(keys, tris, first, own, tri, s_pos, s, cut, near, at_out, fill):
+    """near_triangles' look at one bin set for sphere s: its triangles within `cut`, counted
+    and, with `fill`, written from near[at_out]."""
+    n = 0
+    at = first
+    while at < keys.shape[0] and keys[at] == own:
+        k = tris[at]
+        qx, qy, qz, _, _, _ = closest_on_triangle(tri, k, s_pos[s, 0], s_pos[s, 1], s_pos[s, 2])
+        if (qx - s_pos[s, 0]) ** 2 + (qy - s_pos[s, 1]) ** 2 + (qz - s_pos[s, 2]) ** 2 < cut * cut:
+            if fill:
+                near[at_out + n] = k
+            n += 1
+        at += 1
+    return n
+
+
 @njit(cache=True, parallel=True)
-def near_triangles(s_pos, s_radius, tri, keys, tris, lo, cell, ncell, skin):
-    """Each sphere's triangles within its radius plus the skin (CSR: near[start[s]:start[s + 1]],
-    in the binned order), looked up in the cell of its centre (bin_triangles)."""
+def near_triangles(s_pos, s_radius, tri, keys, tris, keys_moving, tris_moving, lo, cell, ncell, skin):
+    """Each sphere's triangles within its radius plus the skin (CSR: near[start[s]:start[s + 1]]),
+    looked up in the cell of its centre in two bin sets (bin_triangles): the fixed meshes',
+    binned once, then the moving meshes', binned at each build."""
     ns = s_pos.shape[0]
     nx, ny = ncell[0], ncell[1]
     count = np.zeros(ns, dtype=np.int64)
     first = np.zeros(ns, dtype=np.int64)
+    first_moving = np.zeros(ns, dtype=np.int64)
     own = np.zeros(ns, dtype=np.int64)  # the key of the sphere's cell
     for s in prange(ns):
         own[s] = ((_cell_index(s_pos[s, 2], lo[2], cell, ncell[2]) * ny + _cell_index(s_pos[s, 1], lo[1], cell, ny)) * nx
                   + _cell_index(s_pos[s, 0], lo[0], cell, nx))
         first[s] = np.searchsorted(keys, own[s])
-    for sweep in range(2):
-        if sweep == 1:
-            start = np.zeros(ns + 1, dtype=np.int64)
-            for s in range(ns):
-                start[s + 1] = start[s] + count[s]
-            near = np.empty(start[ns], dtype=np.int64)
-        else:
-            start = np.zeros(1, dtype=np.int64)
-            near = np.empty(0, dtype=np.int64)
-        for s in prange(ns):
-            cut = s_radius[s] + skin
-            n = 0
-            at = first[s]
-            while at < keys.shape[0] and keys[at] == own[s]:
-                k = tris[at]
-                qx, qy, qz, _, _, _ = closest_on_triangle(tri, k, s_pos[s, 0], s_pos[s, 1], s_pos[s, 2])
-                if (qx - s_pos[s, 0]) ** 2 + (qy - s_pos[s, 1]) ** 2 + (qz - s_pos[s, 2]) ** 2 < cut * cut:
-                    if sweep == 1:
-                        near[start[s] + n] = k
-                    n += 1
-                at += 1
-            if sweep == 0:
-                count[s] = n
+        first_moving[s] = np.searchsorted(keys_moving, own[s])
+    empty = np.empty(0, dtype=np.int64)
+    for s in prange(ns):
+        cut = s_radius[s] + skin
+        count[s] = (_scan(keys, tris, first[s], own[s], tri, s_pos, s, cut, empty, 0, False)
+                    + _scan(keys_moving, tris_moving, first_moving[s], own[s], tri, s_pos, s, cut, empty, 0, False))
+    start = np.zeros(ns + 1, dtype=np.int64)
+    for s in range(ns):
+        start[s + 1] = start[s] + count[s]
+    near = np.empty(start[ns], dtype=np.int64)
+    for s in prange(ns):
+        cut = s_radius[s] + skin
+        n = _scan(keys, tris, first[s], own[s], tri, s_pos, s, cut, near, start[s], True)
+        _scan(keys_moving, tris_moving, first_moving[s], own[s], tri, s_pos, s, cut, near, start[s] + n, True)
     return start, near

@@ -317,16 +317,17 @@ class Simulation:
             self._new_mesh_lists()
 
     def _new_mesh_lists(self):
-        """Each sphere's near triangles (within its radius plus the skin) at the meshes' poses now."""
+        """Each sphere's near triangles (within its radius plus the skin) at the meshes' poses now:
+        the fixed meshes' triangles binned once, the moving meshes' at each build."""
         t = self._mesh
-        moving = bool(np.any(t["motion"] != 0))
+        grid = (self.lo, self.cell_size, np.asarray(self.ncell, dtype=np.int64))
         inflate = float(self.s_radius.max()) + self.skin
-        if self._mesh_bins is None or moving:
-            self._mesh_bins = bin_triangles(t["tri"], self.lo, self.cell_size, np.asarray(self.ncell, dtype=np.int64),
-                                            inflate)
-        keys, tris = self._mesh_bins
-        t["near_start"], t["near"] = near_triangles(self.s_pos, self.s_radius, t["tri"], keys, tris, self.lo,
-                                                    self.cell_size, np.asarray(self.ncell, dtype=np.int64), self.skin)
+        moving = (t["motion"] != 0)[t["tri_mesh"]]
+        if self._mesh_bins is None:
+            self._mesh_bins = bin_triangles(t["tri"], ~moving, *grid, inflate)
+        keys_moving, tris_moving = bin_triangles(t["tri"], moving, *grid, inflate)
+        t["near_start"], t["near"] = near_triangles(self.s_pos, self.s_radius, t["tri"], *self._mesh_bins, keys_moving,
+                                                    tris_moving, *grid, self.skin)
         for k in range(len(self.meshes)):
             t["tau_build"][k] = wall_travel(self.time, k, t["motion"], t["mparam"])
 

@@ -94,6 +94,11 @@ class BenchEnv(gym.Env):
         self.observation_space = spaces.Box(np.float32(lo), np.float32(hi), shape=(2,), dtype=np.float32)
         self._last = None
 
+    @property
+    def observable(self) -> str:
+        """The name of what a step measures (the info key of its value)."""
+        return self.bench.OBSERVABLE
+
     # -- mapping ----------------------------------------------------------------------------
     def to_parameters(self, action) -> dict:
         """Physical parameter values of an action in [-1, 1]^k (clipped)."""
