@@ -212,3 +212,22 @@ def test_a_crowded_contact_is_an_error_that_says_why():
     spikes = Mesh(np.array(verts), np.array(tris), 1)
     with pytest.raises(SimulationError, match="mesh triangles at once"):
         one_sphere([spikes], (0.0, 0.0, 0.03))
+
+
+@pytest.mark.slow
+def test_a_512_facet_cylinder_gives_the_analytic_cylinders_angle_of_repose(monkeypatch):
+    # The repose bench's lifted tube as a mesh of 512 flat sides: the same angle as the analytic
+    # tube within the bench's scatter (the same fills; chaos parts the piles after the lift).
+    from zbgym.benches import repose
+
+    seeds = (0, 1, 2)
+    analytic = [repose.run(fidelity="fast", seed=s).value for s in seeds]
+
+    def tube(base_center, axis, radius, height, material, **kw):
+        return cylinder_mesh(base_center, axis, radius, height, material, facets=512, **kw)
+
+    monkeypatch.setattr(repose, "Cylinder", tube)
+    meshed = [repose.run(fidelity="fast", seed=s).value for s in seeds]
+    scatter = float(np.std(analytic, ddof=1))
+    assert 0 < scatter < 3.0
+    assert abs(np.mean(meshed) - np.mean(analytic)) < 2 * scatter * math.sqrt(2 / len(seeds))

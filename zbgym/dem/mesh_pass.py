@@ -40,7 +40,7 @@ MESH_SLOTS = 8  # mesh contacts a sphere may have at once (a corner of a hopper:
 CAND_GEOM = 4  # a contact's closest point (3) and distance
 LOAD_WIDTH = 7  # force on the mesh (3), torque on it about its torque point (3), power into the granule
 TOL_FRACTION = 1e-9  # of the sphere's radius: a closest point this near an edge or vertex is on it
-POSE_WIDTH = 6  # per mesh at the step: displacement (3), cos and sin of the rotation angle, moving (0/1)
+POSE_WIDTH = 7  # per mesh: displacement (3), cos and sin of the rotation angle, the travel placed, placed this step
 
 M_VIBRATE = 3  # meshes.M_VIBRATE (the pass reads walls' STATIC, translation 1, rotation 2)
 
@@ -142,21 +142,25 @@ def mesh_point_velocity(t, m, motion, mparam, surface, x, y, z, nx, ny, nz):
 
 # -- the kernel's passes (compiled by kernels.py, parallel and serial) ----------------------
 def mesh_motion(t, meshes, moved_flags, skin):
-    """2b. The meshes' poses at t (a moving mesh's triangles and torque point placed anew); a
-    pair-list rebuild flagged (the near-triangle lists are rebuilt with it) once a mesh may have
-    moved half the skin since the lists were built."""
+    """2b. The meshes' poses at t (a mesh whose travel changed since its last placing gets its
+    triangles and torque point placed anew); a pair-list rebuild flagged (the near-triangle
+    lists are rebuilt with it) once a mesh may have moved half the skin since the lists were
+    built."""
     motion, mparam, pose, speed, tau_build = meshes.motion, meshes.mparam, meshes.pose, meshes.speed, meshes.tau_build
     tri0, tri, tri_mesh, ref0, ref = meshes.tri0, meshes.tri, meshes.tri_mesh, meshes.ref0, meshes.ref
     nm = motion.shape[0]
     any_moving = False
     for m in range(nm):
-        pose[m, 5] = 0.0
+        pose[m, 6] = 0.0
         if motion[m] == STATIC:
             continue
         tau = wall_travel(t, m, motion, mparam)
         if speed[m] * abs(tau - tau_build[m]) > 0.5 * skin and moved_flags[PAIRS_MOVED] == 0:
             moved_flags[PAIRS_MOVED] = 1
-        pose[m, 5] = 1.0
+        if tau == pose[m, 5]:  # not started, stopped, or placed at this travel already
+            continue
+        pose[m, 5] = tau
+        pose[m, 6] = 1.0
         any_moving = True
         pose[m, 0], pose[m, 1], pose[m, 2], pose[m, 3], pose[m, 4] = 0.0, 0.0, 0.0, 1.0, 0.0
         if motion[m] == 1:
@@ -174,7 +178,7 @@ def mesh_motion(t, meshes, moved_flags, skin):
         return
     for k in prange(tri.shape[0]):
         m = tri_mesh[k]
-        if pose[m, 5] == 0.0:
+        if pose[m, 6] == 0.0:
             continue
         for c in range(3):
             x, y, z = place(pose, mparam, motion, m, tri0[k, 3 * c], tri0[k, 3 * c + 1], tri0[k, 3 * c + 2])
@@ -215,6 +219,8 @@ def mesh_contacts(t, bodies, spheres, meshes, law, step_dt):
         r = s_radius[s]
         px, py, pz = s_pos[s, 0], s_pos[s, 1], s_pos[s, 2]
         tol = TOL_FRACTION * r
+        if near_start[s] == near_start[s + 1] and cand_count[s] == 0:
+            continue  # nothing near, and no slot held (slots are cleared when a step has no contact)
         n_c = 0
         for q in range(near_start[s], near_start[s + 1]):
             k = near[q]

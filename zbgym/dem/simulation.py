@@ -304,7 +304,7 @@ class Simulation:
         t = pack_meshes(self.meshes)
         n = ns if nm else 0
         t.update(tri=t["tri0"].copy(), ref=t["ref0"].copy(), speed=mesh_speed_bounds(self.meshes, t["mparam"]),
-                 tau_build=np.zeros(nm), pose=np.zeros((nm, POSE_WIDTH)),
+                 tau_build=np.zeros(nm), pose=_unplaced(nm),
                  near_start=np.zeros(n + 1, dtype=np.int64), near=np.zeros(0, dtype=np.int64),
                  slot_mesh=np.full((n, MESH_SLOTS), -1, dtype=np.int64), slot_point=np.zeros((n, MESH_SLOTS, 3)),
                  slot_hist=np.zeros((n * MESH_SLOTS, width)), cand_count=np.zeros(n, dtype=np.int64),
@@ -735,6 +735,14 @@ class Simulation:
     def wall_pose(self, k: int) -> np.ndarray:
         """Current geometry row of wall k (layout of walls.pack)."""
         return self.w_now[k].copy()
+
+
+def _unplaced(nm: int) -> np.ndarray:
+    """The meshes' poses before the first step: none placed yet (travel NaN), at time 0's pose."""
+    pose = np.zeros((nm, POSE_WIDTH))
+    pose[:, 3] = 1.0
+    pose[:, 5] = np.nan
+    return pose
 
 
 def _lone_sphere_inverse_inertia(body, inertia) -> float:
