@@ -150,3 +150,21 @@ def test_a_mesh_of_named_material_takes_its_declared_contact():
     assert sim.meshes[0].material == steel
     assert sim.table.defined[0, steel]
     assert isinstance(sim.meshes[0], Mesh)
+
+
+def test_beverloo_fit_recovers_its_correlation_and_tells_a_wrong_exponent():
+    from zbgym.verify.beverloo import G, fit
+
+    d, rho = 5e-3, 600.0
+    D = np.array([5, 6.5, 8, 10, 12]) * d
+
+    def runs(n):
+        w = 0.58 * rho * np.sqrt(G) * (D - 1.6 * d) ** n
+        return [{"orifice_m": x, "rate_kg_s": y, "rate_sd_kg_s": 0.002 * y, "bulk_density_kg_m3": rho}
+                for x, y in zip(D, w * (1 + 0.002 * np.array([1, -1, 1, -1, 1])))]
+
+    good = fit(runs(2.5), d)
+    assert abs(good["exponent"] - 2.5) < 2 * good["exponent_sd"] + 0.02 and abs(good["exponent"] - 2.5) < 0.3
+    assert good["C_at_5_2"] == pytest.approx(0.58, rel=0.02) and good["k_at_5_2"] == pytest.approx(1.6, abs=0.1)
+    wrong = fit(runs(3.0), d)
+    assert abs(wrong["exponent"] - 2.5) > 0.3  # a discharge that scaled as D^3 would fail the check

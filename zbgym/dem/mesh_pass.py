@@ -46,31 +46,31 @@ M_VIBRATE = 3  # meshes.M_VIBRATE (the pass reads walls' STATIC, translation 1, 
 
 
 @njit(cache=True)
-def closest_on_triangle(tri, k, px, py, pz):
-    """Closest point of triangle k (corners tri[k, 0:3], [3:6], [6:9]) to p, and its barycentric
-    weights on the three corners (Ericson, Real-Time Collision Detection, 5.1.5)."""
-    ax, ay, az = tri[k, 0], tri[k, 1], tri[k, 2]
-    abx, aby, abz = tri[k, 3] - ax, tri[k, 4] - ay, tri[k, 5] - az
-    acx, acy, acz = tri[k, 6] - ax, tri[k, 7] - ay, tri[k, 8] - az
+def closest_point(ax, ay, az, bx, by, bz, qx, qy, qz, px, py, pz):
+    """Closest point of the triangle (a, b, q) to p, and its barycentric weights on the three
+    corners (Ericson, Real-Time Collision Detection, 5.1.5). Scalars only: a call without
+    arrays, which LLVM inlines into the pass."""
+    abx, aby, abz = bx - ax, by - ay, bz - az
+    acx, acy, acz = qx - ax, qy - ay, qz - az
     apx, apy, apz = px - ax, py - ay, pz - az
     d1 = abx * apx + aby * apy + abz * apz
     d2 = acx * apx + acy * apy + acz * apz
     if d1 <= 0.0 and d2 <= 0.0:
         return ax, ay, az, 1.0, 0.0, 0.0
-    bpx, bpy, bpz = px - tri[k, 3], py - tri[k, 4], pz - tri[k, 5]
+    bpx, bpy, bpz = px - bx, py - by, pz - bz
     d3 = abx * bpx + aby * bpy + abz * bpz
     d4 = acx * bpx + acy * bpy + acz * bpz
     if d3 >= 0.0 and d4 <= d3:
-        return tri[k, 3], tri[k, 4], tri[k, 5], 0.0, 1.0, 0.0
+        return bx, by, bz, 0.0, 1.0, 0.0
     vc = d1 * d4 - d3 * d2
     if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
         v = d1 / (d1 - d3)
         return ax + v * abx, ay + v * aby, az + v * abz, 1.0 - v, v, 0.0
-    cpx, cpy, cpz = px - tri[k, 6], py - tri[k, 7], pz - tri[k, 8]
+    cpx, cpy, cpz = px - qx, py - qy, pz - qz
     d5 = abx * cpx + aby * cpy + abz * cpz
     d6 = acx * cpx + acy * cpy + acz * cpz
     if d6 >= 0.0 and d5 <= d6:
-        return tri[k, 6], tri[k, 7], tri[k, 8], 0.0, 0.0, 1.0
+        return qx, qy, qz, 0.0, 0.0, 1.0
     vb = d5 * d2 - d1 * d6
     if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
         w = d2 / (d2 - d6)
@@ -78,12 +78,18 @@ def closest_on_triangle(tri, k, px, py, pz):
     va = d3 * d6 - d5 * d4
     if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
         w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        return (tri[k, 3] + w * (tri[k, 6] - tri[k, 3]), tri[k, 4] + w * (tri[k, 7] - tri[k, 4]),
-                tri[k, 5] + w * (tri[k, 8] - tri[k, 5]), 0.0, 1.0 - w, w)
+        return bx + w * (qx - bx), by + w * (qy - by), bz + w * (qz - bz), 0.0, 1.0 - w, w
     denom = 1.0 / (va + vb + vc)
     v = vb * denom
     w = vc * denom
     return (ax + abx * v + acx * w, ay + aby * v + acy * w, az + abz * v + acz * w, 1.0 - v - w, v, w)
+
+
+@njit(cache=True)
+def closest_on_triangle(tri, k, px, py, pz):
+    """closest_point of triangle k (corners tri[k, 0:3], [3:6], [6:9]) to p."""
+    return closest_point(tri[k, 0], tri[k, 1], tri[k, 2], tri[k, 3], tri[k, 4], tri[k, 5], tri[k, 6], tri[k, 7],
+                         tri[k, 8], px, py, pz)
 
 
 @njit(cache=True)
@@ -224,11 +230,17 @@ def mesh_contacts(t, bodies, spheres, meshes, law, step_dt):
         n_c = 0
         for q in range(near_start[s], near_start[s + 1]):
             k = near[q]
-            cx, cy, cz, b0, b1, b2 = closest_on_triangle(tri, k, px, py, pz)
+            cx, cy, cz, b0, b1, b2 = closest_point(tri[k, 0], tri[k, 1], tri[k, 2], tri[k, 3], tri[k, 4], tri[k, 5],
+                                                   tri[k, 6], tri[k, 7], tri[k, 8], px, py, pz)
             ex, ey, ez = px - cx, py - cy, pz - cz
             d2 = ex * ex + ey * ey + ez * ez
-            if d2 >= r * r or not owns(k, cx, cy, cz, b0, b1, b2, px, py, pz, tol, tri, heights, tri_edge, tri_vert,
-                                       edge_start, edge_tris, vert_start, vert_tris):
+            if d2 >= r * r:
+                continue
+            # On the face, clear of every edge (and so of every corner): its own contact. Else
+            # the triangles it shares the edge or corner with decide (owns).
+            on_face = b0 * heights[k, 0] > tol and b1 * heights[k, 1] > tol and b2 * heights[k, 2] > tol
+            if not on_face and not owns(k, cx, cy, cz, b0, b1, b2, px, py, pz, tol, tri, heights, tri_edge, tri_vert,
+                                        edge_start, edge_tris, vert_start, vert_tris):
                 continue
             if n_c == MESH_SLOTS:
                 n_c += 1  # too many: mesh_loads stops the run

@@ -146,6 +146,7 @@ class Simulation:
         if self.lo.shape != (3,) or self.hi.shape != (3,) or np.any(self.hi <= self.lo):
             raise ValueError("domain must be (lo, hi) with lo < hi along every axis")
 
+        self._mesh = None  # the mesh tables (_mesh_arrays, after the spatial sort of _numerics)
         rot = self._body_arrays(bodies)
         self._sphere_arrays(bodies, rot)
         width = self._wall_and_law_arrays()
@@ -661,7 +662,7 @@ class Simulation:
         width = self.w_hist.shape[1]
         self.w_hist = np.ascontiguousarray(self.w_hist.reshape(ns_old, nw, width)[sphere_order].reshape(-1, width))
         self.sw_wall = np.ascontiguousarray(self.sw_wall.reshape(ns_old, nw)[sphere_order].reshape(-1))
-        if self.meshes:
+        if self.meshes and self._mesh is not None:
             t = self._mesh
             for name in ("slot_mesh", "slot_point", "cand_count", "cand_tri", "cand_geom", "cand_slot", "cand_load"):
                 t[name] = np.ascontiguousarray(t[name][sphere_order])

@@ -26,6 +26,8 @@ from ..dem.meshes import Mesh
 from ..study import GRANULE_ID, SILICONE, SILICONE_ID, interactions
 
 SETTLED = "settled"
+SCENE_SKIN = 0.6  # radii (the engine's default: 0.3)
+SCENE_SORT = 20  # pair-list builds between spatial sorts (the engine's default: never)
 
 
 @dataclass(frozen=True)
@@ -103,6 +105,7 @@ class Scene:
             raise ValueError(f"settle must be >= 0 s, got {settle!r}")
         if not (0 < stiffness_scale <= 1):
             raise ValueError(f"stiffness_scale must lie in (0, 1], got {stiffness_scale!r}")
+        self._own_numerics = config is None  # the scene's numerics (build), a card's law in them
         parameters, granule, config = apply_material(card, None, granule, config)
         self.parameters = resolve_parameters(dict(STUDY_CALIBRATED), parameters)
         self.granule, self.config = resolve_physics(granule, config, None)
@@ -216,7 +219,16 @@ class Scene:
             wall.material = ids[mat]
             walls.append(wall)
         domain = self.domain or self._default_domain(pos, r)
-        self.sim = Simulation(bodies, walls, mats, table, domain, self.config)
+        config = self.config
+        if self._own_numerics:
+            # A flowing scene rebuilds its lists at the pace of its fastest granule (the stream
+            # under an orifice): a skin of 0.6 radii and the bodies sorted every 20 builds ran the
+            # 10 000-granule discharge 1.23x as fast as the engine's settled-bed defaults
+            # (docs/scenes.md, "Speed").
+            from dataclasses import replace as _replace
+
+            config = _replace(config, skin=SCENE_SKIN * 0.5 * float(diameters.min()), spatial_sort=SCENE_SORT)
+        self.sim = Simulation(bodies, walls, mats, table, domain, config)
         return self.sim
 
     def _default_domain(self, pos, r):
