@@ -231,3 +231,23 @@ def test_a_512_facet_cylinder_gives_the_analytic_cylinders_angle_of_repose(monke
     scatter = float(np.std(analytic, ddof=1))
     assert 0 < scatter < 3.0
     assert abs(np.mean(meshed) - np.mean(analytic)) < 2 * scatter * math.sqrt(2 / len(seeds))
+
+
+def test_bodies_added_to_a_running_simulation_move_as_if_they_had_been_there():
+    # An inlet's granules: a simulation given its last bodies by add_bodies before its first
+    # step runs as the one built with all of them, bit for bit, meshes and walls included.
+    from zbgym.dem.scenes import bed_lattice
+
+    pos, side, _ = bed_lattice(60, seed=2, per_side=4)
+    bodies = [make_sphere(p + (0.01, 0.01, 0.0), R, 0, GRANULE.density) for p in pos]
+    floor = [plane_mesh((0.02, 0.02, 0), (1, 0, 0), (0, 1, 0), 0.05, 0.05, 1, n_triangles=50), Plane((0, 0, 0), (1, 0, 0), 1)]
+    whole = Simulation(bodies, floor, [GRANULE, WALL], LAW, BOX)
+    part = Simulation(bodies[:40], floor, [GRANULE, WALL], LAW, BOX)
+    added = part.add_bodies(bodies[40:])
+    assert list(added) == list(range(40, 60)) and list(part.body_id) == list(range(60))
+    for sim in (whole, part):
+        sim.run(3000)
+    np.testing.assert_array_equal(part.b_pos, whole.b_pos)
+    np.testing.assert_array_equal(part.b_vel, whole.b_vel)
+    with pytest.raises(ValueError, match="smaller than the smallest radius"):
+        part.add_bodies([make_sphere((0.02, 0.02, 0.08), R / 2, 0, GRANULE.density)])

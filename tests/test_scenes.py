@@ -168,3 +168,24 @@ def test_beverloo_fit_recovers_its_correlation_and_tells_a_wrong_exponent():
     assert good["C_at_5_2"] == pytest.approx(0.58, rel=0.02) and good["k_at_5_2"] == pytest.approx(1.6, abs=0.1)
     wrong = fit(runs(3.0), d)
     assert abs(wrong["exponent"] - 2.5) > 0.3  # a discharge that scaled as D^3 would fail the check
+
+
+def test_an_inlet_makes_its_mass_flow_and_an_outlet_times_residence():
+    from zbgym.dem.meshes import plane_mesh
+    from zbgym.scene import BoxRegion, Probe, Scene
+
+    scene = Scene(duration=0.3, sample_every=0.01, stiffness_scale=0.1, domain=((-0.3, -0.1, -0.1), (0.1, 0.1, 0.08)))
+    chute = plane_mesh((0, 0, 0), (1, 0, 0.3), (0, 1, 0), 0.05, 0.02, 0, n_triangles=20, name="chute")
+    scene.add_mesh(chute)
+    scene.inlet(BoxRegion((-0.04, -0.015, 0.03), (-0.02, 0.015, 0.05)), rate=0.02, stop=0.2)
+    scene.outlet_below(-0.03)
+    scene.probe(Probe("line", "flow", (0.0, 0.0, 0.015), (0.0, 0.0, -1.0)))
+    result = scene.run()
+    s, df = result.summary, result.samples
+    m = scene.granule.material.density * scene.granule.mean_volume()
+    made_kg = s["granules_made"] * m
+    assert made_kg == pytest.approx(0.02 * 0.2, abs=1.01 * m)  # all that was due, to one granule
+    assert df["made"].is_monotonic_increasing and df["made"].iloc[-1] == s["granules_made"]
+    assert s["granules_at_start"] == 0
+    assert s["granules_left"] + s["removed_granules"] == s["granules_made"]
+    assert s["removed_granules"] > 0 and 0 < s["residence_median_s"] < 0.3

@@ -612,6 +612,53 @@ class Simulation:
         self._call(0, kernels.PRIME)
         return int(mask.sum())
 
+    def add_bodies(self, bodies: list[Body]) -> np.ndarray:
+        """Put new bodies into the running simulation (an inlet's granules); returns their indices.
+        They keep the time step: a sphere smaller than the smallest the step was chosen for, or
+        of a material without its interactions, is refused. The lists are built anew (contact
+        history carried over) and the forces recomputed."""
+        if not bodies:
+            return np.zeros(0, dtype=np.int64)
+        self._check_interactions(bodies)
+        r_min = float(self.s_radius.min())
+        if min(float(np.min(b.radii)) for b in bodies) < r_min * (1 - 1e-12):
+            raise ValueError(f"a new body has a sphere smaller than the smallest radius {r_min:.4g} m the time step "
+                             f"was chosen for")
+        new = Simulation.__new__(Simulation)
+        new.config = self.config
+        new._sphere_arrays(bodies, new._body_arrays(bodies))
+        densities = np.array([self.materials[b.material].density for b in bodies])
+        new.b_drag = np.ascontiguousarray(self.config.body_forces.drag_factor(new.b_mass, densities), dtype=np.float64)
+        nb0, ns0, nw = self.n_bodies, len(self.s_radius), len(self.walls)
+        new.body_id = new.body_id + int(self.body_id.max()) + 1
+        new.s_body = (new.s_body + nb0).astype(INDEX)
+        new.sw_count = np.zeros(len(new.s_radius), dtype=INDEX)
+        for name in self._BODY_ARRAYS:
+            setattr(self, name, np.ascontiguousarray(np.concatenate([getattr(self, name), getattr(new, name)])))
+        for name in self._SPHERE_ARRAYS:
+            setattr(self, name, np.ascontiguousarray(np.concatenate([getattr(self, name), getattr(new, name)])))
+        self.s_body = np.ascontiguousarray(np.concatenate([self.s_body, new.s_body]))
+        self.b_sph_start = np.concatenate([self.b_sph_start[:-1], new.b_sph_start + ns0]).astype(INDEX)
+        n_new = len(new.s_radius)
+        width = self.w_hist.shape[1]
+        self.w_hist = np.ascontiguousarray(np.concatenate([self.w_hist, np.zeros((n_new * nw, width))]))
+        self.sw_wall = np.ascontiguousarray(np.concatenate([self.sw_wall, np.zeros(n_new * nw, dtype=INDEX)]))
+        self.s_pos_wbuild[:] = np.inf  # every near-wall list rebuilt at the next step
+        if self.meshes:
+            t = self._mesh
+            grow = {"slot_mesh": -1, "slot_point": 0.0, "cand_count": 0, "cand_tri": 0, "cand_geom": 0.0,
+                    "cand_slot": 0, "cand_load": 0.0}
+            for name, fill in grow.items():
+                extra = np.full((n_new,) + t[name].shape[1:], fill, dtype=t[name].dtype)
+                t[name] = np.ascontiguousarray(np.concatenate([t[name], extra]))
+            t["slot_hist"] = np.ascontiguousarray(np.concatenate([t["slot_hist"], np.zeros((n_new * MESH_SLOTS, width))]))
+        self.use_pairs = self.n_bodies > 1
+        if self.use_pairs and len(self.cell_heads) != int(np.prod(self.ncell)):
+            self.cell_heads = empty_cells(self.ncell)  # it had no pairs until now
+        self._new_pair_list()
+        self._call(0, kernels.PRIME)
+        return np.arange(nb0, self.n_bodies)
+
     def sort_bodies(self) -> np.ndarray:
         """Store the bodies along a Morton curve of their positions (cells of the pair search's
         size), so that neighbours in space are neighbours in memory; EngineConfig.spatial_sort

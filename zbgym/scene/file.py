@@ -14,7 +14,7 @@ from .scene import SETTLED, BoxRegion, CylinderRegion, Probe, Scene
 
 FORMAT = "zbgym-scene/1"
 TOP = {"format", "name", "card", "granule", "duration_s", "settle_s", "sample_every_s", "seed", "stiffness_scale",
-       "domain_m", "materials", "mesh", "wall", "fill", "outlet", "probe"}
+       "domain_m", "materials", "mesh", "wall", "fill", "inlet", "outlet", "probe"}
 MATERIAL = {"youngs_modulus_pa", "poisson_ratio", "density_kg_m3", "restitution", "static_friction", "rolling_friction"}
 MESH = {"name", "file", "scale", "material", "motion", "surface_velocity_m_s", "closed"}
 MOTION = {"kind", "start", "duration_s", "velocity_m_s", "hinge_point_m", "axis", "rpm", "amplitude_m", "frequency_hz"}
@@ -179,6 +179,18 @@ def load_scene(path) -> Scene:
                        mass=None if "mass_kg" not in spec else _num(w, spec, "mass_kg", 0, strict_low=True))
         except ValueError as exc:
             raise SceneError(f"{w}: {exc}") from None
+    for k, spec in enumerate(doc.get("inlet", [])):
+        w = f"{where}: [[inlet]] {k + 1}"
+        _keys(w, spec, {"region", "mass_rate_kg_s", "start_s", "stop_s", "velocity_m_s"})
+        if "region" not in spec:
+            raise SceneError(f"{w}: missing key 'region'")
+        region = _region(f"{w} region", spec["region"])
+        try:
+            scene.inlet(region, _num(w, spec, "mass_rate_kg_s", 0, 1e3, strict_low=True),
+                        _num(w, spec, "start_s", 0, 600, default=0.0), _num(w, spec, "stop_s", 0, 1e6, default=1e6),
+                        _vec(w, spec, "velocity_m_s", (0.0, 0.0, 0.0)))
+        except ValueError as exc:
+            raise SceneError(f"{w}: {exc}") from None
     for k, spec in enumerate(doc.get("outlet", [])):
         w = f"{where}: [[outlet]] {k + 1}"
         _keys(w, spec, {"kind", "z_m"})
@@ -198,8 +210,8 @@ def load_scene(path) -> Scene:
             raise
         except ValueError as exc:
             raise SceneError(f"{w}: {exc}") from None
-    if not scene.fills:
-        raise SceneError(f"{where}: the scene has no granules: add a [[fill]]")
+    if not scene.fills and not scene.inlets:
+        raise SceneError(f"{where}: the scene has no granules: add a [[fill]] or an [[inlet]]")
     return scene
 
 

@@ -37,8 +37,10 @@ def steady_rate(times: np.ndarray, mass: np.ndarray, window=STEADY_WINDOW) -> tu
 class Sampler:
     def __init__(self, scene, sim):
         self.scene = scene
-        self.mass0 = float(sim.b_mass.sum())
-        self.n0 = sim.n_bodies
+        # An inlet-only scene opens with its inlet's first granule: the inlet's, not the fill's.
+        self.made = sum(inlet.made for inlet in scene.inlets)
+        self.n0 = sim.n_bodies - self.made
+        self.mass0 = float(sim.b_mass.sum()) if self.n0 else 0.0
         self.removed_mass = 0.0
         self.removed_count = 0
         self.residence: list[float] = []
@@ -46,6 +48,7 @@ class Sampler:
         n_all = int(sim.body_id.max()) + 1
         self.body_mass = np.zeros(n_all)
         self.body_mass[sim.body_id] = sim.b_mass
+        self.entry = np.zeros(n_all)  # when each granule came in (its fill: 0; an inlet's: then)
         self.flows = [p for p in scene.probes if p.kind == "flow"]
         self.side = {p.name: self._side(p, sim) for p in self.flows}
         self.passed = {p.name: 0.0 for p in self.flows}
@@ -63,6 +66,23 @@ class Sampler:
 
     def opened(self, sim):
         self.t_open = sim.time
+        self.entry[:] = np.maximum(self.entry, sim.time)  # the fill's residence counts from the opening
+
+    def added(self, sim, indices):
+        """Granules an inlet just made (their indices in sim): followed from now on."""
+        ids = sim.body_id[indices]
+        n_all = int(ids.max()) + 1
+        if n_all > len(self.body_mass):
+            grow = n_all - len(self.body_mass)
+            self.body_mass = np.concatenate([self.body_mass, np.zeros(grow)])
+            self.entry = np.concatenate([self.entry, np.zeros(grow)])
+            for p in self.flows:
+                self.side[p.name] = np.concatenate([self.side[p.name], np.zeros(grow)])
+        self.body_mass[ids] = sim.b_mass[indices]
+        self.entry[ids] = sim.time
+        self.made += len(ids)
+        for p in self.flows:
+            self.side[p.name][ids] = self._side(p, sim)[ids]
 
     def outlets(self, sim):
         if not self.scene.outlets or sim.n_bodies == 0:
@@ -81,11 +101,11 @@ class Sampler:
             self.side[p.name][ids[before]] = -1.0
         self.removed_mass += float(sim.b_mass[out].sum())
         self.removed_count += int(out.sum())
-        self.residence += [sim.time - self.t_open] * int(out.sum())
+        self.residence += list(sim.time - self.entry[ids])
         sim.remove_bodies(out)
 
     def sample(self, sim):
-        row = {"time_s": sim.time, "granules": sim.n_bodies, "removed_kg": self.removed_mass}
+        row = {"time_s": sim.time, "granules": sim.n_bodies, "removed_kg": self.removed_mass, "made": self.made}
         for p in self.scene.probes:
             if p.kind == "flow":
                 side = self._side(p, sim)
@@ -115,7 +135,8 @@ class Sampler:
 
     def summary(self, sim) -> dict:
         df = self.table()
-        out = {"granules_at_start": self.n0, "mass_at_start_kg": self.mass0, "granules_left": sim.n_bodies,
+        out = {"granules_at_start": self.n0, "mass_at_start_kg": self.mass0, "granules_made": self.made,
+               "granules_left": sim.n_bodies,
                "removed_granules": self.removed_count, "removed_kg": self.removed_mass,
                "simulated_s": sim.time, "time_step_s": sim.dt}
         if self.residence:

@@ -85,6 +85,22 @@ class Probe:
 
 
 @dataclass
+class Inlet:
+    """Granules made at `rate` (kg/s) inside a box region from `start` to `stop` (s after the
+    settling begins), at free lattice places (not within a diameter of a granule), moving at
+    `velocity`; what does not fit waits for the next sample."""
+
+    region: BoxRegion
+    rate: float
+    start: float = 0.0
+    stop: float = math.inf
+    velocity: tuple = (0.0, 0.0, 0.0)
+    due: float = 0.0  # kg made but not yet placed
+    made: int = 0
+    last: float = 0.0
+
+
+@dataclass
 class SceneResult:
     samples: pd.DataFrame  # one row per sample: time and every probe's columns
     summary: dict  # the figures a person asks for first (counts, mean rates, residence times)
@@ -115,6 +131,7 @@ class Scene:
         self.meshes: list[tuple[Mesh, str]] = []
         self.walls: list[tuple[object, str]] = []
         self.fills: list[tuple[object, int]] = []
+        self.inlets: list[Inlet] = []
         self.outlets: list[tuple[np.ndarray, np.ndarray]] = []
         self.probes: list[Probe] = []
 
@@ -160,6 +177,20 @@ class Scene:
             raise ValueError(f"fill count must be a whole number >= 1, got {count!r}")
         self.fills.append((region_from(region), int(count)))
 
+    def inlet(self, region: BoxRegion, rate: float, start: float = 0.0, stop: float = math.inf,
+              velocity=(0.0, 0.0, 0.0)):
+        """A mass-flow inlet: `rate` kg/s of granules made in the box `region` (Inlet)."""
+        if not isinstance(region, BoxRegion):
+            raise ValueError(f"an inlet's region must be a box, got {type(region).__name__}")
+        if not (rate > 0 and math.isfinite(rate)):
+            raise ValueError(f"inlet rate must be a positive number of kg/s, got {rate!r}")
+        if not (0 <= start < stop):
+            raise ValueError(f"inlet times must satisfy 0 <= start < stop, got {start!r} and {stop!r}")
+        v = np.asarray(velocity, dtype=np.float64)
+        if v.shape != (3,) or not np.all(np.isfinite(v)):
+            raise ValueError(f"inlet velocity must be a finite 3-vector (m/s), got {velocity!r}")
+        self.inlets.append(Inlet(region, float(rate), float(start), float(stop), tuple(v)))
+
     def outlet_below(self, z: float):
         """Granules whose centre falls below height z leave the scene (counted)."""
         self.outlets.append((np.array([0.0, 0.0, z]), np.array([0.0, 0.0, 1.0])))
@@ -192,8 +223,12 @@ class Scene:
                                  f"(a lattice of {2.1 * r * 1e3:.2f} mm); enlarge the region or fill fewer")
             pts = lattice[:n] + rng.uniform(-0.02 * r, 0.02 * r, size=(n, 3))
             positions.append(pts)
-        if not positions:
-            raise ValueError("the scene has no granules: add a fill")
+        if not positions and not self.inlets:
+            raise ValueError("the scene has no granules: add a fill or an inlet")
+        if not positions:  # an inlet's first granule opens the simulation (counted as the inlet's)
+            first = self.inlets[0]
+            positions.append(first.region.lattice(2.1 * r, 1.05 * r)[:1])
+            first.made, first.due = 1, -float(g.material.density * g.mean_volume())
         pos = np.concatenate(positions)
         bodies = [g.body(x, GRANULE_ID, d, g.orientation(rng)) for x, d in zip(pos, diameters)]
         names = ["granule"] + [n for n in self.materials]
@@ -220,6 +255,10 @@ class Scene:
             walls.append(wall)
         domain = self.domain or self._default_domain(pos, r)
         config = self.config
+        if self.inlets and config.parallel is None:  # it grows: the threads from the start
+            from dataclasses import replace as _replace
+
+            config = _replace(config, parallel=True)
         if self._own_numerics:
             # A flowing scene rebuilds its lists at the pace of its fastest granule (the stream
             # under an orifice): a skin of 0.6 radii and the bodies sorted every 20 builds ran the
@@ -232,7 +271,7 @@ class Scene:
         return self.sim
 
     def _default_domain(self, pos, r):
-        pts = [pos] + [m.vertices for m, _ in self.meshes]
+        pts = [pos] + [m.vertices for m, _ in self.meshes] + [np.array([i.region.lo, i.region.hi]) for i in self.inlets]
         allp = np.concatenate(pts)
         lo, hi = allp.min(axis=0) - 0.02, allp.max(axis=0) + 0.02
         for point, _ in self.outlets:
@@ -267,6 +306,7 @@ class Scene:
                 started = True
                 sampler.opened(sim)
             sim.run(min(steps, max(1, int(round((total - sim.time) / sim.dt)))))
+            self._feed(sim, sampler)
             if started:
                 sampler.outlets(sim)
             sampler.sample(sim)
@@ -279,6 +319,38 @@ class Scene:
         if bar is not None:
             bar.close()
         return SceneResult(sampler.table(), sampler.summary(sim), sim)
+
+    def _feed(self, sim, sampler):
+        """Each inlet's granules due by now, at free places of its region."""
+        from scipy.spatial import cKDTree
+
+        g = self.granule
+        mass = g.material.density * g.mean_volume()
+        for inlet in self.inlets:
+            t0, t1 = max(inlet.last, inlet.start), min(sim.time, inlet.stop)
+            inlet.last = sim.time
+            if t1 > t0:
+                inlet.due += inlet.rate * (t1 - t0)
+            n = int(inlet.due // mass)
+            if n <= 0:
+                continue
+            rng = np.random.default_rng([self.seed, 11, inlet.made])
+            # No granule smaller than the simulation's smallest sphere (its time step's): with a
+            # size spread, the inlet's smallest sizes are raised to that.
+            smallest = 2 * float(sim.s_radius.min()) if g.is_sphere else 0.0
+            diameters = np.maximum(g.draw_diameters(rng, n), smallest)
+            r = g.bounding_radius(float(diameters.max()))
+            spots = inlet.region.lattice(2.1 * r, 1.05 * r)
+            free = spots[cKDTree(sim.s_pos).query(spots, k=1)[0] > 2.05 * r]
+            free = free[rng.permutation(len(free))][:n]
+            if len(free) == 0:
+                continue  # the region is full: what is due waits
+            bodies = [g.body(x, GRANULE_ID, d, g.orientation(rng), velocity=inlet.velocity)
+                      for x, d in zip(free, diameters)]
+            ids = sim.add_bodies(bodies)
+            inlet.made += len(ids)
+            inlet.due -= float(sim.b_mass[ids].sum())
+            sampler.added(sim, ids)
 
     def _start_motions(self, sim):
         for mesh, _ in self.meshes:
