@@ -415,49 +415,68 @@ def bin_triangles(tri, chosen, lo, cell, ncell, inflate):
 
 
 @njit(cache=True)
-def _scan(keys, tris, first, own, tri, s_pos, s, cut, near, at_out, fill):
-    """near_triangles' look at one bin set for sphere s: its triangles within `cut`, counted
-    and, with `fill`, written from near[at_out]."""
+def to_mesh_frame(pose, mparam, motion, m, x, y, z):
+    """A point where mesh m's pose now puts it, taken back to the mesh's frame at time 0 (place's
+    inverse)."""
+    if motion[m] == 2:
+        px, py, pz = mparam[m, 0], mparam[m, 1], mparam[m, 2]
+        rx, ry, rz = _rotate(x - px, y - py, z - pz, mparam[m, 3], mparam[m, 4], mparam[m, 5], pose[m, 3], -pose[m, 4])
+        return rx + px, ry + py, rz + pz
+    return x - pose[m, 0], y - pose[m, 1], z - pose[m, 2]
+
+
+@njit(cache=True)
+def _near_one(s, s_pos, s_radius, skin, tri, tri0, keys, tris, lo, cell, ncell, mkeys, mtris, mstart, mlo, mncell,
+              mids, pose, mparam, motion, near, at_out, fill):
+    """near_triangles for sphere s: its fixed meshes' triangles from the global bins, then each
+    moving mesh's from that mesh's own bins (binned once at time 0, looked up at the sphere's
+    place in the mesh's frame); counted, and with `fill` written from near[at_out]."""
+    cut = s_radius[s] + skin
     n = 0
-    at = first
-    while at < keys.shape[0] and keys[at] == own:
-        k = tris[at]
-        qx, qy, qz, _, _, _ = closest_on_triangle(tri, k, s_pos[s, 0], s_pos[s, 1], s_pos[s, 2])
-        if (qx - s_pos[s, 0]) ** 2 + (qy - s_pos[s, 1]) ** 2 + (qz - s_pos[s, 2]) ** 2 < cut * cut:
-            if fill:
-                near[at_out + n] = k
-            n += 1
-        at += 1
+    x, y, z = s_pos[s, 0], s_pos[s, 1], s_pos[s, 2]
+    for mm in range(-1, mids.shape[0]):
+        if mm < 0:
+            px, py, pz, source, k_lo, k_hi = x, y, z, tri, 0, keys.shape[0]
+            glo0, glo1, glo2, n0, n1, n2 = lo[0], lo[1], lo[2], ncell[0], ncell[1], ncell[2]
+        else:
+            px, py, pz = to_mesh_frame(pose, mparam, motion, mids[mm], x, y, z)
+            source, k_lo, k_hi = tri0, mstart[mm], mstart[mm + 1]
+            glo0, glo1, glo2, n0, n1, n2 = mlo[mm, 0], mlo[mm, 1], mlo[mm, 2], mncell[mm, 0], mncell[mm, 1], mncell[mm, 2]
+            if not (glo0 <= px < glo0 + n0 * cell and glo1 <= py < glo1 + n1 * cell and glo2 <= pz < glo2 + n2 * cell):
+                continue  # outside the mesh's reach altogether
+        own = (_cell_index(pz, glo2, cell, n2) * n1 + _cell_index(py, glo1, cell, n1)) * n0 + _cell_index(px, glo0, cell, n0)
+        bins_k = keys if mm < 0 else mkeys
+        bins_t = tris if mm < 0 else mtris
+        at = k_lo + np.searchsorted(bins_k[k_lo:k_hi], own)
+        while at < k_hi and bins_k[at] == own:
+            k = bins_t[at]
+            qx, qy, qz, _, _, _ = closest_on_triangle(source, k, px, py, pz)
+            if (qx - px) ** 2 + (qy - py) ** 2 + (qz - pz) ** 2 < cut * cut:
+                if fill:
+                    near[at_out + n] = k
+                n += 1
+            at += 1
     return n
 
 
 @njit(cache=True, parallel=True)
-def near_triangles(s_pos, s_radius, tri, keys, tris, keys_moving, tris_moving, lo, cell, ncell, skin):
-    """Each sphere's triangles within its radius plus the skin (CSR: near[start[s]:start[s + 1]]),
-    looked up in the cell of its centre in two bin sets (bin_triangles): the fixed meshes',
-    binned once, then the moving meshes', binned at each build."""
+def near_triangles(s_pos, s_radius, skin, tri, tri0, keys, tris, lo, cell, ncell, mkeys, mtris, mstart, mlo, mncell,
+                   mids, pose, mparam, motion):
+    """Each sphere's triangles within its radius plus the skin (CSR: near[start[s]:start[s + 1]]):
+    the fixed meshes' looked up in the global bins (bin_triangles) at the sphere's cell, each
+    moving mesh's in its own bins at the sphere's place in that mesh's frame, so that a moving
+    mesh is never binned again."""
     ns = s_pos.shape[0]
-    nx, ny = ncell[0], ncell[1]
     count = np.zeros(ns, dtype=np.int64)
-    first = np.zeros(ns, dtype=np.int64)
-    first_moving = np.zeros(ns, dtype=np.int64)
-    own = np.zeros(ns, dtype=np.int64)  # the key of the sphere's cell
-    for s in prange(ns):
-        own[s] = ((_cell_index(s_pos[s, 2], lo[2], cell, ncell[2]) * ny + _cell_index(s_pos[s, 1], lo[1], cell, ny)) * nx
-                  + _cell_index(s_pos[s, 0], lo[0], cell, nx))
-        first[s] = np.searchsorted(keys, own[s])
-        first_moving[s] = np.searchsorted(keys_moving, own[s])
     empty = np.empty(0, dtype=np.int64)
     for s in prange(ns):
-        cut = s_radius[s] + skin
-        count[s] = (_scan(keys, tris, first[s], own[s], tri, s_pos, s, cut, empty, 0, False)
-                    + _scan(keys_moving, tris_moving, first_moving[s], own[s], tri, s_pos, s, cut, empty, 0, False))
+        count[s] = _near_one(s, s_pos, s_radius, skin, tri, tri0, keys, tris, lo, cell, ncell, mkeys, mtris, mstart, mlo,
+                             mncell, mids, pose, mparam, motion, empty, 0, False)
     start = np.zeros(ns + 1, dtype=np.int64)
     for s in range(ns):
         start[s + 1] = start[s] + count[s]
     near = np.empty(start[ns], dtype=np.int64)
     for s in prange(ns):
-        cut = s_radius[s] + skin
-        n = _scan(keys, tris, first[s], own[s], tri, s_pos, s, cut, near, start[s], True)
-        _scan(keys_moving, tris_moving, first_moving[s], own[s], tri, s_pos, s, cut, near, start[s] + n, True)
+        _near_one(s, s_pos, s_radius, skin, tri, tri0, keys, tris, lo, cell, ncell, mkeys, mtris, mstart, mlo, mncell,
+                  mids, pose, mparam, motion, near, start[s], True)
     return start, near

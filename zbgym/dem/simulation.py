@@ -313,22 +313,41 @@ class Simulation:
                  cand_slot=np.zeros((n, MESH_SLOTS), dtype=np.int64), cand_load=np.zeros((n, MESH_SLOTS, LOAD_WIDTH)),
                  load=np.zeros((nm, LOAD_WIDTH)), impulse=np.zeros((nm, 6)), work=np.zeros(nm))
         self._mesh = t
-        self._mesh_bins = None  # (keys, triangles) of bin_triangles; rebuilt while a mesh moves
+        self._mesh_bins = None  # bin_triangles' tables, made at the first list build (_new_mesh_lists)
         if nm:
             self._new_mesh_lists()
 
     def _new_mesh_lists(self):
-        """Each sphere's near triangles (within its radius plus the skin) at the meshes' poses now:
-        the fixed meshes' triangles binned once, the moving meshes' at each build."""
+        """Each sphere's near triangles (within its radius plus the skin) at the meshes' poses now.
+        The fixed meshes' triangles are binned once on the pair search's grid; each moving mesh's
+        once, at time 0, on a grid of its own, where a sphere is looked up at its place in the
+        mesh's frame (a rigid mesh's triangles never move in it)."""
         t = self._mesh
-        grid = (self.lo, self.cell_size, np.asarray(self.ncell, dtype=np.int64))
-        inflate = float(self.s_radius.max()) + self.skin
-        moving = (t["motion"] != 0)[t["tri_mesh"]]
+        cell, inflate = self.cell_size, float(self.s_radius.max()) + self.skin
         if self._mesh_bins is None:
-            self._mesh_bins = bin_triangles(t["tri"], ~moving, *grid, inflate)
-        keys_moving, tris_moving = bin_triangles(t["tri"], moving, *grid, inflate)
-        t["near_start"], t["near"] = near_triangles(self.s_pos, self.s_radius, t["tri"], *self._mesh_bins, keys_moving,
-                                                    tris_moving, *grid, self.skin)
+            moving = (t["motion"] != 0)[t["tri_mesh"]]
+            fixed = bin_triangles(t["tri0"], ~moving, self.lo, cell, np.asarray(self.ncell, dtype=np.int64), inflate)
+            mids = np.flatnonzero(t["motion"] != 0).astype(np.int64)
+            keys, tris, starts, los, ncells = [], [], [0], [], []
+            for m in mids:
+                chosen = t["tri_mesh"] == m
+                corners = t["tri0"][chosen].reshape(-1, 3)
+                lo = corners.min(axis=0) - inflate - cell
+                n = np.maximum(1, np.ceil((corners.max(axis=0) + inflate + cell - lo) / cell)).astype(np.int64)
+                k, tr = bin_triangles(t["tri0"], chosen, lo, cell, n, inflate)
+                keys.append(k)
+                tris.append(tr)
+                starts.append(starts[-1] + len(k))
+                los.append(lo)
+                ncells.append(n)
+            cat = (lambda parts: np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64))
+            self._mesh_bins = fixed + (cat(keys), cat(tris), np.array(starts, dtype=np.int64),
+                                       np.array(los, dtype=np.float64).reshape(-1, 3),
+                                       np.array(ncells, dtype=np.int64).reshape(-1, 3), mids)
+        keys, tris, mkeys, mtris, mstart, mlo, mncell, mids = self._mesh_bins
+        t["near_start"], t["near"] = near_triangles(self.s_pos, self.s_radius, self.skin, t["tri"], t["tri0"], keys, tris,
+                                                    self.lo, cell, np.asarray(self.ncell, dtype=np.int64), mkeys, mtris,
+                                                    mstart, mlo, mncell, mids, t["pose"], t["mparam"], t["motion"])
         for k in range(len(self.meshes)):
             t["tau_build"][k] = wall_travel(self.time, k, t["motion"], t["mparam"])
 
