@@ -11,7 +11,7 @@ import pytest
 
 from zbgym.cli import main
 from zbgym.dem.meshes import Mesh
-from zbgym.scene import GeometryError, SceneError, load_mesh, load_scene, read_stl, steady_rate, write_stl
+from zbgym.scene import GeometryError, load_mesh, load_scene, read_stl, steady_rate, write_stl
 from zbgym.scene.examples import EXAMPLES, hopper_scene
 from zbgym.scene.geometry import drum_facets, hopper_facets
 
