@@ -105,7 +105,9 @@ class Sampler:
         sim.remove_bodies(out)
 
     def sample(self, sim):
-        row = {"time_s": sim.time, "granules": sim.n_bodies, "removed_kg": self.removed_mass, "made": self.made}
+        row = {"time_s": sim.time, "granules": sim.n_bodies, "removed_kg": self.removed_mass}
+        if self.scene.inlets:
+            row["made"] = self.made
         for p in self.scene.probes:
             if p.kind == "flow":
                 side = self._side(p, sim)
