@@ -9,7 +9,7 @@ calibrated granule discharges at a target rate (zbgym/Hopper-v0).
   truncated by the registered budget.
 - Each step is one discharge of the hopper scene (zbgym.scene.examples.hopper_scene) with a
   fill seed drawn from the environment's generator: the same seed and actions, the same rewards.
-- fidelity: "default" (3000 granules in a 120 mm hopper, 0.3 s of discharge, about a minute a
+- fidelity: "default" (3000 granules in a 120 mm hopper, 0.3 s of discharge, 7-9 s a
   step on two cores) or "tiny" (120 granules in a 50 mm hopper: for tests and smoke runs).
 - material / granule: a calibrated card and a granule card, as the bench environments take.
 """
