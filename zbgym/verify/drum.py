@@ -6,7 +6,7 @@ zbgym's drum is the shipped mesh (a 128-gon with its end plates, zbgym.scene.exa
 is a `wall/gran/region` cylinder with its caps, turned by `rotate`. Rolling is `sds` in LAMMPS
 (its saturation is type A in steady rolling), as in the repose deck (zbgym.verify.lammps).
 
-    python scripts/drum_vs_lammps.py [--rpm 10,20] [--granules 4000] [--json]
+    python scripts/drum_vs_lammps.py [--rpm 10,20] [--granules 4000] [--duration 3] [--frames 12] [--json]
 """
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ from ..scene.examples import drum_scene
 from .lammps import data_text, granular_deck, granular_law, read_dump, run_deck
 
 SETTLE = 0.3  # s before the drum turns
-FRAMES = 5  # frames read, spread over the last third of the run
+FRAMES = 12  # frames read, spread over the last third of the run
 SURFACE_BINS = 12  # bins across the middle of the free surface
 
 
@@ -44,11 +44,11 @@ def surface_angle(pos: np.ndarray, radius: float) -> float:
     return math.degrees(math.atan(abs(slope)))
 
 
-def _frames_times(duration: float) -> np.ndarray:
-    return SETTLE + duration * (2 / 3 + np.arange(1, FRAMES + 1) / (3 * FRAMES))
+def _frames_times(duration: float, frames: int = FRAMES) -> np.ndarray:
+    return SETTLE + duration * (2 / 3 + np.arange(1, frames + 1) / (3 * frames))
 
 
-def zbgym_drum(rpm: float, granules: int, duration: float, seed: int = 0) -> dict:
+def zbgym_drum(rpm: float, granules: int, duration: float, seed: int = 0, frames: int = FRAMES) -> dict:
     scene = drum_scene(rpm=rpm, count=granules, settle=SETTLE, duration=duration, seed=seed)
     sim = scene.build()
     start = sim.b_pos.copy()
@@ -56,14 +56,15 @@ def zbgym_drum(rpm: float, granules: int, duration: float, seed: int = 0) -> dic
     sim.run(int(round(SETTLE / sim.dt)))
     scene._start_motions(sim)
     angles = []
-    for t in _frames_times(duration):
+    for t in _frames_times(duration, frames):
         sim.run(int(round((t - sim.time) / sim.dt)))
         angles.append(surface_angle(sim.b_pos, float(sim.s_radius[0])))
     return {"angles_deg": angles, "angle_deg": float(np.mean(angles)), "seconds": time.perf_counter() - t0,
             "scene": scene, "sim_start": start, "dt": sim.dt, "skin": sim.skin}
 
 
-def lammps_drum_deck(scene, start: np.ndarray, dt: float, skin: float, rpm: float, duration: float) -> tuple[str, dict]:
+def lammps_drum_deck(scene, start: np.ndarray, dt: float, skin: float, rpm: float, duration: float,
+                     frames: int = FRAMES) -> tuple[str, dict]:
     """The drum of `scene` (zbgym.scene.examples.drum_scene, built) as a LAMMPS deck and its data file."""
     sim = scene.sim
     t, g = sim.table, 0
@@ -85,7 +86,7 @@ def lammps_drum_deck(scene, start: np.ndarray, dt: float, skin: float, rpm: floa
     omega = rpm * 2 * math.pi / 60
     lo, hi = (-radius - 0.01, -half - 0.01, -radius - 0.01), (radius + 0.01, half + 0.01, radius + 0.01)
     runs, now = [], SETTLE
-    for tf in _frames_times(duration):
+    for tf in _frames_times(duration, frames):
         runs.append(int(round((tf - now) / dt)))
         now += runs[-1] * dt
     frames = "\n".join(f"run {n}\nwrite_dump all custom frame{k}.dump id x y z modify format float %.12g"
@@ -104,19 +105,22 @@ variable t0 equal $(time)
     return deck, {"drum.data": data_text(start, np.zeros_like(start), 2 * r, granule.density, lo, hi)}
 
 
-def race(rpms=(10.0, 20.0), granules: int = 4000, duration: float = 2.0, seed: int = 0) -> dict:
+def race(rpms=(10.0, 20.0), granules: int = 4000, duration: float = 3.0, seed: int = 0, frames: int = FRAMES) -> dict:
     out = []
     for rpm in rpms:
-        z = zbgym_drum(rpm, granules, duration, seed)
-        deck, files = lammps_drum_deck(z["scene"], z["sim_start"], z["dt"], z["skin"], rpm, duration)
+        z = zbgym_drum(rpm, granules, duration, seed, frames)
+        deck, files = lammps_drum_deck(z["scene"], z["sim_start"], z["dt"], z["skin"], rpm, duration, frames)
         t0 = time.perf_counter()
         log, got = run_deck(deck, files, timeout=3600)
         lmp_s = time.perf_counter() - t0
         r = float(z["scene"].sim.s_radius[0])
-        angles = [surface_angle(read_dump(got[f"frame{k}.dump"])[:, 1:4], r) for k in range(FRAMES)]
+        angles = [surface_angle(read_dump(got[f"frame{k}.dump"])[:, 1:4], r) for k in range(frames)]
         out.append({"rpm": rpm, "zbgym_angle_deg": z["angle_deg"], "zbgym_angles_deg": z["angles_deg"],
                     "lammps_angle_deg": float(np.mean(angles)), "lammps_angles_deg": angles,
                     "difference_deg": z["angle_deg"] - float(np.mean(angles)),
+                    # the difference's standard error, from each engine's frame-to-frame scatter
+                    "difference_se_deg": float(np.sqrt(np.var(z["angles_deg"], ddof=1) / frames
+                                                       + np.var(angles, ddof=1) / frames)),
                     "zbgym_s": z["seconds"], "lammps_s": lmp_s})
-    return {"granules": granules, "duration_s": duration, "settle_s": SETTLE, "rates": out,
+    return {"granules": granules, "duration_s": duration, "settle_s": SETTLE, "frames": frames, "rates": out,
             "max_abs_difference_deg": float(max(abs(r["difference_deg"]) for r in out))}
