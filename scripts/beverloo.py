@@ -1,7 +1,7 @@
 """The hopper scene against Beverloo's correlation (zbgym.verify.beverloo): discharges at several
 orifice diameters, then the exponent, C and k fitted with their standard errors.
 
-    python scripts/beverloo.py [--ratios 5,6.5,8,10,12] [--count 16000] [--seed 0] [--json]
+    python scripts/beverloo.py [--ratios 5,6.5,8,10,12] [--count 16000] [--seeds 0,1] [--json]
 """
 import argparse
 import json
@@ -12,18 +12,18 @@ from zbgym.verify.beverloo import COUNT, RATIOS, study
 ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 ap.add_argument("--ratios", default=",".join(f"{r:g}" for r in RATIOS), help="orifice / granule diameters")
 ap.add_argument("--count", type=int, default=COUNT, help="granules in the hopper")
-ap.add_argument("--seed", type=int, default=0)
+ap.add_argument("--seeds", default="0", help="fill seeds, comma-separated: one fit to all their discharges")
 ap.add_argument("--json", action="store_true", help="print one JSON object")
 a = ap.parse_args()
 
 
 def show(run):  # each discharge as it ends (on stderr with --json)
-    print(f"D/d = {run['ratio']:g}: W = {run['rate_kg_s']:.4f} +- {run['rate_sd_kg_s']:.4f} kg/s, "
+    print(f"seed {run['seed']}, D/d = {run['ratio']:g}: W = {run['rate_kg_s']:.4f} +- {run['rate_sd_kg_s']:.4f} kg/s, "
               f"rho_b = {run['bulk_density_kg_m3']:.0f} kg/m3 ({run['seconds']:.0f} s)", flush=True,
           file=sys.stderr if a.json else sys.stdout)
 
 
-r = study([float(x) for x in a.ratios.split(",")], a.count, a.seed, show)
+r = study([float(x) for x in a.ratios.split(",")], a.count, [int(x) for x in a.seeds.split(",")], show)
 if a.json:
     print(json.dumps(r))
 else:

@@ -4,7 +4,7 @@ discharges through several orifice diameters D, each rate fitted over its steady
 correlation fitted by weighted least squares, once with the exponent free (n, C, k) and once at
 n = 5/2 (C, k), each with its standard errors from the fit's covariance.
 
-    python scripts/beverloo.py [--ratios 5,6.5,8,10,12] [--count N] [--json]
+    python scripts/beverloo.py [--ratios 5,6.5,8,10,12] [--count N] [--seeds 0,1] [--json]
 """
 from __future__ import annotations
 
@@ -72,13 +72,17 @@ def fit(runs: list[dict], d: float) -> dict:
     return out
 
 
-def study(ratios=RATIOS, count: int = COUNT, seed: int = 0, progress=None) -> dict:
+def study(ratios=RATIOS, count: int = COUNT, seeds=(0,), progress=None) -> dict:
+    """Discharges at each ratio for each fill seed, and one fit to all of them (a seed's fill
+    is another hopper of the same design)."""
     from ..study import STUDY_GRANULE
 
     d = STUDY_GRANULE.diameter
     runs = []
-    for ratio in ratios:
-        runs.append({"ratio": ratio, **discharge(ratio * d, count, seed)})
-        if progress:
-            progress(runs[-1])
-    return {"granule_diameter_m": d, "hopper_diameter_m": HOPPER_DIAMETER, "runs": runs, **fit(runs, d)}
+    for seed in seeds:
+        for ratio in ratios:
+            runs.append({"ratio": ratio, "seed": seed, **discharge(ratio * d, count, seed)})
+            if progress:
+                progress(runs[-1])
+    return {"granule_diameter_m": d, "hopper_diameter_m": HOPPER_DIAMETER, "seeds": list(seeds), "runs": runs,
+            **fit(runs, d)}
