@@ -32,6 +32,8 @@ from numba import njit, prange
 
 from .contact import contact_force, pair_coefficients
 from .model import M_ROLLING, ROLLING_A, ROLLING_C
+from .meshes import M_ROTATE, M_TRANSLATE, M_VIBRATE
+from .neighbors import _cell_of
 from .passes import history_columns, law_codes, load_history, store_history
 from .state import PAIRS_MOVED
 from .walls import STATIC, _rotate, wall_travel
@@ -42,7 +44,6 @@ LOAD_WIDTH = 7  # force on the mesh (3), torque on it about its torque point (3)
 TOL_FRACTION = 1e-9  # of the sphere's radius: a closest point this near an edge or vertex is on it
 POSE_WIDTH = 7  # per mesh: displacement (3), cos and sin of the rotation angle, the travel placed, placed this step
 
-M_VIBRATE = 3  # meshes.M_VIBRATE (the pass reads walls' STATIC, translation 1, rotation 2)
 
 
 @njit(cache=True)
@@ -134,7 +135,7 @@ def mesh_point_velocity(t, m, motion, mparam, surface, x, y, z, nx, ny, nz):
     mt = motion[m]
     if mt == STATIC or t < mparam[m, 6] or t >= mparam[m, 7]:
         return vx, vy, vz, 0.0, 0.0, 0.0
-    if mt == 1:
+    if mt == M_TRANSLATE:
         return vx + mparam[m, 0], vy + mparam[m, 1], vz + mparam[m, 2], 0.0, 0.0, 0.0
     if mt == M_VIBRATE:
         om = mparam[m, 8]
@@ -169,7 +170,7 @@ def mesh_motion(t, meshes, moved_flags, skin):
         pose[m, 6] = 1.0
         any_moving = True
         pose[m, 0], pose[m, 1], pose[m, 2], pose[m, 3], pose[m, 4] = 0.0, 0.0, 0.0, 1.0, 0.0
-        if motion[m] == 1:
+        if motion[m] == M_TRANSLATE:
             for a in range(3):
                 pose[m, a] = mparam[m, a] * tau
         elif motion[m] == M_VIBRATE:
@@ -194,7 +195,7 @@ def mesh_motion(t, meshes, moved_flags, skin):
 @njit(cache=True)
 def place(pose, mparam, motion, m, x, y, z):
     """A point of mesh m at time 0 where the mesh's pose (mesh_motion) puts it now."""
-    if motion[m] == 2:
+    if motion[m] == M_ROTATE:
         px, py, pz = mparam[m, 0], mparam[m, 1], mparam[m, 2]
         rx, ry, rz = _rotate(x - px, y - py, z - pz, mparam[m, 3], mparam[m, 4], mparam[m, 5], pose[m, 3], pose[m, 4])
         return rx + px, ry + py, rz + pz
@@ -361,12 +362,6 @@ def mesh_loads(meshes, step_dt):
 
 # -- near-triangle lists (built by Simulation with the pair list) --------------------------
 @njit(cache=True)
-def _cell_index(x, lo, cell, n):
-    c = int((x - lo) / cell)
-    return 0 if c < 0 else (n - 1 if c >= n else c)
-
-
-@njit(cache=True)
 def _bin(tri, chosen, lo, cell, ncell, inflate, keys, tris, fill):
     """bin_triangles' sweep: counts the (cell, triangle) pairs of the chosen triangles, and with
     `fill` writes them."""
@@ -377,12 +372,12 @@ def _bin(tri, chosen, lo, cell, ncell, inflate, keys, tris, fill):
     for k in range(tri.shape[0]):
         if not chosen[k]:
             continue
-        c0x = _cell_index(min(tri[k, 0], tri[k, 3], tri[k, 6]) - inflate, lo[0], cell, ncell[0])
-        c1x = _cell_index(max(tri[k, 0], tri[k, 3], tri[k, 6]) + inflate, lo[0], cell, ncell[0])
-        c0y = _cell_index(min(tri[k, 1], tri[k, 4], tri[k, 7]) - inflate, lo[1], cell, ncell[1])
-        c1y = _cell_index(max(tri[k, 1], tri[k, 4], tri[k, 7]) + inflate, lo[1], cell, ncell[1])
-        c0z = _cell_index(min(tri[k, 2], tri[k, 5], tri[k, 8]) - inflate, lo[2], cell, ncell[2])
-        c1z = _cell_index(max(tri[k, 2], tri[k, 5], tri[k, 8]) + inflate, lo[2], cell, ncell[2])
+        c0x = _cell_of(min(tri[k, 0], tri[k, 3], tri[k, 6]) - inflate, lo[0], cell, ncell[0])
+        c1x = _cell_of(max(tri[k, 0], tri[k, 3], tri[k, 6]) + inflate, lo[0], cell, ncell[0])
+        c0y = _cell_of(min(tri[k, 1], tri[k, 4], tri[k, 7]) - inflate, lo[1], cell, ncell[1])
+        c1y = _cell_of(max(tri[k, 1], tri[k, 4], tri[k, 7]) + inflate, lo[1], cell, ncell[1])
+        c0z = _cell_of(min(tri[k, 2], tri[k, 5], tri[k, 8]) - inflate, lo[2], cell, ncell[2])
+        c1z = _cell_of(max(tri[k, 2], tri[k, 5], tri[k, 8]) + inflate, lo[2], cell, ncell[2])
         for cz in range(c0z, c1z + 1):
             for cy in range(c0y, c1y + 1):
                 for cx in range(c0x, c1x + 1):
@@ -418,7 +413,7 @@ def bin_triangles(tri, chosen, lo, cell, ncell, inflate):
 def to_mesh_frame(pose, mparam, motion, m, x, y, z):
     """A point where mesh m's pose now puts it, taken back to the mesh's frame at time 0 (place's
     inverse)."""
-    if motion[m] == 2:
+    if motion[m] == M_ROTATE:
         px, py, pz = mparam[m, 0], mparam[m, 1], mparam[m, 2]
         rx, ry, rz = _rotate(x - px, y - py, z - pz, mparam[m, 3], mparam[m, 4], mparam[m, 5], pose[m, 3], -pose[m, 4])
         return rx + px, ry + py, rz + pz
@@ -444,7 +439,7 @@ def _near_one(s, s_pos, s_radius, skin, tri, tri0, keys, tris, lo, cell, ncell, 
             glo0, glo1, glo2, n0, n1, n2 = mlo[mm, 0], mlo[mm, 1], mlo[mm, 2], mncell[mm, 0], mncell[mm, 1], mncell[mm, 2]
             if not (glo0 <= px < glo0 + n0 * cell and glo1 <= py < glo1 + n1 * cell and glo2 <= pz < glo2 + n2 * cell):
                 continue  # outside the mesh's reach altogether
-        own = (_cell_index(pz, glo2, cell, n2) * n1 + _cell_index(py, glo1, cell, n1)) * n0 + _cell_index(px, glo0, cell, n0)
+        own = (_cell_of(pz, glo2, cell, n2) * n1 + _cell_of(py, glo1, cell, n1)) * n0 + _cell_of(px, glo0, cell, n0)
         bins_k = keys if mm < 0 else mkeys
         bins_t = tris if mm < 0 else mtris
         at = k_lo + np.searchsorted(bins_k[k_lo:k_hi], own)
