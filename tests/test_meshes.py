@@ -251,3 +251,79 @@ def test_bodies_added_to_a_running_simulation_move_as_if_they_had_been_there():
     np.testing.assert_array_equal(part.b_vel, whole.b_vel)
     with pytest.raises(ValueError, match="smaller than the smallest radius"):
         part.add_bodies([make_sphere((0.02, 0.02, 0.08), R / 2, 0, GRANULE.density)])
+
+
+class _CountedNearLists(Simulation):
+    """Counts, at each list build, the rows kept from the last."""
+
+    def _new_mesh_lists(self):
+        before = self._mesh["near_built_at"].copy()
+        super()._new_mesh_lists()
+        if len(before) == len(self._mesh["near_built_at"]):
+            self.rows_kept = getattr(self, "rows_kept", []) + [(self._mesh["near_built_at"] == before).all(axis=1).mean()]
+
+
+class _WholeNearLists(Simulation):
+    """Every sphere's near-triangle row searched anew at every list build (as before rows were
+    kept): the reference for the rows kept between builds."""
+
+    def _new_mesh_lists(self):
+        self._mesh["near_built_at"][:] = np.inf
+        super()._new_mesh_lists()
+
+
+def test_near_triangle_rows_kept_between_list_builds_change_no_bit():
+    # A discharge through the hopper's mesh: most granules keep their near-triangle rows from one
+    # list build to the next, the stream's and the orifice's are searched anew. The run must be
+    # the one in which every row is searched at every build, bit for bit (the outlet's
+    # removals and the spatial sort reorder the rows in between).
+    from zbgym.scene.examples import hopper_scene
+    from zbgym.scene.probes import Sampler
+
+    ends = []
+    for cls in (_CountedNearLists, _WholeNearLists):
+        scene = hopper_scene(orifice_diameter=0.03, count=500, settle=0.1, duration=0.15, diameter=0.06, height=0.08)
+        sim = scene.build()
+        sim.__class__ = cls
+        sampler = Sampler(scene, sim)
+        sim.run(int(round(scene.settle / sim.dt)))
+        scene._start_motions(sim)
+        sampler.opened(sim)
+        sim.run_for(0.05)  # the gate pulled clear: its motion had every row searched at every build
+        sim.rows_kept = []
+        for _ in range(12):
+            sim.run(100)
+            sampler.outlets(sim)
+        ends.append((sim.b_pos.copy(), sim.b_vel.copy(), sim.body_id.copy(), sim.mesh_load(0)["impulse"], sim.n_rebuilds,
+                     sampler.removed_count, getattr(sim, "rows_kept", [])))
+    (pos, vel, ids, imp, builds, removed, kept), ref = ends
+    assert builds > 10 and removed > 0  # the lists were rebuilt and the outlet took granules
+    assert np.median(kept) > 0.5  # most rows were kept at most builds
+    np.testing.assert_array_equal(ids, ref[2])
+    np.testing.assert_array_equal(pos, ref[0])
+    np.testing.assert_array_equal(vel, ref[1])
+    np.testing.assert_array_equal(imp, ref[3])
+
+
+def test_a_sink_takes_its_bodies_at_the_next_list_build_and_says_which():
+    # Spheres at rest above and below a plane at z = 0.02 m, falling: none leaves before the
+    # engine's next list build, the two below have left after it, and take_sunk names them.
+    heights = [0.05, 0.04, 0.03, 0.015, 0.005]
+    bodies = [make_sphere((0.01 * i, 0.0, z), R, 0, GRANULE.density) for i, z in enumerate(heights)]
+    sim = Simulation(bodies, [Plane((0, 0, -0.015), (0, 0, 1), 1)], [GRANULE, WALL], LAW, BOX)
+    sim.add_sink((0, 0, 0.02), (0, 0, 1))
+    with pytest.raises(ValueError, match="non-zero 3-vector"):
+        sim.add_sink((0, 0, 0), (0, 0, 0))
+    assert sim.take_sunk()[0].size == 0
+    builds = sim.n_rebuilds
+    while sim.n_rebuilds == builds:
+        assert sim.n_bodies == 5
+        sim.run(1)
+    ids, mass, when = sim.take_sunk()
+    assert sorted(ids) == [3, 4] and sim.n_bodies == 3
+    np.testing.assert_allclose(mass, [bodies[3].mass, bodies[4].mass])
+    assert np.all(when <= sim.time) and np.all(sim.b_pos[:, 2] >= 0.02)
+    # Once all have fallen past it and lie still, sink_now takes them; the last one stays.
+    sim.run_for(0.3)
+    sim.sink_now()
+    assert sim.n_bodies == 1 and len(sim.take_sunk()[0]) == 2

@@ -32,7 +32,7 @@ from numba import njit, prange
 
 from .contact import contact_force, pair_coefficients
 from .model import M_ROLLING, ROLLING_A, ROLLING_C
-from .meshes import M_ROTATE, M_TRANSLATE, M_VIBRATE
+from .meshes import M_ROTATE, M_TRANSLATE, M_VIBRATE, triangle_plane
 from .neighbors import _cell_of
 from .passes import history_columns, law_codes, load_history, store_history
 from .state import PAIRS_MOVED
@@ -42,6 +42,10 @@ MESH_SLOTS = 8  # mesh contacts a sphere may have at once (a corner of a hopper:
 CAND_GEOM = 4  # a contact's closest point (3) and distance
 LOAD_WIDTH = 7  # force on the mesh (3), torque on it about its torque point (3), power into the granule
 TOL_FRACTION = 1e-9  # of the sphere's radius: a closest point this near an edge or vertex is on it
+# A triangle is passed over when its plane lies this much beyond the radius (squared): far past
+# the rounding of the plane's distance (1e-15 of it), so no contact the closest point would find
+# is lost, and the pass keeps its bits.
+PLANE_MARGIN = 1.0 + 1e-6
 POSE_WIDTH = 7  # per mesh: displacement (3), cos and sin of the rotation angle, the travel placed, placed this step
 
 
@@ -154,7 +158,7 @@ def mesh_motion(t, meshes, moved_flags, skin):
     lists are rebuilt with it) once a mesh may have moved half the skin since the lists were
     built."""
     motion, mparam, pose, speed, tau_build = meshes.motion, meshes.mparam, meshes.pose, meshes.speed, meshes.tau_build
-    tri0, tri, tri_mesh, ref0, ref = meshes.tri0, meshes.tri, meshes.tri_mesh, meshes.ref0, meshes.ref
+    tri0, tri, tri_mesh, ref0, ref, plane = meshes.tri0, meshes.tri, meshes.tri_mesh, meshes.ref0, meshes.ref, meshes.plane
     nm = motion.shape[0]
     any_moving = False
     for m in range(nm):
@@ -190,6 +194,7 @@ def mesh_motion(t, meshes, moved_flags, skin):
         for c in range(3):
             x, y, z = place(pose, mparam, motion, m, tri0[k, 3 * c], tri0[k, 3 * c + 1], tri0[k, 3 * c + 2])
             tri[k, 3 * c], tri[k, 3 * c + 1], tri[k, 3 * c + 2] = x, y, z
+        triangle_plane(tri, k, plane)
 
 
 @njit(cache=True)
@@ -209,9 +214,10 @@ def mesh_contacts(t, bodies, spheres, meshes, law, step_dt):
     s_force, s_torque, s_overlap = spheres.force, spheres.torque, spheres.overlap
     b_omega, b_mass, b_i_scalar, b_inv_i_scalar = bodies.omega, bodies.mass, bodies.i_scalar, bodies.inv_i_scalar
     tri, heights, tri_mesh, tri_edge, tri_vert = meshes.tri, meshes.heights, meshes.tri_mesh, meshes.tri_edge, meshes.tri_vert
+    plane = meshes.plane
     edge_start, edge_tris, vert_start, vert_tris = meshes.edge_start, meshes.edge_tris, meshes.vert_start, meshes.vert_tris
     motion, mparam, surface, m_material, ref = meshes.motion, meshes.mparam, meshes.surface, meshes.material, meshes.ref
-    near_start, near = meshes.near_start, meshes.near
+    near_start, near, near_spheres = meshes.near_start, meshes.near, meshes.near_spheres
     slot_mesh, slot_point, slot_hist = meshes.slot_mesh, meshes.slot_point, meshes.slot_hist
     cand_count, cand_tri, cand_geom, cand_slot, cand_load = (meshes.cand_count, meshes.cand_tri, meshes.cand_geom,
                                                             meshes.cand_slot, meshes.cand_load)
@@ -222,15 +228,20 @@ def mesh_contacts(t, bodies, spheres, meshes, law, step_dt):
     columns = history_columns(model)
     roll_a = model[M_ROLLING] == ROLLING_A
     roll_c = model[M_ROLLING] == ROLLING_C
-    for s in prange(s_pos.shape[0]):
+    for a in prange(near_spheres.shape[0]):
+        s = near_spheres[a]
         r = s_radius[s]
         px, py, pz = s_pos[s, 0], s_pos[s, 1], s_pos[s, 2]
         tol = TOL_FRACTION * r
-        if near_start[s] == near_start[s + 1] and cand_count[s] == 0:
-            continue  # nothing near, and no slot held (slots are cleared when a step has no contact)
         n_c = 0
+        reach2 = r * r * PLANE_MARGIN
         for q in range(near_start[s], near_start[s + 1]):
             k = near[q]
+            # No nearer than its plane: a triangle whose plane lies beyond the radius is passed
+            # over without its closest point (38 % of the near triangles in a discharge).
+            pd = plane[k, 0] * px + plane[k, 1] * py + plane[k, 2] * pz - plane[k, 3]
+            if pd * pd >= reach2:
+                continue
             cx, cy, cz, b0, b1, b2 = closest_point(tri[k, 0], tri[k, 1], tri[k, 2], tri[k, 3], tri[k, 4], tri[k, 5],
                                                    tri[k, 6], tri[k, 7], tri[k, 8], px, py, pz)
             ex, ey, ez = px - cx, py - cy, pz - cz
@@ -339,13 +350,15 @@ def mesh_loads(meshes, step_dt):
     contacts, or -1."""
     load, impulse, work = meshes.load, meshes.impulse, meshes.work
     cand_count, cand_tri, cand_load, tri_mesh = meshes.cand_count, meshes.cand_tri, meshes.cand_load, meshes.tri_mesh
+    near_spheres = meshes.near_spheres
     nm = load.shape[0]
     if nm == 0:
         return -1
     for m in range(nm):
         for f in range(LOAD_WIDTH):
             load[m, f] = 0.0
-    for s in range(cand_count.shape[0]):
+    for a in range(near_spheres.shape[0]):  # the others have no contact
+        s = near_spheres[a]
         n = cand_count[s]
         if n > MESH_SLOTS:
             return s
@@ -456,22 +469,47 @@ def _near_one(s, s_pos, s_radius, skin, tri, tri0, keys, tris, lo, cell, ncell, 
 
 @njit(cache=True, parallel=True)
 def near_triangles(s_pos, s_radius, skin, tri, tri0, keys, tris, lo, cell, ncell, mkeys, mtris, mstart, mlo, mncell,
-                   mids, pose, mparam, motion):
+                   mids, pose, mparam, motion, redo, old_start, old_near):
     """Each sphere's triangles within its radius plus the skin (CSR: near[start[s]:start[s + 1]]):
     the fixed meshes' looked up in the global bins (bin_triangles) at the sphere's cell, each
     moving mesh's in its own bins at the sphere's place in that mesh's frame, so that a moving
-    mesh is never binned again."""
+    mesh is never binned again. Only the spheres `redo` are searched; the others keep their
+    rows of the old lists (old_start, old_near), which still hold (Simulation._new_mesh_lists
+    says when). A row lists its triangles in bin order whenever it was built, so a contact
+    meets them in the same order."""
     ns = s_pos.shape[0]
     count = np.zeros(ns, dtype=np.int64)
     empty = np.empty(0, dtype=np.int64)
     for s in prange(ns):
-        count[s] = _near_one(s, s_pos, s_radius, skin, tri, tri0, keys, tris, lo, cell, ncell, mkeys, mtris, mstart, mlo,
-                             mncell, mids, pose, mparam, motion, empty, 0, False)
+        if redo[s]:
+            count[s] = _near_one(s, s_pos, s_radius, skin, tri, tri0, keys, tris, lo, cell, ncell, mkeys, mtris, mstart,
+                                 mlo, mncell, mids, pose, mparam, motion, empty, 0, False)
+        else:
+            count[s] = old_start[s + 1] - old_start[s]
     start = np.zeros(ns + 1, dtype=np.int64)
     for s in range(ns):
         start[s + 1] = start[s] + count[s]
     near = np.empty(start[ns], dtype=np.int64)
     for s in prange(ns):
-        _near_one(s, s_pos, s_radius, skin, tri, tri0, keys, tris, lo, cell, ncell, mkeys, mtris, mstart, mlo, mncell,
-                  mids, pose, mparam, motion, near, start[s], True)
+        if redo[s]:
+            _near_one(s, s_pos, s_radius, skin, tri, tri0, keys, tris, lo, cell, ncell, mkeys, mtris, mstart, mlo, mncell,
+                      mids, pose, mparam, motion, near, start[s], True)
+        else:
+            for q in range(count[s]):
+                near[start[s] + q] = old_near[old_start[s] + q]
     return start, near
+
+
+@njit(cache=True)
+def take_rows(start, items, order):
+    """CSR rows in a new order (rows `order`, each once; rows left out are dropped)."""
+    n = order.shape[0]
+    new_start = np.zeros(n + 1, dtype=np.int64)
+    for r in range(n):
+        new_start[r + 1] = new_start[r] + start[order[r] + 1] - start[order[r]]
+    out = np.empty(new_start[n], dtype=items.dtype)
+    for r in range(n):
+        o = start[order[r]]
+        for q in range(new_start[r + 1] - new_start[r]):
+            out[new_start[r] + q] = items[o + q]
+    return new_start, out

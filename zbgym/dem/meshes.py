@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from .walls import MOTION_WIDTH, Motion, Rotation, Translation, _unit
 
@@ -206,6 +207,27 @@ def cylinder_mesh(base_center, axis, radius: float, height: float, material: int
     return Mesh(verts, np.array(tris), material, **kw)
 
 
+@njit(cache=True)
+def triangle_plane(tri, k, plane):
+    """Triangle k's unit normal and offset (n . x = offset on its plane) into plane[k]."""
+    ux, uy, uz = tri[k, 3] - tri[k, 0], tri[k, 4] - tri[k, 1], tri[k, 5] - tri[k, 2]
+    vx, vy, vz = tri[k, 6] - tri[k, 0], tri[k, 7] - tri[k, 1], tri[k, 8] - tri[k, 2]
+    nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+    nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+    nx, ny, nz = nx / nn, ny / nn, nz / nn
+    plane[k, 0], plane[k, 1], plane[k, 2] = nx, ny, nz
+    plane[k, 3] = nx * tri[k, 0] + ny * tri[k, 1] + nz * tri[k, 2]
+
+
+@njit(cache=True)
+def triangle_planes(tri):
+    """Every triangle's plane (triangle_plane), (nt, 4)."""
+    plane = np.zeros((tri.shape[0], 4))
+    for k in range(tri.shape[0]):
+        triangle_plane(tri, k, plane)
+    return plane
+
+
 def pack_meshes(meshes: list[Mesh]):
     """The kernel's mesh tables (state.Meshes, less the per-sphere arrays): triangles as corner
     rows (nt, 9) at time 0, their mesh, the distance of each corner from its opposite edge's
@@ -220,6 +242,7 @@ def pack_meshes(meshes: list[Mesh]):
     for k in range(3):
         p, a, b = f[:, k], f[:, (k + 1) % 3], f[:, (k + 2) % 3]
         heights[:, k] = np.linalg.norm(np.cross(b - a, p - a), axis=1) / np.linalg.norm(b - a, axis=1)
+    plane = triangle_planes(np.ascontiguousarray(tri0))
     # Global ids: each mesh's edges and vertices after the earlier meshes'.
     tri_edge, tri_vert, edge_start, edge_tris, vert_start, vert_tris = [], [], [0], [], [0], []
     t_off = e_off = v_off = 0
@@ -243,7 +266,7 @@ def pack_meshes(meshes: list[Mesh]):
         else:
             mparam[k] = m.motion.pack()
     ref0 = np.array([m.reference_point() for m in meshes], dtype=np.float64).reshape(nm, 3)
-    return dict(tri0=np.ascontiguousarray(tri0), tri_mesh=tri_mesh, heights=heights,
+    return dict(tri0=np.ascontiguousarray(tri0), tri_mesh=tri_mesh, heights=heights, plane=plane,
                 tri_edge=cat(tri_edge, (0, 3)), tri_vert=cat(tri_vert, (0, 3)),
                 edge_start=np.array(edge_start, dtype=np.int64), edge_tris=cat(edge_tris, (0,)),
                 vert_start=np.array(vert_start, dtype=np.int64), vert_tris=cat(vert_tris, (0,)),

@@ -19,7 +19,7 @@ from .contact import CHUNK, CHUNK_FIELDS, check_law, jkr_separation_overlap
 from .materials import Interaction, InteractionTable, Material, rayleigh_time_step
 from .model import M_H_ROLLING, M_H_TANGENTIAL, M_NORMAL, M_WIDTH, NORMAL_JKR, BodyForces, ContactLaw, assemble
 from .neighbors import INDEX, build_pairs, cell_grid, empty_cells, incidence, morton_order, reduced_pairs, transfer_history
-from .mesh_pass import CAND_GEOM, LOAD_WIDTH, MESH_SLOTS, POSE_WIDTH, bin_triangles, near_triangles
+from .mesh_pass import CAND_GEOM, LOAD_WIDTH, MESH_SLOTS, POSE_WIDTH, bin_triangles, near_triangles, take_rows
 from .meshes import Mesh, mesh_speed_bounds, pack_meshes
 from .walls import pack_walls, speed_bounds, wall_travel
 from .state import PROFILE_SLOT, Bodies, Law, Meshes, Pairs, Settings, Spheres, Walls, Work
@@ -274,6 +274,8 @@ class Simulation:
         self.profile_wall = np.zeros(PROFILE_SLOT, dtype=np.int64)
         self._watch, self._watch_body = None, -1  # run_until_apex's, for a resumed watch
         self._rebuilds_unsorted = 0
+        self.sinks: list[tuple[np.ndarray, np.ndarray]] = []  # add_sink's planes
+        self._sunk: list[tuple[np.ndarray, np.ndarray, float]] = []  # what they took, until take_sunk
         if self.config.spatial_sort:
             self._take_bodies(self._spatial_order())
 
@@ -307,6 +309,8 @@ class Simulation:
         t.update(tri=t["tri0"].copy(), ref=t["ref0"].copy(), speed=mesh_speed_bounds(self.meshes, t["mparam"]),
                  tau_build=np.zeros(nm), pose=_unplaced(nm),
                  near_start=np.zeros(n + 1, dtype=np.int64), near=np.zeros(0, dtype=np.int64),
+                 near_spheres=np.zeros(0, dtype=np.int64),
+                 near_built_at=np.full((n, 3), np.inf),
                  slot_mesh=np.full((n, MESH_SLOTS), -1, dtype=np.int64), slot_point=np.zeros((n, MESH_SLOTS, 3)),
                  slot_hist=np.zeros((n * MESH_SLOTS, width)), cand_count=np.zeros(n, dtype=np.int64),
                  cand_tri=np.zeros((n, MESH_SLOTS), dtype=np.int64), cand_geom=np.zeros((n, MESH_SLOTS, CAND_GEOM)),
@@ -345,11 +349,24 @@ class Simulation:
                                        np.array(los, dtype=np.float64).reshape(-1, 3),
                                        np.array(ncells, dtype=np.int64).reshape(-1, 3), mids)
         keys, tris, mkeys, mtris, mstart, mlo, mncell, mids = self._mesh_bins
+        # A sphere's row holds while it has moved less than the whole skin since the row was
+        # built and no mesh has moved (a triangle left out lay a skin beyond its reach). The
+        # pair list is built anew before any sphere moves half the skin from here, so a row
+        # built less than half the skin ago holds until then: only the others are searched.
+        # In a discharge those are the stream and the granules at the orifice, a tenth of
+        # the fill (all of them cost 3.9 of a rebuild's 6.3 ms in scripts/bench_scene.py).
+        travel = np.array([wall_travel(self.time, k, t["motion"], t["mparam"]) for k in range(len(self.meshes))])
+        if np.any(travel != t["tau_build"]):
+            redo = np.ones(len(self.s_radius), dtype=np.bool_)
+        else:
+            redo = ((self.s_pos - t["near_built_at"]) ** 2).sum(axis=1) > (0.5 * self.skin) ** 2
         t["near_start"], t["near"] = near_triangles(self.s_pos, self.s_radius, self.skin, t["tri"], t["tri0"], keys, tris,
                                                     self.lo, cell, np.asarray(self.ncell, dtype=np.int64), mkeys, mtris,
-                                                    mstart, mlo, mncell, mids, t["pose"], t["mparam"], t["motion"])
-        for k in range(len(self.meshes)):
-            t["tau_build"][k] = wall_travel(self.time, k, t["motion"], t["mparam"])
+                                                    mstart, mlo, mncell, mids, t["pose"], t["mparam"], t["motion"], redo,
+                                                    t["near_start"], t["near"])
+        t["near_built_at"][redo] = self.s_pos[redo]
+        t["near_spheres"] = _near_spheres(t)
+        t["tau_build"][:] = travel
 
     def mesh_load(self, k: int) -> dict:
         """Mesh k's load at the last step: force on it (N) and torque about its torque point (N m),
@@ -391,7 +408,13 @@ class Simulation:
     # -- running -------------------------------------------------------------------------
     def _rebuild(self, watching: bool = False):
         """A new pair list (every config.spatial_sort-th one with the bodies sorted first; not
-        while a watch follows a body by its index)."""
+        while a watch follows a body by its index), the sinks' bodies taken out first."""
+        if self.sinks and not watching:
+            gone = self._sunk_mask()
+            if gone.any():
+                self._log_sunk(gone)
+                self._take_pairs(self._take_bodies(np.flatnonzero(~gone)))
+                self.use_pairs = self.n_bodies > 1
         if self.config.spatial_sort and not watching:
             self._rebuilds_unsorted += 1
             if self._rebuilds_unsorted >= self.config.spatial_sort:
@@ -403,6 +426,11 @@ class Simulation:
         if self.meshes:
             self._new_mesh_lists()
         if not self.use_pairs:  # a lone granule among meshes: only its near-triangle list
+            ns, width = len(self.s_radius), self.pair_hist.shape[1]
+            self.row_start, self.pair_j = np.zeros(ns + 1, dtype=INDEX), np.zeros(0, dtype=INDEX)
+            self.pair_hist, self.pair_reduced = np.zeros((0, width)), np.zeros((0, 2))
+            self.inc_start, self.inc_pair = incidence(self.row_start, self.pair_j)
+            self.pair_out = np.zeros((0, kernels.PAIR_OUT_WIDTH))
             self.s_pos_build[:] = self.s_pos
             self.n_rebuilds += 1
             return
@@ -622,7 +650,7 @@ class Simulation:
             return 0
         if mask.all():
             raise ValueError("cannot remove every body")
-        self._take_pairs(self._take_bodies(np.flatnonzero(~mask)))
+        self._take_pairs(self._take_bodies(np.flatnonzero(~mask)), rebuilt=bool(self.meshes))
         self.use_pairs = self.n_bodies > 1
         if self.meshes:  # the near-triangle lists anew, and the pair list with them (_new_mesh_lists)
             self._new_pair_list()
@@ -630,6 +658,46 @@ class Simulation:
             self.inc_start, self.inc_pair = incidence(self.row_start, self.pair_j)
         self._call(0, kernels.PRIME)
         return int(mask.sum())
+
+    def add_sink(self, point, normal):
+        """A plane that takes out the bodies whose centre lies past it (against `normal`): an
+        outlet. They leave at the engine's next list build, which a body in motion brings within
+        half the skin of its travel, so they cost no list build of their own (each removal
+        between builds costs a whole one: remove_bodies); `sink_now` takes them at once.
+        `take_sunk` says which left and when. One body always stays."""
+        n = np.asarray(normal, dtype=np.float64)
+        if n.shape != (3,) or not np.isfinite(n).all() or np.linalg.norm(n) == 0:
+            raise ValueError(f"a sink's normal must be a non-zero 3-vector, got {normal!r}")
+        self.sinks.append((np.asarray(point, dtype=np.float64).reshape(3), n / np.linalg.norm(n)))
+
+    def sink_now(self) -> int:
+        """Take out now every body past a sink (a list build); returns how many left."""
+        gone = self._sunk_mask()
+        if not gone.any():
+            return 0
+        self._log_sunk(gone)
+        return self.remove_bodies(gone)
+
+    def take_sunk(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The bodies the sinks took since the last call: their body ids, masses and the times
+        they left (s)."""
+        log, self._sunk = self._sunk, []
+        if not log:
+            return np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0)
+        return (np.concatenate([a for a, _, _ in log]), np.concatenate([m for _, m, _ in log]),
+                np.concatenate([np.full(len(a), t) for a, _, t in log]))
+
+    def _sunk_mask(self) -> np.ndarray:
+        gone = np.zeros(self.n_bodies, dtype=bool)
+        for point, normal in self.sinks:
+            gone |= (self.b_pos - point) @ normal < 0
+        if gone.all():  # the engine keeps one body: the one least far past the first sink
+            point, normal = self.sinks[0]
+            gone[np.argmax((self.b_pos - point) @ normal)] = False
+        return gone
+
+    def _log_sunk(self, gone):
+        self._sunk.append((self.body_id[gone].copy(), self.b_mass[gone].copy(), self.time))
 
     def add_bodies(self, bodies: list[Body]) -> np.ndarray:
         """Put new bodies into the running simulation (an inlet's granules); returns their indices.
@@ -671,6 +739,8 @@ class Simulation:
                 extra = np.full((n_new,) + t[name].shape[1:], fill, dtype=t[name].dtype)
                 t[name] = np.ascontiguousarray(np.concatenate([t[name], extra]))
             t["slot_hist"] = np.ascontiguousarray(np.concatenate([t["slot_hist"], np.zeros((n_new * MESH_SLOTS, width))]))
+            t["near_start"] = np.concatenate([t["near_start"], np.full(n_new, t["near_start"][-1])])  # empty rows,
+            t["near_built_at"] = np.concatenate([t["near_built_at"], np.full((n_new, 3), np.inf)])  # searched next
         self.use_pairs = self.n_bodies > 1
         if self.use_pairs and len(self.cell_heads) != int(np.prod(self.ncell)):
             self.cell_heads = empty_cells(self.ncell)  # it had no pairs until now
@@ -719,39 +789,50 @@ class Simulation:
         sphere_order = np.repeat(self.b_sph_start[order] - new_start[:-1], counts) + np.arange(new_start[-1])
         body_index = np.full(self.n_bodies, -1, dtype=INDEX)
         body_index[order] = np.arange(len(order))
-        self.s_body = body_index[self.s_body[sphere_order]]
+        self.s_body = np.take(body_index, np.take(self.s_body, sphere_order))
         self.b_sph_start = new_start
+        # np.take, not a[order]: 3.7x as fast on these row gathers (the same copies), and a
+        # removal at every list build of a discharge pays it (Simulation.add_sink).
         for name in self._BODY_ARRAYS:
-            setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
+            setattr(self, name, np.take(getattr(self, name), order, axis=0))
         for name in self._SPHERE_ARRAYS:
-            setattr(self, name, np.ascontiguousarray(getattr(self, name)[sphere_order]))
+            setattr(self, name, np.take(getattr(self, name), sphere_order, axis=0))
         width = self.w_hist.shape[1]
-        self.w_hist = np.ascontiguousarray(self.w_hist.reshape(ns_old, nw, width)[sphere_order].reshape(-1, width))
-        self.sw_wall = np.ascontiguousarray(self.sw_wall.reshape(ns_old, nw)[sphere_order].reshape(-1))
+        self.w_hist = np.take(self.w_hist.reshape(ns_old, nw, width), sphere_order, axis=0).reshape(-1, width)
+        self.sw_wall = np.take(self.sw_wall.reshape(ns_old, nw), sphere_order, axis=0).reshape(-1)
         if self.meshes and self._mesh is not None:
             t = self._mesh
-            for name in ("slot_mesh", "slot_point", "cand_count", "cand_tri", "cand_geom", "cand_slot", "cand_load"):
-                t[name] = np.ascontiguousarray(t[name][sphere_order])
-            t["slot_hist"] = np.ascontiguousarray(
-                t["slot_hist"].reshape(ns_old, MESH_SLOTS, width)[sphere_order].reshape(-1, width))
-            t["near_start"], t["near"] = np.zeros(len(sphere_order) + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)
+            for name in ("slot_mesh", "slot_point", "cand_count"):
+                t[name] = np.take(t[name], sphere_order, axis=0)
+            # The step's own scratch (mesh_contacts writes a sphere's rows before anything reads
+            # them, and skips only a sphere whose cand_count is 0): cut to size, not carried (it
+            # was half of a removal's time in the 10 000-granule discharge).
+            for name in ("cand_tri", "cand_geom", "cand_slot", "cand_load"):
+                t[name] = t[name][:len(sphere_order)]
+            t["slot_hist"] = np.take(t["slot_hist"].reshape(ns_old, MESH_SLOTS, width), sphere_order,
+                                     axis=0).reshape(-1, width)
+            t["near_start"], t["near"] = take_rows(t["near_start"], t["near"], sphere_order.astype(np.int64))
+            t["near_built_at"] = np.take(t["near_built_at"], sphere_order, axis=0)
+            t["near_spheres"] = _near_spheres(t)
         sphere_index = np.full(ns_old, -1, dtype=INDEX)
         sphere_index[sphere_order] = np.arange(len(sphere_order))
         return sphere_index
 
-    def _take_pairs(self, sphere_index):
+    def _take_pairs(self, sphere_index, rebuilt: bool = True):
         """The pair list renumbered after _take_bodies: pairs of removed spheres dropped, a pair
         whose spheres changed order swapped (i < j) with its history seen from the other side,
         rows in the new order. Within a row the pairs keep their order, so a removal that
         keeps the order changes no sum, and its pair rows (R* and m*, forces) stay valid. A
         reorder swaps pairs, whose force rows are then one-sided: it is always followed by a new
         pair list (_new_pair_list: history carried over, every pair row and the incidence lists
-        built afresh), so neither the rows nor the incidence lists are mended here."""
+        built afresh), so neither the rows nor the incidence lists are mended here. With
+        `rebuilt` a new pair list follows: only the history is carried (the rows are made anew)."""
         pair_i = np.repeat(np.arange(len(self.row_start) - 1), np.diff(self.row_start))
         a, b = sphere_index[pair_i], sphere_index[self.pair_j]
         kept = (a >= 0) & (b >= 0)
+        kept = np.flatnonzero(kept)
         a, b = a[kept], b[kept]
-        hist, reduced, out = self.pair_hist[kept], self.pair_reduced[kept], self.pair_out[kept]
+        hist = np.take(self.pair_hist, kept, axis=0)
         swap = a > b
         if swap.any():
             a, b = np.where(swap, b, a), np.where(swap, a, b)
@@ -759,9 +840,10 @@ class Simulation:
         rows = np.argsort(a, kind="stable")
         self.pair_j = np.ascontiguousarray(b[rows])
         self.row_start = np.concatenate([[0], np.cumsum(np.bincount(a, minlength=len(self.s_radius)))]).astype(INDEX)
-        self.pair_hist = np.ascontiguousarray(hist[rows])
-        self.pair_reduced = np.ascontiguousarray(reduced[rows])
-        self.pair_out = np.ascontiguousarray(out[rows])
+        self.pair_hist = np.take(hist, rows, axis=0)
+        if not rebuilt:
+            self.pair_reduced = np.take(self.pair_reduced, kept[rows], axis=0)
+            self.pair_out = np.take(self.pair_out, kept[rows], axis=0)
 
     def _motion_row(self, k: int):
         """Wall k (in the order given, meshes included)'s motion parameters."""
@@ -802,6 +884,14 @@ class Simulation:
     def wall_pose(self, k: int) -> np.ndarray:
         """Current geometry row of wall k (layout of walls.pack)."""
         return self.w_now[k].copy()
+
+
+def _near_spheres(t) -> np.ndarray:
+    """The spheres the mesh pass visits, in index order: those with a near triangle or a contact
+    at the last step (the others have nothing to do). Its threads share these, not all spheres:
+    stored along a Morton curve, the hopper's floor lies in the first half of the indices, and
+    one thread had most of the work."""
+    return np.flatnonzero((np.diff(t["near_start"]) > 0) | (t["cand_count"] > 0)).astype(np.int64)
 
 
 def _unplaced(nm: int) -> np.ndarray:

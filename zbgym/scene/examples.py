@@ -20,7 +20,7 @@ HOPPER_DIAMETER = 0.12  # m
 HOPPER_HEIGHT = 0.2  # m
 GATE_SPEED = 3.0  # m/s: the slide gate is pulled clear of the orifice in a few milliseconds
 GATE_TRAVEL_S = 0.05  # s it moves for
-OUTLET_DEPTH = 0.05  # m below the orifice where discharged granules leave the scene
+OUTLET_DEPTH = 0.012  # m below the orifice (2.3 granule diameters) where discharged granules leave
 
 
 def hopper_scene(orifice_diameter: float = 0.03, count: int = 3000, card=None, granule=None, duration: float = 0.5,

@@ -54,6 +54,7 @@ class Sampler:
         self.passed = {p.name: 0.0 for p in self.flows}
         self.last = {p.name: (0.0, np.zeros(6), 0.0) for p in scene.probes if p.kind == "mesh"}
         self.rows: list[dict] = []
+        self._builds_seen = -1  # the engine's list builds at the last look at the outlets
 
     @staticmethod
     def _side(probe, sim) -> np.ndarray:
@@ -67,6 +68,12 @@ class Sampler:
     def opened(self, sim):
         self.t_open = sim.time
         self.entry[:] = np.maximum(self.entry, sim.time)  # the fill's residence counts from the opening
+        self._open_outlets(sim)
+
+    def _open_outlets(self, sim):
+        if not sim.sinks:
+            for point, normal in self.scene.outlets:
+                sim.add_sink(point, normal)
 
     def added(self, sim, indices):
         """Granules an inlet just made (their indices in sim): followed from now on."""
@@ -85,24 +92,27 @@ class Sampler:
             self.side[p.name][ids] = self._side(p, sim)[ids]
 
     def outlets(self, sim):
+        """Account for the granules the outlets took since the last look. The outlets are the
+        engine's sinks (Simulation.add_sink, from the opening on): a granule leaves at the
+        engine's next list build after it crosses, which its own fall brings within a few steps,
+        and costs no list build of its own. Where the engine built no list since the last look
+        (a quiet scene), what lies past an outlet is taken now."""
         if not self.scene.outlets or sim.n_bodies == 0:
             return
-        out = np.zeros(sim.n_bodies, dtype=bool)
-        for point, normal in self.scene.outlets:
-            out |= (sim.b_pos - point) @ normal < 0
-        if not out.any():
+        self._open_outlets(sim)
+        if sim.n_rebuilds == self._builds_seen:
+            sim.sink_now()
+        self._builds_seen = sim.n_rebuilds
+        ids, mass, when = sim.take_sunk()
+        if not len(ids):
             return
-        if out.all():  # the engine keeps one body at least; the last one leaves too
-            out[np.argmax((sim.b_pos - self.scene.outlets[0][0]) @ self.scene.outlets[0][1])] = False
-        ids = sim.body_id[out]
         for p in self.flows:  # taken before the plane saw them cross: they crossed
             before = self.side[p.name][ids] > 0
             self.passed[p.name] += float(self.body_mass[ids[before]].sum())
             self.side[p.name][ids[before]] = -1.0
-        self.removed_mass += float(sim.b_mass[out].sum())
-        self.removed_count += int(out.sum())
-        self.residence += list(sim.time - self.entry[ids])
-        sim.remove_bodies(out)
+        self.removed_mass += float(mass.sum())
+        self.removed_count += len(ids)
+        self.residence += list(when - self.entry[ids])
 
     def sample(self, sim):
         row = {"time_s": sim.time, "granules": sim.n_bodies, "removed_kg": self.removed_mass}

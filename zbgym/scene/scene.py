@@ -275,7 +275,7 @@ class Scene:
         allp = np.concatenate(pts)
         lo, hi = allp.min(axis=0) - 0.02, allp.max(axis=0) + 0.02
         for point, _ in self.outlets:
-            # Room below an outlet for what falls past it within a sample (taken at samples).
+            # Room below an outlet for what falls past it before it is taken (Sampler.outlets).
             lo[2] = min(lo[2], point[2] - 0.1 - 4 * r)
         return tuple(lo), tuple(hi)
 
