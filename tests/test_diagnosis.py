@@ -199,9 +199,13 @@ def test_the_plan_counts_a_diagnosiss_runs_and_prices_the_missing_ones_from_the_
 
     table = synthesize({}, ("drop",), repeats=5, seed=4)
     kw = dict(effects=["air_drag", "size_spread"], quick=True)
+    from zbgym.diagnosis.cost import table_price
+
+    # From nothing: every run priced by the shipped table of run times (a drop of a sphere).
     cold = plan_diagnosis(table, cache_dir=tmp_path / "absent", **kw)
-    assert cold["cached"] == 0 and cold["unpriced_runs"] == cold["to_run"] == cold["runs"]
-    assert cold["costs"]["core_seconds"].isna().all()
+    assert cold["cached"] == 0 and cold["unpriced_runs"] == 0 and cold["priced_by_table"] == cold["to_run"] == cold["runs"]
+    drop_price = table_price("drop", False, "fast")
+    assert drop_price > 0 and cold["estimated_core_seconds"] == pytest.approx(cold["runs"] * drop_price, rel=1e-9)
     r = diagnose(table, cache_dir=tmp_path, progress=False, **kw)
     assert r["verdict"] == "none"  # no refinement: the diagnosis made exactly the plan's runs
     done = pd.read_csv(tmp_path / "drop.csv")
@@ -224,6 +228,7 @@ def test_the_plan_counts_a_diagnosiss_runs_and_prices_the_missing_ones_from_the_
         expected += float((peers if len(peers) else left[left["effect"] == effect])["seconds"].median())
     part = plan_diagnosis(table, cache_dir=tmp_path, workers=2, **kw)
     assert part["cached"] == (~gone).sum() and part["to_run"] == gone.sum() and part["unpriced_runs"] == 0
+    assert part["priced_by_table"] == 0  # every missing run has a cached peer
     assert part["estimated_core_seconds"] == pytest.approx(expected, rel=1e-9)
     assert part["estimated_seconds_at_least"] == pytest.approx(expected / 2, rel=1e-9)
 
@@ -235,7 +240,8 @@ def test_the_plan_counts_a_diagnosiss_runs_and_prices_the_missing_ones_from_the_
                  "--out", str(out)]) == 0
     printed = json.loads(capsys.readouterr().out, parse_constant=lambda c: pytest.fail(f"{c} is not JSON"))
     assert printed["runs"] == warm["runs"] and printed["cached"] == 0 and not out.exists()
-    assert all(row["core_seconds"] is None and row["unpriced"] == row["runs"] for row in printed["per_effect"])
+    assert all(row["priced_by_table"] == row["runs"] and row["unpriced"] == 0 for row in printed["per_effect"])
+    assert printed["estimated_core_seconds"] == pytest.approx(printed["runs"] * drop_price, rel=1e-9)
     assert {row["effect"] for row in printed["per_effect"]} == {"none", "air_drag", "size_spread"}
 
 
@@ -263,3 +269,24 @@ def test_the_null_check_refuses_what_it_cannot_draw():
         null_check(2, "bench", tests=("repose",))
     with pytest.raises(ValueError, match="files"):
         null_check(0)
+
+
+def test_a_budget_in_core_seconds_refuses_a_dearer_plan_before_any_run(tmp_path, capsys):
+    # --budget 2h is a price; the plan's (every run priced by the shipped table, a clump's pile
+    # dearer than a sphere's) above it is one line and exit 2, before any folder is made.
+    from zbgym.diagnosis.cost import table_price
+
+    assert table_price("repose", True, "fast") == table_price("repose", True, "fast-stiff") > table_price("repose", False, "fast")
+    path = tmp_path / "m.csv"
+    write_measurements(synthesize({}, ("drop",), repeats=5, seed=4), path)
+    out = tmp_path / "d"
+    assert main(["diagnose", str(path), "--quick", "--effects", "air_drag", "--budget", "0.01s", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "priced at about" in err and "more than --budget 0.01 core-s" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+    for bad in ("0s", "2 days", "-1"):
+        assert main(["diagnose", str(path), "--budget", bad, "--out", str(out)]) == 2
+        assert "--budget must be a whole number of bench runs >= 1 or a price > 0" in capsys.readouterr().err
+    assert main(["diagnose", str(path), "--quick", "--effects", "air_drag", "--budget", "2h", "--plan", "--json",
+                 "--out", str(out)]) == 0
+    assert json.loads(capsys.readouterr().out)["estimated_core_seconds"] < 7200

@@ -27,6 +27,7 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -164,7 +165,8 @@ def _diagnose_parser(sub):
     d = sub.add_parser("diagnose", help="where the sim-to-real gap lies and which unmodelled effect closes it")
     d.add_argument("file", help="a measurement file (docs/measurements.md)")
     d.add_argument("--effects", default="all", help=f"candidate effects, comma-separated, or all ({', '.join(EFFECTS)}; default %(default)s)")
-    d.add_argument("--budget", default=None, help="most bench runs allowed (default: no limit)")
+    d.add_argument("--budget", default=None, help="most bench runs allowed (N), or their price in core-seconds "
+                   "(900s, 30min, 2h), refused before any run (default: no limit)")
     d.add_argument("--workers", default="1", help="runs at once, in processes (default 1)")
     d.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (tcp://HOST:PORT): run the simulations there")
     d.add_argument("--out", default="diagnosis", metavar="DIR", help="folder of the report and runs (default %(default)s)")
@@ -466,7 +468,7 @@ def cmd_diagnose(a) -> int:
     except MeasurementError as err:
         raise UsageError(str(err)) from None
     effects = None if a.effects == "all" else [e.strip() for e in a.effects.split(",") if e.strip()]
-    budget = None if a.budget is None else _whole(a.budget, "--budget", 1)
+    budget, core_budget = _diagnosis_budget(a.budget)
     workers = _whole(a.workers, "--workers", 1, 64)
     seed = _whole(a.seed, "--seed", 0)
     noise = _numbers(_pairs(a.noise_sd, "--noise-sd"), "--noise-sd")
@@ -476,11 +478,11 @@ def cmd_diagnose(a) -> int:
     if granule is not None and material is not None:
         raise UsageError("--granule and --material exclude each other: the card holds its granule")
     if a.plan:
-        return _diagnosis_plan(a, table, effects, tests, budget, workers, material, noise, granule)
+        return _diagnosis_plan(a, table, effects, tests, budget, workers, material, noise, granule, core_budget)
     try:
         result = diagnose(table, effects=effects, quick=a.quick, workers=workers, out_dir=a.out, noise_sd=noise,
                           budget=budget, seed=seed, progress=None, name=a.file, tests=tests, fidelity=a.fidelity,
-                          scheduler=a.scheduler, material=material, granule=granule)
+                          scheduler=a.scheduler, material=material, granule=granule, core_budget=core_budget)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if a.json:
@@ -497,7 +499,32 @@ def cmd_diagnose(a) -> int:
     return 0
 
 
-def _diagnosis_plan(a, table, effects, tests, budget, workers, material=None, noise=None, granule=None) -> int:
+_DURATION = {"s": 1.0, "min": 60.0, "h": 3600.0}
+
+
+def _diagnosis_budget(text):
+    """--budget N (bench runs) or a price in core-seconds (900s, 30min, 2h): (runs, core-seconds)."""
+    if text is None:
+        return None, None
+    m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+)\s*(s|min|h)\s*", str(text))
+    if m is None:
+        try:
+            runs = int(text)
+        except ValueError:
+            runs = 0
+        if runs < 1:
+            raise UsageError(f"--budget must be a whole number of bench runs >= 1 or a price > 0 in core-seconds "
+                             f"(900s, 30min, 2h), got {text!r}")
+        return runs, None
+    value = float(m.group(1)) * _DURATION[m.group(2)]
+    if not value > 0:
+        raise UsageError(f"--budget must be a whole number of bench runs >= 1 or a price > 0 in core-seconds "
+                         f"(900s, 30min, 2h), got {text!r}")
+    return None, value
+
+
+def _diagnosis_plan(a, table, effects, tests, budget, workers, material=None, noise=None, granule=None,
+                    core_budget=None) -> int:
     """--plan: the runs and their price, the input judged exactly as the run judges it."""
     from pathlib import Path
 
@@ -507,7 +534,7 @@ def _diagnosis_plan(a, table, effects, tests, budget, workers, material=None, no
     try:
         p = plan_diagnosis(table, effects=effects, quick=a.quick, tests=tests, fidelity=a.fidelity, budget=budget,
                            cache_dir=cache if cache.is_dir() else None, workers=workers, material=material,
-                           noise_sd=noise, granule=granule)
+                           noise_sd=noise, granule=granule, core_budget=core_budget)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     costs = p.pop("costs")
@@ -520,7 +547,9 @@ def _diagnosis_plan(a, table, effects, tests, budget, workers, material=None, no
           f"{'quick' if p['quick'] else 'full'} grids; runs cached in {cache}")
     print(costs.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
     priced = p["to_run"] - p["unpriced_runs"]
-    cost = (f"the {priced} priced by cached runs about {p['estimated_core_seconds']:.0f} core-s, at least "
+    by = (f"{priced - p['priced_by_table']} by cached runs, {p['priced_by_table']} by the shipped table of run times"
+          if p["priced_by_table"] else "by cached runs")
+    cost = (f"the {priced} priced ({by}) about {p['estimated_core_seconds']:.0f} core-s, at least "
             f"{p['estimated_seconds_at_least']:.0f} s on {workers} worker(s)" if priced else "")
     if p["unpriced_runs"]:
         cost += ("; " if cost else "") + (f"{p['unpriced_runs']} not priced (no cached run of their test and "

@@ -6,13 +6,16 @@ A repose run costs seconds to minutes and a drop a few milliseconds, and a pile'
 depends on its cylinder and its granules (a clump's sphere pairs), so each run still to make
 is priced at the median time of the cached runs of the same test, effect and condition set,
 or failing that of the same test and effect, on whatever machine made them. Runs with no
-cached peer are counted, not priced. The winner's strength refinement (added only once there
-is a winner, about 3000 cheap runs for a shape) is not in the plan.
+cached peer are priced by the shipped table of measured run times (zbgym/data/run_times.csv:
+the test, a sphere or a clump, the repose's numerics; `priced_by_table`), so a diagnosis from
+nothing has a price too. The winner's strength refinement (added only once there is a winner,
+about 3000 cheap runs for a shape) is not in the plan.
 """
 from __future__ import annotations
 
 import json
 import math
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +25,7 @@ from ..sweep import cached_runs, plan as sweep_plan
 from .surface import Plan
 
 COLUMNS = ["test", "effect", "runs", "cached", "to_run", "seconds_per_run", "spent_core_seconds", "core_seconds",
-           "unpriced"]
+           "priced_by_table", "unpriced"]
 
 
 def _effect(effects: dict) -> str:
@@ -33,13 +36,41 @@ def _conditions(conditions: dict, names) -> tuple:
     return tuple(float(conditions[n]) for n in names)
 
 
+@lru_cache(maxsize=None)
+def table_price(test: str, clump: bool, fidelity: str) -> float | None:
+    """Seconds of one run from the shipped table (zbgym.campaign.plan.run_times): the test, the
+    granule's kind and, for the repose, its numerics. A clump's pile at `fast` is priced as at
+    `fast-stiff`, the table's only fast clump pile (stiffer, so dearer: an upper price)."""
+    from ..campaign.plan import run_times
+
+    table = run_times()
+    kind = "clump" if clump else "sphere"
+    fid = fidelity if test == "repose" else ""
+    for f in ((fid, "fast-stiff") if fid == "fast" else (fid,)):
+        hit = table[(table["test"] == test) & (table["granule"] == kind) & (table["fidelity"] == f)]
+        if len(hit):
+            return float(hit["seconds"].iloc[0])
+    return None
+
+
+def _clump(plan: Plan, effects: dict) -> bool:
+    if "shape" in effects or "shape" in plan.base_effects:
+        return True
+    if plan.granule is not None:
+        from ..granule_card import load_granule
+
+        return not load_granule(plan.granule).is_sphere
+    return False
+
+
 def plan_costs(plan: Plan, cache_dir=None) -> pd.DataFrame:
     """One row per test and effect ("none": the sphere model) of the plan's runs: runs, those
     `cache_dir` holds (cached), those still to run (to_run), the median time of the test's
     cached runs of the effect (seconds_per_run), the time the cached ones took
     (spent_core_seconds; with core_seconds, the diagnosis's cost from nothing), the estimated
-    core-seconds of those to run (core_seconds: NaN where none of them could be priced) and
-    how many of them had no cached peer (unpriced)."""
+    core-seconds of those to run (core_seconds: NaN where none of them could be priced), how
+    many of them the shipped table priced for want of a cached peer (priced_by_table) and how
+    many neither could (unpriced)."""
     tasks = {}
     for call in plan.calls():
         for task in sweep_plan(**plan.sweep_arguments(call)):
@@ -68,12 +99,15 @@ def plan_costs(plan: Plan, cache_dir=None) -> pd.DataFrame:
         groups = {}
         for key, task in by_key.items():
             eff = _effect(task["effects"])
-            g = groups.setdefault(eff, {"runs": 0, "cached": 0, "prices": [], "unpriced": 0})
+            g = groups.setdefault(eff, {"runs": 0, "cached": 0, "prices": [], "unpriced": 0, "table": 0})
             g["runs"] += 1
             if key in cached_keys:
                 g["cached"] += 1
                 continue
             price = times_here.get((eff, _conditions(task["conditions"], names)), times_effect.get(eff))
+            if price is None:
+                price = table_price(test, _clump(plan, task["effects"]), plan.fidelity)
+                g["table"] += price is not None
             if price is None:
                 g["unpriced"] += 1
             else:
@@ -84,7 +118,7 @@ def plan_costs(plan: Plan, cache_dir=None) -> pd.DataFrame:
                          "spent_core_seconds": spent.get(eff, 0.0),
                          "core_seconds": float(np.sum(g["prices"])) if g["prices"] else
                          (0.0 if g["runs"] == g["cached"] else math.nan),
-                         "unpriced": g["unpriced"]})
+                         "priced_by_table": g["table"], "unpriced": g["unpriced"]})
     return pd.DataFrame(rows, columns=COLUMNS)
 
 
@@ -94,7 +128,21 @@ def summary(costs: pd.DataFrame, workers: int) -> dict:
     if every worker were busy throughout (a lower bound: the last runs leave workers idle)."""
     core = float(costs["core_seconds"].fillna(0.0).sum())
     return {"runs": int(costs["runs"].sum()), "cached": int(costs["cached"].sum()),
+            "priced_by_table": int(costs["priced_by_table"].sum()),
             "to_run": int(costs["to_run"].sum()), "spent_core_seconds": float(costs["spent_core_seconds"].sum()),
             "estimated_core_seconds": core,
             "estimated_seconds_at_least": core / workers, "workers": workers,
             "unpriced_runs": int(costs["unpriced"].sum())}
+
+
+def check_core_budget(plan: Plan, cache_dir, core_seconds: float | None) -> None:
+    """Refuse, before any run, a plan priced above `core_seconds` (the runs still to make, priced
+    as plan_costs prices them); the winner's refinement is not in the price."""
+    if core_seconds is None:
+        return
+    s = summary(plan_costs(plan, cache_dir), 1)
+    if s["unpriced_runs"] == 0 and s["estimated_core_seconds"] > core_seconds:
+        raise ValueError(f"the diagnosis's {s['to_run']} runs still to make are priced at about "
+                         f"{s['estimated_core_seconds']:.0f} core-s ({s['priced_by_table']} of them by the shipped "
+                         f"table of run times, the rest by cached runs), more than --budget {core_seconds:g} core-s; "
+                         f"raise the budget, use --quick, name fewer effects or tests (--plan shows the price)")

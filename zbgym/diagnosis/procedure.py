@@ -92,15 +92,16 @@ def check_inputs(table, effects=None, noise_sd=None, budget=None, quick=False, t
 
 def plan_diagnosis(table, effects=None, quick: bool = False, tests=None, fidelity: str = REPOSE_FIDELITY,
                    budget: int | None = None, cache_dir=None, workers: int = 1, material=None,
-                   noise_sd=None, granule=None) -> dict:
+                   noise_sd=None, granule=None, core_budget: float | None = None) -> dict:
     """What diagnose() with these arguments would simulate, simulating nothing: the inputs
     judged as diagnose() judges them, then its runs per test and effect, those `cache_dir`
     already holds and the estimated cost of the rest (zbgym.diagnosis.cost), as
     {"tests", "effects", "quick", "costs" (a DataFrame), **totals}."""
-    from .cost import plan_costs, summary
+    from .cost import check_core_budget, plan_costs, summary
 
     tests, skipped, effects, _, _, plan = check_inputs(table, effects, noise_sd, budget, quick, tests, fidelity,
                                                        material, granule)
+    check_core_budget(plan, cache_dir, core_budget)
     costs = plan_costs(plan, cache_dir)
     return {"tests": tests, "skipped_tests": skipped, "effects": list(effects), "quick": quick,
             "costs": costs, **summary(costs, workers)}
@@ -142,7 +143,7 @@ def candidate_effects(effects=None) -> tuple:
 def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, noise_sd=None,
              budget: int | None = None, seed: int = 0, progress: bool | None = None,
              name: str = "the measurements", cache_dir=None, tests=None, fidelity: str = REPOSE_FIDELITY,
-             scheduler: str | None = None, material=None, granule=None) -> dict:
+             scheduler: str | None = None, material=None, granule=None, core_budget: float | None = None) -> dict:
     """Diagnose a measurement table (zbgym.measurements); returns the result as a dict (and,
     with out_dir, writes report.md, figures and diagnosis.json there, its runs under
     out_dir/runs). `cache_dir` keeps the runs elsewhere: they depend only on the conditions,
@@ -151,10 +152,16 @@ def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, 
     `fidelity`: the repose bench's preset for its numerics (surface.bench_conditions);
     `workers`: local processes (a count) or a zbgym.pool.WorkerPool to run in; `scheduler`: a
     Dask scheduler's address (tcp://HOST:PORT), to run the simulations on its cluster;
-    `granule`: a granule card every run uses (zbgym.granule_card; the study's sphere by default)."""
+    `granule`: a granule card every run uses (zbgym.granule_card; the study's sphere by default);
+    `budget` caps the bench runs and `core_budget` their price in core-seconds (zbgym.diagnosis.cost),
+    each refused before any run."""
+    from .cost import check_core_budget
+
     t0 = time.perf_counter()
     tests, skipped, effects, noise, data, plan = check_inputs(table, effects, noise_sd, budget, quick, tests, fidelity,
                                                               material, granule)
+    check_core_budget(plan, cache_dir if cache_dir is not None else (Path(out_dir) / "runs" if out_dir else None),
+                      core_budget)
     # One pool for every batch of runs (spawned once; a scheduler is reached before any work).
     with pool_for(workers, scheduler) as pool:
         options = {"effects": list(effects), "quick": quick, "noise_sd": noise, "seed": seed, "tests": list(tests),
