@@ -197,3 +197,20 @@ def test_an_inlet_makes_its_mass_flow_and_an_outlet_times_residence():
     assert s["granules_at_start"] == 0
     assert s["granules_left"] + s["removed_granules"] == s["granules_made"]
     assert s["removed_granules"] > 0 and 0 < s["residence_median_s"] < 0.3
+
+
+def test_beverloo_errors_take_the_fill_to_fill_scatter_when_fills_repeat():
+    # Two fills whose rates differ by 4 % while each rate's own error says 0.2 %: the fit's
+    # errors must grow to the fills' scatter, not shrink to the runs' own errors.
+    from zbgym.verify.beverloo import G, fit, replicate_scatter
+
+    d, rho = 5e-3, 600.0
+    D = np.array([5, 6.5, 8, 10, 12]) * d
+    w = 0.58 * rho * np.sqrt(G) * (D - 1.6 * d) ** 2.5
+    one = [{"orifice_m": x, "rate_kg_s": y, "rate_sd_kg_s": 0.002 * y, "bulk_density_kg_m3": rho} for x, y in zip(D, w)]
+    two = [dict(r, rate_kg_s=r["rate_kg_s"] * (1.02 if k % 2 else 0.98)) for r in one for k in range(2)]
+    rel, dof = replicate_scatter(two)
+    assert dof == 5 and rel == pytest.approx(0.02 * np.sqrt(2), rel=1e-6)
+    assert replicate_scatter(one) == (0.0, 0)
+    f = fit(two, d)
+    assert f["C_at_5_2"] == pytest.approx(0.58, rel=0.02) and f["C_at_5_2_sd"] > 0.005

@@ -52,21 +52,45 @@ def _model(x, c, k, n):
     return c * rho_b * math.sqrt(G) * np.clip(d_orifice - k * d, 1e-9, None) ** n
 
 
+def replicate_scatter(runs: list[dict]) -> tuple[float, int]:
+    """The fill-to-fill scatter of a rate, relative to its orifice's mean, pooled over the
+    orifices run with more than one fill (seed), and its degrees of freedom (0: no replicates).
+    A rate's own standard error (steady_rate's, from one discharge) misses it: one fill's
+    rate at D/d = 6.5 was 98 and 104 g/s in two runs that differed only in when the outlet took
+    granules below the orifice."""
+    by = {}
+    for r in runs:
+        by.setdefault(round(r["orifice_m"], 12), []).append(r["rate_kg_s"])
+    ss, dof = 0.0, 0
+    for w in by.values():
+        if len(w) > 1:
+            rel = np.asarray(w) / np.mean(w)
+            ss += float(((rel - 1.0) ** 2).sum())
+            dof += len(w) - 1
+    return (math.sqrt(ss / dof) if dof else 0.0), dof
+
+
 def fit(runs: list[dict], d: float) -> dict:
-    """Beverloo's C, k (and n) fitted to the discharges, weighted by each rate's standard error."""
+    """Beverloo's C, k (and n) fitted to the discharges, weighted by each rate's error: its own
+    standard error and, with replicate fills, the fill-to-fill scatter (replicate_scatter), the
+    parameters' errors then absolute; without replicates from the residuals."""
     D = np.array([r["orifice_m"] for r in runs])
     W = np.array([r["rate_kg_s"] for r in runs])
     sd = np.array([r["rate_sd_kg_s"] for r in runs])
     rho = np.array([r["bulk_density_kg_m3"] for r in runs])
+    rel, dof = replicate_scatter(runs)
+    absolute = dof > 0
+    if absolute:
+        sd = np.sqrt(sd**2 + (rel * W) ** 2)
     x = (D, np.full_like(D, d), rho)
-    out = {}
+    out = {"replicate_rel_sd": rel, "replicate_dof": dof}
     p, cov = curve_fit(lambda x, c, k, n: _model(x, c, k, n), x, W, p0=(0.58, 1.5, 2.5), sigma=sd,
-                       absolute_sigma=False, maxfev=20000)
+                       absolute_sigma=absolute, maxfev=20000)
     e = np.sqrt(np.diag(cov))
     out.update(exponent=float(p[2]), exponent_sd=float(e[2]), C=float(p[0]), C_sd=float(e[0]), k=float(p[1]),
                k_sd=float(e[1]))
-    p2, cov2 = curve_fit(lambda x, c, k: _model(x, c, k, 2.5), x, W, p0=(0.58, 1.5), sigma=sd, absolute_sigma=False,
-                         maxfev=20000)
+    p2, cov2 = curve_fit(lambda x, c, k: _model(x, c, k, 2.5), x, W, p0=(0.58, 1.5), sigma=sd,
+                         absolute_sigma=absolute, maxfev=20000)
     e2 = np.sqrt(np.diag(cov2))
     out.update(C_at_5_2=float(p2[0]), C_at_5_2_sd=float(e2[0]), k_at_5_2=float(p2[1]), k_at_5_2_sd=float(e2[1]))
     return out
@@ -84,5 +108,6 @@ def study(ratios=RATIOS, count: int = COUNT, seeds=(0,), progress=None) -> dict:
             runs.append({"ratio": ratio, "seed": seed, **discharge(ratio * d, count, seed)})
             if progress:
                 progress(runs[-1])
+    per_seed = {str(s): fit([r for r in runs if r["seed"] == s], d) for s in seeds} if len(seeds) > 1 else {}
     return {"granule_diameter_m": d, "hopper_diameter_m": HOPPER_DIAMETER, "seeds": list(seeds), "runs": runs,
-            **fit(runs, d)}
+            **fit(runs, d), "per_seed": per_seed}
