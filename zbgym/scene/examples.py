@@ -105,9 +105,9 @@ motion = { kind = "translation", velocity_m_s = [3.0, 0.0, 0.0], start = "settle
 region = { kind = "cylinder", base_m = [0.0, 0.0, 0.0052], radius_m = 0.0574, height_m = 0.19 }
 count = 3000
 
-[[outlet]]
+[[outlet]]                       # discharged granules leave here, 2.3 granule diameters down
 kind = "below"
-z_m = -0.05
+z_m = {outlet_z}
 
 [[probe]]
 name = "orifice"
@@ -154,6 +154,7 @@ def write_example_files(folder=EXAMPLES) -> list[Path]:
            write_stl(folder / "gate.stl", gate_facets(0.04) * 1e3, "gate"),
            write_stl(folder / "drum.stl", drum_facets(0.2, 0.05) * 1e3, "drum")]
     for name, text in (("hopper.toml", HOPPER_TOML), ("drum.toml", DRUM_TOML)):
-        (folder / name).write_text(text.replace("{steel}", STEEL_TOML), encoding="utf-8")
+        text = text.replace("{steel}", STEEL_TOML).replace("{outlet_z}", f"{-OUTLET_DEPTH:g}")
+        (folder / name).write_text(text, encoding="utf-8")
         out.append(folder / name)
     return out
