@@ -507,20 +507,12 @@ def _diagnosis_budget(text):
     if text is None:
         return None, None
     m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+)\s*(s|min|h)\s*", str(text))
-    if m is None:
-        try:
-            runs = int(text)
-        except ValueError:
-            runs = 0
-        if runs < 1:
-            raise UsageError(f"--budget must be a whole number of bench runs >= 1 or a price > 0 in core-seconds "
-                             f"(900s, 30min, 2h), got {text!r}")
-        return runs, None
-    value = float(m.group(1)) * _DURATION[m.group(2)]
-    if not value > 0:
+    runs = int(text) if re.fullmatch(r"\s*[0-9]+\s*", str(text)) else 0
+    value = float(m.group(1)) * _DURATION[m.group(2)] if m else 0.0
+    if runs < 1 and not value > 0:
         raise UsageError(f"--budget must be a whole number of bench runs >= 1 or a price > 0 in core-seconds "
                          f"(900s, 30min, 2h), got {text!r}")
-    return None, value
+    return (runs, None) if runs else (None, value)
 
 
 def _diagnosis_plan(a, table, effects, tests, budget, workers, material=None, noise=None, granule=None,

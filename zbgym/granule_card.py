@@ -66,6 +66,8 @@ MEASURED_SPHERES = 5
 MATERIAL_RANGES = {"youngs_modulus_pa": (1e3, 1e12), "poisson_ratio": (0.0, 0.5), "density_kg_m3": (10.0, 2e4)}
 SECTIONS = {"format", "name", "material", "size", "shape", "adhesion_j_m2", "walls", "note"}
 EXACT = ("diameter_m", "relative_sd", "sieve_m")  # [size] as zbgym writes it (to_dict)
+
+
 class GranuleCardError(ValueError):
     """A granule card that does not follow the schema; the message names the field."""
 

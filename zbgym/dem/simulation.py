@@ -413,12 +413,12 @@ class Simulation:
             gone = self._sunk_mask()
             if gone.any():
                 self._log_sunk(gone)
-                self._take_pairs(self._take_bodies(np.flatnonzero(~gone)))
+                self._take_pairs(self._take_bodies(np.flatnonzero(~gone)), rebuilt=True)
                 self.use_pairs = self.n_bodies > 1
         if self.config.spatial_sort and not watching:
             self._rebuilds_unsorted += 1
             if self._rebuilds_unsorted >= self.config.spatial_sort:
-                self._take_pairs(self._take_bodies(self._spatial_order()))
+                self._take_pairs(self._take_bodies(self._spatial_order()), rebuilt=True)
                 self._rebuilds_unsorted = 0
         self._new_pair_list()
 
@@ -765,7 +765,7 @@ class Simulation:
         order = np.asarray(order)
         if order.shape != (self.n_bodies,) or not np.array_equal(np.sort(order), np.arange(self.n_bodies)):
             raise ValueError(f"order must be a permutation of the {self.n_bodies} body indices 0..{self.n_bodies - 1}")
-        self._take_pairs(self._take_bodies(order))
+        self._take_pairs(self._take_bodies(order), rebuilt=True)
         self._new_pair_list()
         self._call(0, kernels.PRIME)  # the forces of the new pair rows, as after remove_bodies
 
@@ -818,7 +818,7 @@ class Simulation:
         sphere_index[sphere_order] = np.arange(len(sphere_order))
         return sphere_index
 
-    def _take_pairs(self, sphere_index, rebuilt: bool = True):
+    def _take_pairs(self, sphere_index, rebuilt: bool = False):
         """The pair list renumbered after _take_bodies: pairs of removed spheres dropped, a pair
         whose spheres changed order swapped (i < j) with its history seen from the other side,
         rows in the new order. Within a row the pairs keep their order, so a removal that

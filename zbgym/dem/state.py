@@ -34,14 +34,16 @@ Pairs = namedtuple("Pairs", "row_start j reduced hist inc_start inc_pair out")
 # how many (near_count[s]); a history row per (sphere, wall).
 Walls = namedtuple("Walls", "type geom0 motion mparam material now hist speed tau_build near_count near")
 # Mesh walls (meshes.pack_meshes, mesh_pass.py): triangles as corner rows at time 0 and now,
-# each corner's distance from its opposite edge's line, its plane now (unit normal, offset), each triangle's mesh, global edge and
-# vertex ids, and the triangles on each edge and vertex (CSR); per mesh its motion, material,
-# conveyor surface velocity, speed bound, travel at the lists' build, pose at this step, and
-# torque point at time 0 and now; per sphere its near triangles (CSR), the spheres with any, its contact slots (mesh,
-# point, history) and this step's contacts (triangle, closest point and distance, slot, load);
-# per mesh the load of the step and its time integrals.
-Meshes = namedtuple("Meshes", "tri0 tri heights plane tri_mesh tri_edge tri_vert edge_start edge_tris vert_start vert_tris "
-                              "motion mparam material surface speed tau_build pose ref0 ref near_start near near_spheres "
+# each corner's distance from its opposite edge's line, each triangle's plane now (unit normal,
+# offset), its mesh, global edge and vertex ids, and the triangles on each edge and vertex (CSR);
+# per mesh its motion, material, conveyor surface velocity, speed bound, travel at the lists'
+# build, pose at this step, and torque point at time 0 and now; per sphere its near triangles
+# (CSR), the spheres that have any, each sphere's contact slots (mesh, point, history) and this
+# step's contacts (triangle, closest point and distance, slot, load); per mesh the load of the
+# step and its time integrals.
+Meshes = namedtuple("Meshes", "tri0 tri heights plane tri_mesh tri_edge tri_vert edge_start edge_tris vert_start "
+                              "vert_tris motion mparam material surface speed tau_build pose ref0 ref near_start near "
+                              "near_spheres "
                               "slot_mesh slot_point slot_hist cand_count cand_tri cand_geom cand_slot cand_load "
                               "load impulse work")
 # The contact law's tables (model.assemble): sub-model codes and history offsets, and the

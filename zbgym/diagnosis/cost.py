@@ -53,14 +53,13 @@ def table_price(test: str, clump: bool, fidelity: str) -> float | None:
     return None
 
 
-def _clump(plan: Plan, effects: dict) -> bool:
-    if "shape" in effects or "shape" in plan.base_effects:
-        return True
-    if plan.granule is not None:
-        from ..granule_card import load_granule
+def _card_is_clump(plan: Plan) -> bool:
+    """Whether the plan's granule card (if any) is a clump: then every run is a clump's."""
+    if plan.granule is None:
+        return False
+    from ..granule_card import load_granule
 
-        return not load_granule(plan.granule).is_sphere
-    return False
+    return not load_granule(plan.granule).is_sphere
 
 
 def plan_costs(plan: Plan, cache_dir=None) -> pd.DataFrame:
@@ -71,6 +70,7 @@ def plan_costs(plan: Plan, cache_dir=None) -> pd.DataFrame:
     core-seconds of those to run (core_seconds: NaN where none of them could be priced), how
     many of them the shipped table priced for want of a cached peer (priced_by_table) and how
     many neither could (unpriced)."""
+    card_clump = _card_is_clump(plan) or "shape" in plan.base_effects
     tasks = {}
     for call in plan.calls():
         for task in sweep_plan(**plan.sweep_arguments(call)):
@@ -106,7 +106,7 @@ def plan_costs(plan: Plan, cache_dir=None) -> pd.DataFrame:
                 continue
             price = times_here.get((eff, _conditions(task["conditions"], names)), times_effect.get(eff))
             if price is None:
-                price = table_price(test, _clump(plan, task["effects"]), plan.fidelity)
+                price = table_price(test, card_clump or "shape" in task["effects"], plan.fidelity)
                 g["table"] += price is not None
             if price is None:
                 g["unpriced"] += 1
@@ -135,13 +135,15 @@ def summary(costs: pd.DataFrame, workers: int) -> dict:
             "unpriced_runs": int(costs["unpriced"].sum())}
 
 
-def check_core_budget(plan: Plan, cache_dir, core_seconds: float | None) -> None:
-    """Refuse, before any run, a plan priced above `core_seconds` (the runs still to make, priced
-    as plan_costs prices them); the winner's refinement is not in the price."""
+def check_core_budget(s: dict, core_seconds: float | None) -> None:
+    """Refuse, before any run, a plan whose totals `s` (summary) price it above `core_seconds`
+    (the runs still to make); the winner's refinement is not in the price."""
     if core_seconds is None:
         return
-    s = summary(plan_costs(plan, cache_dir), 1)
-    if s["unpriced_runs"] == 0 and s["estimated_core_seconds"] > core_seconds:
+    if s["unpriced_runs"]:
+        raise ValueError(f"--budget {core_seconds:g} core-s: {s['unpriced_runs']} of the diagnosis's runs have no "
+                         "price (no cached peer, no row in the shipped table of run times); give the budget in runs")
+    if s["estimated_core_seconds"] > core_seconds:
         raise ValueError(f"the diagnosis's {s['to_run']} runs still to make are priced at about "
                          f"{s['estimated_core_seconds']:.0f} core-s ({s['priced_by_table']} of them by the shipped "
                          f"table of run times, the rest by cached runs), more than --budget {core_seconds:g} core-s; "

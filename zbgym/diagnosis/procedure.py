@@ -101,10 +101,11 @@ def plan_diagnosis(table, effects=None, quick: bool = False, tests=None, fidelit
 
     tests, skipped, effects, _, _, plan = check_inputs(table, effects, noise_sd, budget, quick, tests, fidelity,
                                                        material, granule)
-    check_core_budget(plan, cache_dir, core_budget)
     costs = plan_costs(plan, cache_dir)
+    totals = summary(costs, workers)
+    check_core_budget(totals, core_budget)
     return {"tests": tests, "skipped_tests": skipped, "effects": list(effects), "quick": quick,
-            "costs": costs, **summary(costs, workers)}
+            "costs": costs, **totals}
 
 
 def verdict_notes(winner: dict | None, tests, quick: bool) -> list[str]:
@@ -155,13 +156,14 @@ def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, 
     `granule`: a granule card every run uses (zbgym.granule_card; the study's sphere by default);
     `budget` caps the bench runs and `core_budget` their price in core-seconds (zbgym.diagnosis.cost),
     each refused before any run."""
-    from .cost import check_core_budget
-
     t0 = time.perf_counter()
     tests, skipped, effects, noise, data, plan = check_inputs(table, effects, noise_sd, budget, quick, tests, fidelity,
                                                               material, granule)
-    check_core_budget(plan, cache_dir if cache_dir is not None else (Path(out_dir) / "runs" if out_dir else None),
-                      core_budget)
+    if core_budget is not None:
+        from .cost import check_core_budget, plan_costs, summary
+
+        cached = cache_dir if cache_dir is not None else (Path(out_dir) / "runs" if out_dir else None)
+        check_core_budget(summary(plan_costs(plan, cached), 1), core_budget)
     # One pool for every batch of runs (spawned once; a scheduler is reached before any work).
     with pool_for(workers, scheduler) as pool:
         options = {"effects": list(effects), "quick": quick, "noise_sd": noise, "seed": seed, "tests": list(tests),

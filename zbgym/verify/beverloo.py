@@ -55,9 +55,8 @@ def _model(x, c, k, n):
 def replicate_scatter(runs: list[dict]) -> tuple[float, int]:
     """The fill-to-fill scatter of a rate, relative to its orifice's mean, pooled over the
     orifices run with more than one fill (seed), and its degrees of freedom (0: no replicates).
-    A rate's own standard error (steady_rate's, from one discharge) misses it: one fill's
-    rate at D/d = 6.5 was 98 and 104 g/s in two runs that differed only in when the outlet took
-    granules below the orifice."""
+    A rate's own standard error (steady_rate's, from one discharge) misses it: measured ten
+    times smaller (docs/scenes.md, "Beverloo's correlation")."""
     by = {}
     for r in runs:
         by.setdefault(round(r["orifice_m"], 12), []).append(r["rate_kg_s"])

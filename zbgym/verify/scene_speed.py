@@ -24,8 +24,8 @@ def race(granules: int = 10000, steps: int = 1500, rounds: int = 3, orifice: flo
     interval at a time (so that the machine's drift falls on both alike), each timed apart.
     stiffness_scale 1 is the bed's granule and time step (the bed is the study's granule), so a
     particle-step means the same in both; the hopper example's default of 0.1 takes steps
-    sqrt(10) times as long, in which the granules move as far farther (more list builds per
-    step, fewer steps per second simulated)."""
+    sqrt(10) times as long, in which the granules move sqrt(10) times as far (more list builds
+    per step, fewer steps per simulated second)."""
     scene = hopper_scene(orifice_diameter=orifice, count=granules, settle=0.25, duration=10.0,
                          stiffness_scale=stiffness_scale)
     sim = scene.build()
