@@ -167,9 +167,10 @@ def test_contact_history_survives_rebuilds():
     assert np.max(np.abs(a - c)) > 1e-9
 
 
-def test_deterministic_bits_and_thread_independence():
+def test_deterministic_bits_and_thread_independence(two_threads):
     def run(parallel):
         sim = bed_simulation(600, seed=3, config=EngineConfig(parallel=parallel))
+        assert sim._parts() == (two_threads if parallel else 1)
         sim.run(3000)
         return sim.b_pos.copy(), sim.b_vel.copy(), sim.b_angmom.copy(), sim.n_rebuilds
     a, b, c = run(True), run(True), run(False)
@@ -303,7 +304,9 @@ def test_the_chunk_law_is_contact_force_in_every_case(rng):
 
 @pytest.mark.parametrize("parallel", [True, False], ids=["parallel", "serial"])
 @pytest.mark.parametrize("orientation", [False, True], ids=["lone_spheres", "quaternions"])
-def test_steps_in_one_call_equal_one_call_per_step(parallel, orientation):
+def test_steps_in_one_call_equal_one_call_per_step(parallel, orientation, request):
+    if parallel:  # both threads: a race between them shows only there
+        request.getfixturevalue("two_threads")
     # Within a call the next step's kick and drift run in the pass that ends a step (the
     # kernel writes them out twice); a call's first step runs them on their own. So N steps
     # in one call and N calls of one step take different copies, and must give the same bits
@@ -454,7 +457,9 @@ def test_velocities_set_for_many_bodies_at_once_equal_one_body_at_a_time():
 
 
 @pytest.mark.parametrize("parallel", [True, False], ids=["parallel", "serial"])
-def test_a_watched_flight_stops_where_one_look_per_step_does(parallel):
+def test_a_watched_flight_stops_where_one_look_per_step_does(parallel, request):
+    if parallel:  # both threads: a race between them shows only there
+        request.getfixturevalue("two_threads")
     # A spinning clump bounces off a plane; Simulation.run_until_apex watches it inside one
     # call. Looking after every step from Python (one call per step) must give the same
     # highest lowest point, the same stopping step and the same bits: the watch reads each
@@ -492,7 +497,9 @@ def test_a_watched_flight_stops_where_one_look_per_step_does(parallel):
 
 @pytest.mark.parametrize("parallel", [True, False], ids=["parallel", "serial"])
 @pytest.mark.parametrize("clump", [False, True], ids=["sphere", "clump"])
-def test_a_watched_rest_stops_where_a_look_per_period_in_python_does(parallel, clump):
+def test_a_watched_rest_stops_where_a_look_per_period_in_python_does(parallel, clump, request):
+    if parallel:  # both threads: a race between them shows only there
+        request.getfixturevalue("two_threads")
     # A granule rolls to rest on a plane under rolling friction; Simulation.run_until_rest
     # looks at it every `period` steps inside one call. A look in Python after each
     # run(period) must stop at the same step with the same rest time and the same bits, and a

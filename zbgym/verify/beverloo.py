@@ -28,11 +28,13 @@ DURATION = 0.6  # s of discharge
 DENSITY_REGION = CylinderRegion((0.0, 0.0, 0.02), 0.05, 0.05)
 
 
-def discharge(orifice: float, count: int = COUNT, seed: int = 0, duration: float = DURATION) -> dict:
+def discharge(orifice: float, count: int = COUNT, seed: int = 0, duration: float = DURATION,
+              height: float = HOPPER_HEIGHT) -> dict:
     """One discharge: the steady rate (kg/s) and its standard error, the bulk density (kg/m^3)
-    in the settled bed, and the run's cost."""
+    and the height of the settled bed, and the run's cost. `height`: the hopper's wall, which
+    the fill's lattice must fit under (a deeper fill needs a taller hopper)."""
     scene = hopper_scene(orifice_diameter=orifice, count=count, duration=duration, settle=SETTLE, seed=seed,
-                         diameter=HOPPER_DIAMETER, height=HOPPER_HEIGHT)
+                         diameter=HOPPER_DIAMETER, height=height)
     scene.probe(Probe("bed", "mass", region=DENSITY_REGION))
     t0 = time.perf_counter()
     result = scene.run()
@@ -41,8 +43,12 @@ def discharge(orifice: float, count: int = COUNT, seed: int = 0, duration: float
     settled = df[df["time_s"] <= SETTLE + 1e-9].iloc[-1]
     volume = math.pi * DENSITY_REGION.radius**2 * DENSITY_REGION.height
     s = result.summary
+    rho_b = float(settled["bed_kg"]) / volume
+    fill_kg = count * scene.granule.material.density * scene.granule.mean_volume()
     return {"orifice_m": orifice, "rate_kg_s": s["orifice"]["steady_rate_kg_s"],
-            "rate_sd_kg_s": s["orifice"]["steady_rate_sd_kg_s"], "bulk_density_kg_m3": float(settled["bed_kg"]) / volume,
+            "rate_sd_kg_s": s["orifice"]["steady_rate_sd_kg_s"], "bulk_density_kg_m3": rho_b,
+            # the settled bed's height as the fill's mass over its bulk density over the floor's area
+            "bed_height_m": fill_kg / (rho_b * math.pi * (HOPPER_DIAMETER / 2) ** 2),
             "passed_kg": s["orifice"]["passed_kg"], "granules": count, "seconds": seconds,
             "time_step_s": s["time_step_s"]}
 
@@ -95,7 +101,7 @@ def fit(runs: list[dict], d: float) -> dict:
     return out
 
 
-def study(ratios=RATIOS, count: int = COUNT, seeds=(0,), progress=None) -> dict:
+def study(ratios=RATIOS, count: int = COUNT, seeds=(0,), progress=None, height: float = HOPPER_HEIGHT) -> dict:
     """Discharges at each ratio for each fill seed, and one fit to all of them (a seed's fill
     is another hopper of the same design)."""
     from ..study import STUDY_GRANULE
@@ -104,9 +110,9 @@ def study(ratios=RATIOS, count: int = COUNT, seeds=(0,), progress=None) -> dict:
     runs = []
     for seed in seeds:
         for ratio in ratios:
-            runs.append({"ratio": ratio, "seed": seed, **discharge(ratio * d, count, seed)})
+            runs.append({"ratio": ratio, "seed": seed, **discharge(ratio * d, count, seed, height=height)})
             if progress:
                 progress(runs[-1])
     per_seed = {str(s): fit([r for r in runs if r["seed"] == s], d) for s in seeds} if len(seeds) > 1 else {}
-    return {"granule_diameter_m": d, "hopper_diameter_m": HOPPER_DIAMETER, "seeds": list(seeds), "runs": runs,
+    return {"granule_diameter_m": d, "hopper_diameter_m": HOPPER_DIAMETER, "hopper_height_m": height, "seeds": list(seeds), "runs": runs,
             **fit(runs, d), "per_seed": per_seed}
