@@ -69,7 +69,8 @@ def test_the_shipped_parts_are_what_their_files_say():
 
 def copy_example(tmp_path, name="hopper.toml", replace=None):
     for f in EXAMPLES.iterdir():
-        shutil.copy(f, tmp_path / f.name)
+        if f.is_file():  # a run of the shipped file leaves its output folder beside it
+            shutil.copy(f, tmp_path / f.name)
     path = tmp_path / name
     if replace:
         text = path.read_text()
