@@ -114,5 +114,5 @@ def study(ratios=RATIOS, count: int = COUNT, seeds=(0,), progress=None, height: 
             if progress:
                 progress(runs[-1])
     per_seed = {str(s): fit([r for r in runs if r["seed"] == s], d) for s in seeds} if len(seeds) > 1 else {}
-    return {"granule_diameter_m": d, "hopper_diameter_m": HOPPER_DIAMETER, "hopper_height_m": height, "seeds": list(seeds), "runs": runs,
-            **fit(runs, d), "per_seed": per_seed}
+    return {"granule_diameter_m": d, "hopper_diameter_m": HOPPER_DIAMETER, "hopper_height_m": height,
+            "seeds": list(seeds), "runs": runs, **fit(runs, d), "per_seed": per_seed}
