@@ -7,8 +7,10 @@ arithmetic; the default fast path for lone spheres rounds omega differently (a t
 agrees to rounding). The slip entry was recorded again when the slip bench's procedure changed
 (an interpolated onset, sampled in time, at its own converged step: 37.29964 -> 37.29596 deg);
 the engine under it is unchanged. It runs at that step, half the Rayleigh step, given
-explicitly: the bench's own step is now the whole Rayleigh step (37.29595 deg). Regenerate only
-on purpose:
+explicitly: the bench's own step is now the whole Rayleigh step (37.29595 deg). Every entry with
+a wall contact off the vertical was recorded again when a wall contact's point moved to where
+the softer surface gives way (materials.overlap_share); the vertical drops kept their bits.
+Regenerate only on purpose:
 
     python -m tests.effects_off_cases > tests/data/effects_off_reference.json
 """

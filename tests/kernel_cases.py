@@ -5,7 +5,9 @@ Each effect at strength 0.5 runs a 40 mm drop (the apex watch), a roll (the rest
 slip and a `tiny` angle of repose (pairs, walls and the lifted cylinder, clumps, the
 vectorised and the contact-by-contact laws); the settled bed runs serial and parallel.
 `compute()` uses the public API only. tests/data/kernel_reference.json holds what the kernel
-gave before it became passes over grouped state; regenerate only on purpose:
+gave before it became passes over grouped state, with the roll, slip, repose and bed entries
+recorded again when a wall contact's point moved to where the softer surface gives way
+(materials.overlap_share); regenerate only on purpose:
 
     python -m tests.kernel_cases > tests/data/kernel_reference.json
 """

@@ -18,10 +18,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 MODEL_EDITS = [
     ("TANGENTIAL_MINDLIN = 0\n", "TANGENTIAL_MINDLIN, TANGENTIAL_WET = 0, 1\n"),
-    ('"damping_exponent", "damping_d_ref", "reference_speed")\n',
-     '"damping_exponent", "damping_d_ref", "reference_speed", "wet_friction_ratio")\n'),
-    (" C_DAMP_EXP, C_DAMP_D_REF, C_V_REF) = range(len(COLUMNS))\n",
-     " C_DAMP_EXP, C_DAMP_D_REF, C_V_REF, C_WET) = range(len(COLUMNS))\n"),
+    ('"damping_exponent", "damping_d_ref", "reference_speed", "overlap_share")\n',
+     '"damping_exponent", "damping_d_ref", "reference_speed", "overlap_share", "wet_friction_ratio")\n'),
+    (" C_DAMP_EXP, C_DAMP_D_REF, C_V_REF, C_OVERLAP_SHARE) = range(len(COLUMNS))\n",
+     " C_DAMP_EXP, C_DAMP_D_REF, C_V_REF, C_OVERLAP_SHARE, C_WET) = range(len(COLUMNS))\n"),
     ("SUB_MODELS = {\n", "def _fill_wet(coef, law, table):\n"
                          "    coef[:, :, C_WET] = law.coefficient(\"wet_friction_ratio\")\n\n\nSUB_MODELS = {\n"),
     ('                            doc="Mindlin no-slip with Coulomb cap"),\n',
@@ -33,8 +33,8 @@ MODEL_EDITS = [
 CONTACT_EDITS = [
     # the coefficient row travels as a tuple of len(COLUMNS), passed by value (numba's tuples
     # have a length fixed at compile time)
-    ("assert len(COLUMNS) == 10,", "assert len(COLUMNS) == 11,"),
-    ("coef[ma, mb, 8], coef[ma, mb, 9])", "coef[ma, mb, 8], coef[ma, mb, 9], coef[ma, mb, 10])"),
+    ("assert len(COLUMNS) == 11,", "assert len(COLUMNS) == 12,"),
+    ("            coef[ma, mb, 10])", "            coef[ma, mb, 10], coef[ma, mb, 11])"),
     ("ROLLING_A, ROLLING_C, ROLLING_NONE, TANGENTIAL_MINDLIN)",
      "ROLLING_A, ROLLING_C, ROLLING_NONE, TANGENTIAL_MINDLIN, TANGENTIAL_WET, C_WET, M_TANGENTIAL)"),
     ('"tangential": (TANGENTIAL_MINDLIN,)', '"tangential": (TANGENTIAL_MINDLIN, TANGENTIAL_WET)'),

@@ -7,6 +7,8 @@ import pytest
 
 from zbgym.dem import (Interaction, Simulation, effective_youngs_modulus,
                        hertz_contact_time, make_sphere)
+from zbgym.dem.materials import overlap_share
+from zbgym.scene.examples import STEEL
 from zbgym.study import GRANULE, SILICONE
 
 from .helpers import R, engine_config, sphere_on_plane
@@ -74,9 +76,39 @@ def test_hertz_contact_time(speed):
 def launched_roller(mu_r, v0, model):
     sim = sphere_on_plane(e=0.5, mu_s=0.8, mu_r=mu_r, z=R - 2.9e-5, rolling_model=model)
     sim.run_for(0.05)  # let the normal contact settle to its static overlap
-    r_roll = sim.b_pos[0, 2]  # centre height above the surface = rolling radius
+    # the rolling radius: the granule takes its share of the overlap (almost none on silicone)
+    r_roll = R - overlap_share(GRANULE, SILICONE) * (R - sim.b_pos[0, 2])
     sim.set_body_velocity(0, (v0, 0, 0), (0, v0 / r_roll, 0))
     return sim, r_roll
+
+
+def test_overlap_shares_follow_the_compliances():
+    assert overlap_share(GRANULE, GRANULE) == 0.5
+    for wall in (SILICONE, STEEL):
+        assert overlap_share(GRANULE, wall) + overlap_share(wall, GRANULE) == pytest.approx(1.0, abs=1e-15)
+    c_g, c_s = (1 - GRANULE.poisson_ratio**2) / GRANULE.youngs_modulus, (1 - SILICONE.poisson_ratio**2) / SILICONE.youngs_modulus
+    assert overlap_share(GRANULE, SILICONE) == pytest.approx(c_g / (c_g + c_s), rel=1e-12)
+    assert overlap_share(GRANULE, SILICONE) < 0.005 and overlap_share(GRANULE, STEEL) > 0.999
+
+
+@pytest.mark.parametrize("wall", ["silicone", "steel", "granule"])
+def test_a_rolling_granule_turns_about_where_its_surface_gives_way(wall):
+    """Rolling without slip on a plane (no rolling friction), the contact point is at rest:
+    v = omega (R - s delta), with s the granule's share of the overlap delta. On silicone (s =
+    0.004) the granule rolls on its own radius; on steel (s = 1) on its centre's height; on
+    its own material half-way. The static overlap here is 1.1 % of R on silicone, so a point
+    taken at the wall (s = 1) there reads 1 % off."""
+    material = {"silicone": SILICONE, "steel": STEEL, "granule": GRANULE}[wall]
+    sim = sphere_on_plane(e=0.5, mu_s=0.8, wall=material, z=R * 0.999, rolling_model="none")
+    sim.run_for(0.05)  # settled on its static overlap
+    delta = R - sim.b_pos[0, 2]
+    sim.set_body_velocity(0, (0.2, 0, 0), (0, 0.2 / R, 0))  # a little slip, which friction takes out
+    sim.run_for(0.05)
+    arm = sim.b_vel[0, 0] / sim.b_omega[0, 1]
+    share = overlap_share(GRANULE, material)
+    assert arm == pytest.approx(R - share * delta, rel=2e-5)
+    if wall == "silicone":
+        assert delta > 0.01 * R and abs(arm - (R - delta)) > 0.01 * R
 
 
 @pytest.mark.parametrize("model", ["A", "C"])

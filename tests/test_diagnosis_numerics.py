@@ -66,7 +66,7 @@ def test_the_drops_flights_at_the_default_step_lose_nothing(effect):
 
 def test_the_diagnosis_roll_numerics_are_smooth_in_the_parameter_and_converged():
     """The roll's hops at the slope's foot at a finer step (roll.CONVERGED): over mu_r_pw the
-    120 mm distance jitters by 0.02 standard errors at most, against 0.37 at the default step
+    120 mm distance jitters by 0.004 standard errors at most, against 0.11 at the default step
     throughout, and lies within 0.1 of its value with the foot at a quarter of that step."""
     from zbgym.benches import roll
 
@@ -76,8 +76,8 @@ def test_the_diagnosis_roll_numerics_are_smooth_in_the_parameter_and_converged()
         return [roll.run({"mu_r_pw": float(m)}, {"slope_length_mm": length}, config=config).value for m in mu]
 
     new, old = distances(roll.CONVERGED), distances(None)
-    assert jitter(np.log(mus), new, log=True) / _se("roll") < 0.1
-    assert jitter(np.log(mus), old, log=True) / _se("roll") > 0.25
+    assert jitter(np.log(mus), new, log=True) / _se("roll") < 0.02
+    assert jitter(np.log(mus), old, log=True) / _se("roll") > 0.05
     reference = EngineConfig(impact_time_step_fraction=roll.IMPACT_TIME_STEP_FRACTION / 4)
     for length in (40.0, 120.0):
         ours, fine = distances(roll.CONVERGED, length, mus[::7]), distances(reference, length, mus[::7])

@@ -342,46 +342,54 @@ def test_the_drop_deck_of_a_shape_card_runs_the_same_clump(seed):
     bench turns it for `seed`, its union mass and inertia from the deck's infile. Without
     friction the engines agree to 2e-4 (measured 0.02 % and 0.003 % at seeds 0 and 1; a
     clump created turned at random, or its inertia summed over the overlaps, reads 7-83 %
-    off). With the card's friction, rolling and twisting (sds in LAMMPS, type A in zbgym), the
-    clump's spin-off at impact differs between the engines by 0.4-5.7 % of the rebound
-    (seeds 0-3: 0.4, 5.7, 0.6, 2.2 %; docs/calibration.md)."""
+    off). With friction alone, the clump's spin-off at impact: 0.001-0.06 % apart (seeds 0-3)
+    with each contact acting where the softer surface gives way (on silicone, at the
+    granule's surface, as LAMMPS's walls do); with the contact point a whole overlap inside the
+    granule they read 9-12 % apart. With the card's rolling and twisting as well (type A in
+    zbgym; sds in LAMMPS, its springs as stiff as the step carries): 0.003-0.03 % (springs of
+    E* R_eff, sliding only after a turn of 0.05 rad per step at their frequency: up to 6 %)."""
     from zbgym.benches import drop
     from zbgym.decks import bench_deck, run_deck
 
     bare = _deck_card({"shape": 0.3}, mu_s_pw=0.0, mu_r_pw=0.0)
     ours = drop.run(material=bare, seed=seed, config=EngineConfig()).value  # the decks' numerics
     assert run_deck(bench_deck(bare, "drop", seed=seed)) == pytest.approx(ours, rel=1e-3)
-    card = _deck_card({"shape": 0.3})
-    ours = drop.run(material=card, seed=seed, config=EngineConfig()).value
-    assert run_deck(bench_deck(card, "drop", seed=seed)) == pytest.approx(ours, rel=0.07)
+    for card in (_deck_card({"shape": 0.3}, mu_r_pw=0.0), _deck_card({"shape": 0.3})):
+        ours = drop.run(material=card, seed=seed, config=EngineConfig()).value
+        assert run_deck(bench_deck(card, "drop", seed=seed)) == pytest.approx(ours, rel=2e-3)
+        assert abs(ours - drop.run(material=bare, seed=seed, config=EngineConfig()).value) > 0.05 * ours
 
 
 @pytest.mark.slow
 def test_the_roll_deck_of_a_sphere_card_gives_the_bench_observable():
     """The roll deck (looks every 200 steps, at rest after 0.05 s below 0.1 mm/s, as the
-    bench). LAMMPS's rolling is sds, elastic below type A's torque limit: measured 0.76 %
-    apart at 45 deg, 40 mm (about 60 s of LAMMPS), 0.62 % at 15 mm (23 s), which this runs."""
+    bench). LAMMPS's rolling is sds, elastic below type A's torque limit, its spring as stiff as
+    the step carries: measured 0.006 % apart at 45 deg, 40 mm (about 90 s of LAMMPS), 0.005 % at
+    15 mm (28 s), which this runs."""
     from zbgym.benches import roll
     from zbgym.decks import bench_deck, run_deck
 
     card = _deck_card()
     short = {"slope_length_mm": 15.0}  # a shorter roll: LAMMPS's share of CI halved
     assert run_deck(bench_deck(card, "roll", short)) == pytest.approx(
-        roll.run(conditions=short, material=card, config=EngineConfig()).value, rel=0.01)
+        roll.run(conditions=short, material=card, config=EngineConfig()).value, rel=1e-3)
 
 
 @pytest.mark.slow
 def test_the_roll_deck_of_a_shape_card_comes_to_rest_near_the_bench():
     """A clump on the roll bench in LAMMPS comes to rest (with type A's twisting limit: without
-    it the clump kept circling at 0.17 mm/s) 3.0 % short of zbgym's at seed 0 from 40 mm, 1.5 %
-    past it from 15 mm, which this runs (sds rolling at the foot's impact and on the lobes)."""
+    it the clump kept circling) 2.5 % short of zbgym's at seed 0 from 40 mm, 2.1 % past it from
+    15 mm, which this runs. Not the step (2.0 % apart at a quarter of it) nor the springs'
+    stiffness (the same at a quarter and four times): type A opposes the whole relative spin up
+    to one limit, while LAMMPS caps the rolling and the twisting parts each at that limit, and
+    the twisting steers a clump's curving path (0.8 % apart without LAMMPS's twisting)."""
     from zbgym.benches import roll
     from zbgym.decks import bench_deck, run_deck
 
     card = _deck_card({"shape": 0.08})
     short = {"slope_length_mm": 15.0}
     assert run_deck(bench_deck(card, "roll", short)) == pytest.approx(
-        roll.run(conditions=short, material=card, config=EngineConfig()).value, rel=0.05)
+        roll.run(conditions=short, material=card, config=EngineConfig()).value, rel=0.03)
 
 
 @pytest.mark.parametrize("effects", [{}, {"shape": 0.3}, {"size_spread": 0.5}], ids=["sphere", "shape", "sizes"])
@@ -391,7 +399,7 @@ def test_the_slip_deck_gives_the_bench_angle(effects):
     at the same angle. Without rolling friction measured 0.003-0.005 % apart for the sphere, a
     0.3 shape and a 0.5 size spread (the frame's accelerations and the plate's start, left
     out, are that small); with this card's mu_r_pw 0.063 (sds in LAMMPS, type A in zbgym, on a
-    board that rocks) 0.065-0.125 % apart, at mu_s_pw 0.751 and 0.5."""
+    board that rocks) 0.06-0.1 % apart at seed 0, mu_s_pw 0.751."""
     from zbgym.benches import slip
     from zbgym.decks import bench_deck, run_deck
 

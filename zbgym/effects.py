@@ -15,7 +15,7 @@ every declared effect against every consumer).
 |---|---|---|
 | shape | aspect_ratio 2 (1 + S), spheres 3 | a 3-sphere clump, random orientation per repeat (not nested: see below) |
 | size_spread | size_sd 0.2 (0.2 S) | log-normal diameters, mean 5.127 mm |
-| cohesion | work_of_adhesion 0.02 J/m^2 (0.02 S): pull-off 0.17 x a granule's weight | JKR normal sub-model on every granule contact (not nested: see below) |
+| cohesion | work_of_adhesion 0.02 J/m^2 (0.02 S): pull-off 0.17 x a granule's weight | JKR normal sub-model on every granule contact (nested: see below) |
 | restitution_speed | speed_exponent 0.2 (0.2 S) | power-law dashpot; e(40 mm drop) stays e |
 | rolling_type_c | rolling_damping 1 (S) | type C rolling instead of type A (not nested: any S > 0 switches) |
 | air_drag | drag_coefficient 10 (10 S) | 1/2 rho C_d A v^2 on each body |
@@ -28,11 +28,12 @@ body's mass (as in EDEM and LAMMPS's fix rigid), so an impact loses more: at S =
 1). Measured with `zbgym.benches.drop` at the converged step; reproduced by LAMMPS's fix
 rigid to 0.2 % (tests/test_vs_lammps.py).
 
-Cohesion is not nested either: its JKR sub-model caps friction and rolling at the elastic
-force plus twice the pull-off (Thornton, as LAMMPS's jkr), where Hertz caps them at the
-damped normal force, so even as Gamma -> 0 the roll changes: at S = 0.001 the 40 mm roll
-ends 21 mm (2 repeats' noise) from the sphere's 1223 mm (tests/test_effects.py checks every
-effect's flag this way).
+Cohesion is nested: as Gamma -> 0 JKR becomes Hertz, but for its caps on friction and
+rolling (the elastic force plus twice the pull-off, Thornton, as LAMMPS's jkr, where Hertz
+caps them at the damped normal force), which differ only while the normal velocity is not
+zero. At S = 0.001 a 160 mm drop and a 40 mm roll stay within 0.31 and 0.04 of a repeat's noise
+of the sphere's, and the 120 mm roll within 0.6, as air drag's (nested) within 1.8
+(tests/test_effects.py checks every effect's flag this way).
 """
 from __future__ import annotations
 
@@ -139,7 +140,7 @@ for _effect in (
     Effect("cohesion", "work_of_adhesion", "J/m^2", 0.0, 0.02,
            "JKR adhesion, work of adhesion Gamma = 0.02 S J/m^2 (EDEM surface energy Gamma / 2)",
            lambda v, c: _law(replace(c, granule=replace(c.granule, work_of_adhesion=v)), normal="jkr"),
-           nested=False, strengths=LOW_STRENGTHS),
+           strengths=LOW_STRENGTHS),
     Effect("restitution_speed", "speed_exponent", "", 0.0, 0.2,
            "restitution falling with impact speed, 1 - e ~ v^(0.2 S); S = 1 is Kuwabara-Kono",
            lambda v, c: _law(c, damping="power", coefficients={"speed_exponent": v})),

@@ -19,9 +19,8 @@ that outgrows one computer. The lines written:
 
 What LAMMPS cannot express exactly is written as comments: sds is a spring-dashpot-slider,
 elastic below its limit (zbgym's type A is a constant torque opposing the spin); the springs
-are made stiff (k_roll = E* R) so that they slide after a rolling displacement of
-micrometres, and critically damped for one granule so that a granule at rest does not rock
-on them. A contact law other than hertz / coeff_restitution / mindlin, an adhesive granule, a
+are made as stiff as the time step carries (SPRING_TURN_PER_STEP) so that they slide almost
+at once, and critically damped so that a granule at rest does not rock on them. A contact law other than hertz / coeff_restitution / mindlin, an adhesive granule, a
 clump or a size spread has no line here and is refused; `zbgym export lammps CARD --bench
 drop|roll|slip|repose --out DIR` (zbgym.decks) writes a whole bench for any granule.
 """
@@ -35,21 +34,41 @@ from .material import MaterialCard, MaterialError
 from .dem.model import equivalent_wall, lammps_counterparts, tangential_damping_ratio
 
 
-def _rolling(law: str, mu_r: float, r_i: float, r_eff: float, e_star: float, mass: float) -> str:
-    """sds with zbgym's type A torque limit; its spring critically damped for one granule
-    (gamma_roll = 2 sqrt(k_roll m)), so that a granule at rest does not rock on it for ever
-    (type A has no spring; undamped, a clump crept at 0.17 mm/s on the roll bench's sheet).
-    Below the limit only: steady rolling slides at the limit, where the damper adds nothing."""
+# The rolling and twisting springs' stiffness, as the angle a granule turns per step on them
+# at their natural frequency (omega dt): type A has no spring, so the stiffer the better, up to
+# what the explicit step carries. Measured on the drop deck of a shape 0.3 card (seeds 0-3):
+# springs of E* R_eff (omega dt 0.05) put LAMMPS 0.4-6 % off zbgym, 0.15 up to 1 % off, 0.47
+# within 0.03 %.
+SPRING_TURN_PER_STEP = 0.4
+PILE_CONTACTS = 6
+
+
+def _rolling(law: str, mu_r: float, r_i: float, r_eff: float, mass: float, dt: float, pair: bool) -> str:
+    """sds with zbgym's type A torque limit. Type A is a constant torque with no spring, so the
+    springs are as stiff as the time step allows (SPRING_TURN_PER_STEP for a sphere of the
+    granule's mass and the lobe's radius, whose inertia is the smallest a lobe can have: a
+    clump or a board turns slower) and critically damped, so that a granule at rest does not
+    rock on them (undamped, a clump crept at 0.17 mm/s on the roll bench's sheet). Steady
+    rolling slides at the limit, where the damper adds nothing."""
     if law == "none" or mu_r == 0.0:
         return ""
     mu_roll = mu_r * r_i / r_eff
-    k_roll = e_star * r_eff
-    # Type A opposes the whole relative spin, its part about the normal too: LAMMPS's twisting
-    # sds with the same limit, M_t = mu_twist F_n with mu_twist = mu_r R_i (a length), its
-    # spring stiff (E* R_eff^3 per radian) and critically damped for one granule.
-    k_twist = e_star * r_eff**3
     inertia = 0.4 * mass * r_i * r_i
-    return (f" rolling sds {k_roll:.10g} {2.0 * math.sqrt(k_roll * mass):.10g} {mu_roll:.10g}"
+    if pair:
+        inertia /= 2.0  # two granules turn against each other
+    rate = SPRING_TURN_PER_STEP / dt  # the springs' natural frequency (rad/s)
+    if pair:
+        # In a pile a granule sits on about PILE_CONTACTS others at once, whose springs and
+        # dampers add: each is set so that all of them together turn it at `rate`.
+        rate /= math.sqrt(PILE_CONTACTS)
+    # Rolling: LAMMPS's torque is R_eff times the spring's force, so the spring turns the
+    # granule at rate with k_roll R_eff^2 = rate^2 I, its damper critical for that inertia.
+    k_roll = rate * rate * inertia / (r_eff * r_eff)
+    gamma_roll = 2.0 * math.sqrt(k_roll * inertia) / r_eff
+    # Type A opposes the whole relative spin, its part about the normal too: LAMMPS's twisting
+    # sds with the same limit, M_t = mu_twist F_n with mu_twist = mu_r R_i (a length).
+    k_twist = rate * rate * inertia
+    return (f" rolling sds {k_roll:.10g} {gamma_roll:.10g} {mu_roll:.10g}"
             f" twisting sds {k_twist:.10g} {2.0 * math.sqrt(k_twist * inertia):.10g} {mu_r * r_i:.10g}")
 
 
@@ -70,9 +89,10 @@ def unsupported(card: MaterialCard, granule_ok: bool = False) -> list[str]:
     return lammps_counterparts(card.law)[1]
 
 
-def contact_laws(card: MaterialCard, r: float, bench: str | None = None) -> tuple[str, str]:
+def contact_laws(card: MaterialCard, r: float, bench: str | None = None, dt: float | None = None) -> tuple[str, str]:
     """(pair law, wall law) for granule spheres of radius r, on `bench`'s surfaces (the
-    granule card's material for them, zbgym.granule.WALL_SURFACES) or the card's wall."""
+    granule card's material for them, zbgym.granule.WALL_SURFACES) or the card's wall, at
+    time step dt (default: zbgym's, 20 % of the Rayleigh step; the rolling springs follow it)."""
     law = card.law
     p = card.parameters
     m, w = card.granule.material, card.granule.wall(bench, card.wall)
@@ -81,12 +101,13 @@ def contact_laws(card: MaterialCard, r: float, bench: str | None = None) -> tupl
     xt_pp, xt_pw = tangential_damping_ratio(e_pp, g_pp), tangential_damping_ratio(e_pw, g_pw)
     e_wall, nu_wall = equivalent_wall(e_pw, g_pw)
     mass = card.granule.material.density * card.granule.mean_volume()
+    dt = 0.2 * rayleigh_time_step(r, m) if dt is None else dt
     pair = (f"hertz/material {m.youngs_modulus:.10g} {p['e_pp']:.10g} {m.poisson_ratio:.10g} "
             f"tangential mindlin NULL {xt_pp:.10g} {p['mu_s_pp']:.10g} damping coeff_restitution"
-            + _rolling(law.rolling, p["mu_r_pp"], r, r / 2, e_pp, mass))
+            + _rolling(law.rolling, p["mu_r_pp"], r, r / 2, mass, dt, pair=True))
     wall = (f"granular hertz/material {e_wall:.10g} {p['e_pw']:.10g} {nu_wall:.10g} "
             f"tangential mindlin NULL {xt_pw:.10g} {p['mu_s_pw']:.10g} damping coeff_restitution"
-            + _rolling(law.rolling, p["mu_r_pw"], r, r, e_pw, mass))
+            + _rolling(law.rolling, p["mu_r_pw"], r, r, mass, dt, pair=False))
     return pair, wall
 
 
@@ -98,8 +119,9 @@ def lammps_lines(card: MaterialCard) -> str:
     g = card.granule
     m, w = g.material, card.wall
     r = g.diameter / 2
-    pair, wall = contact_laws(card, r)
     rayleigh = rayleigh_time_step(r, m)
+    dt = 0.2 * rayleigh
+    pair, wall = contact_laws(card, r, dt=dt)
     prov = card.provenance
     return f"""# zbgym {__version__}: material card "{card.name}" as LAMMPS input (GRANULAR package)
 # calibrated from {prov.get('data', 'unknown data')} by {prov.get('calibrator', 'unknown')} (seed {prov.get('seed', '-')})
@@ -107,10 +129,11 @@ def lammps_lines(card: MaterialCard) -> str:
 #   units si / atom_style sphere / comm_modify vel yes / newton off / fix ... nve/sphere
 #   set type 1 diameter {g.diameter:.10g}   and   set type 1 density {m.density:.10g}
 #   fix floor all wall/gran ${{zb_wall}} zplane 0.0 NULL     (a silicone sheet at z = 0)
-# Time step: zbgym uses 20 % of the Rayleigh step, {0.2 * rayleigh:.4g} s for this granule.
+# Time step: zbgym uses 20 % of the Rayleigh step, {dt:.4g} s for this granule (the rolling
+# springs below are set for it: a larger step needs them softer).
 # Not exact in LAMMPS: rolling and twisting sds are spring-dashpot-sliders, elastic below
-# their torque limits (k_roll = E* R_eff here, so they slide after micrometres; critically
-# damped for one granule); zbgym's type A is a constant torque mu_r R_i F_n opposing the
+# their torque limits (their springs as stiff as a step of {dt:.4g} s carries, so they slide
+# almost at once; critically damped); zbgym's type A is a constant torque mu_r R_i F_n opposing the
 # whole relative spin. mu_roll = mu_r R_i / R_eff and mu_twist = mu_r R_i make the limits equal. The wall is an equivalent wall: E and nu chosen so that LAMMPS's particle-wall
 # E* and G* equal those of the granule on silicone (E {w.youngs_modulus:.4g} Pa, nu {w.poisson_ratio:.4g}).
 pair_style granular

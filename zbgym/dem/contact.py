@@ -77,14 +77,15 @@ def jkr_break_overlap(e_star, r_eff, gamma):
 HISTORY_LENGTH = 7
 
 
-assert len(COLUMNS) == 10, "pair_coefficients below unpacks exactly len(COLUMNS) columns"
+assert len(COLUMNS) == 11, "pair_coefficients below unpacks exactly len(COLUMNS) columns"
 
 
 @njit(cache=True, inline="always")
 def pair_coefficients(coef, ma, mb):
     """The coefficient row of materials (ma, mb) as a tuple (model.COLUMNS), passed by value."""
     return (coef[ma, mb, 0], coef[ma, mb, 1], coef[ma, mb, 2], coef[ma, mb, 3], coef[ma, mb, 4],
-            coef[ma, mb, 5], coef[ma, mb, 6], coef[ma, mb, 7], coef[ma, mb, 8], coef[ma, mb, 9])
+            coef[ma, mb, 5], coef[ma, mb, 6], coef[ma, mb, 7], coef[ma, mb, 8], coef[ma, mb, 9],
+            coef[ma, mb, 10])
 
 
 @njit(cache=True)  # not inlined: keeps the common path small

@@ -59,6 +59,15 @@ def effective_youngs_modulus(a: Material, b: Material) -> float:
     return 1.0 / ((1 - a.poisson_ratio**2) / a.youngs_modulus + (1 - b.poisson_ratio**2) / b.youngs_modulus)
 
 
+def overlap_share(a: Material, b: Material) -> float:
+    """The part of a contact's overlap that body a takes: its compliance (1 - nu_a^2)/E_a over
+    the pair's, 1/E* (Hertz: each surface gives way in proportion to its compliance). Equal
+    materials share it half and half; a granule on steel takes nearly all of it, a granule on
+    silicone 250 times softer almost none, so that its contact point stays on its surface."""
+    ca = (1 - a.poisson_ratio**2) / a.youngs_modulus
+    return ca / (ca + (1 - b.poisson_ratio**2) / b.youngs_modulus)  # exactly 1/2 for equal materials
+
+
 def effective_shear_modulus(a: Material, b: Material) -> float:
     """G* from 1/G* = 2(2 - nu_a)(1 + nu_a)/E_a + 2(2 - nu_b)(1 + nu_b)/E_b (EDEM's form)."""
     def part(m: Material) -> float:
@@ -102,6 +111,7 @@ class InteractionTable:
         self.beta = np.zeros((n, n))
         self.mu_s = np.zeros((n, n))
         self.mu_r = np.zeros((n, n))
+        self.overlap_share = np.zeros((n, n))  # [a, b]: the part of the overlap a takes
         self.restitution = np.ones((n, n))
         self.work_of_adhesion = np.zeros((n, n))
         self.defined = np.zeros((n, n), dtype=np.bool_)
@@ -111,6 +121,7 @@ class InteractionTable:
             for a, b in ((i, j), (j, i)):
                 self.e_star[a, b] = effective_youngs_modulus(materials[a], materials[b])
                 self.g_star[a, b] = effective_shear_modulus(materials[a], materials[b])
+                self.overlap_share[a, b] = overlap_share(materials[a], materials[b])
                 self.beta[a, b] = damping_beta(inter.restitution)
                 self.mu_s[a, b] = inter.static_friction
                 self.mu_r[a, b] = inter.rolling_friction

@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit, prange
 
 from .contact import contact_force, pair_coefficients
-from .model import M_ROLLING, ROLLING_A, ROLLING_C
+from .model import C_OVERLAP_SHARE, M_ROLLING, ROLLING_A, ROLLING_C
 from .meshes import M_ROTATE, M_TRANSLATE, M_VIBRATE, triangle_plane
 from .neighbors import _cell_of
 from .passes import history_columns, law_codes, load_history, store_history
@@ -310,7 +310,7 @@ def mesh_contacts(t, bodies, spheres, meshes, law, step_dt):
             mb = m_material[m]
             # The same arithmetic as a wall contact's (passes.sphere_sums), so a flat mesh gives
             # the analytic plane's numbers.
-            arm = r - delta
+            arm = r - coef[ma, mb, C_OVERLAP_SHARE] * delta
             vwx, vwy, vwz, wwx, wwy, wwz = mesh_point_velocity(t, m, motion, mparam, surface, px - arm * nx,
                                                                py - arm * ny, pz - arm * nz, nx, ny, nz)
             wix, wiy, wiz = b_omega[b, 0], b_omega[b, 1], b_omega[b, 2]

@@ -47,9 +47,9 @@ MODEL_LENGTH = 9  # kernels.py unpacks exactly this many into a tuple
 
 # -- the kernel's per-pair coefficient columns ---------------------------------------------
 COLUMNS = ("e_star", "g_star", "beta", "mu_s", "mu_r", "work_of_adhesion", "rolling_damping",
-           "damping_exponent", "damping_d_ref", "reference_speed")
+           "damping_exponent", "damping_d_ref", "reference_speed", "overlap_share")
 (C_E_STAR, C_G_STAR, C_BETA, C_MU_S, C_MU_R, C_WORK_ADH, C_ROLL_DAMP,
- C_DAMP_EXP, C_DAMP_D_REF, C_V_REF) = range(len(COLUMNS))
+ C_DAMP_EXP, C_DAMP_D_REF, C_V_REF, C_OVERLAP_SHARE) = range(len(COLUMNS))
 
 NORMAL_HERTZ, NORMAL_JKR = 0, 1
 DAMPING_RESTITUTION, DAMPING_POWER = 0, 1
@@ -80,7 +80,7 @@ class SubModel:
 
 
 # The per-pair columns every law reads, filled from the interaction table.
-BASE_COLUMNS = ("e_star", "g_star", "beta", "mu_s", "mu_r")
+BASE_COLUMNS = ("e_star", "g_star", "beta", "mu_s", "mu_r", "overlap_share")
 
 
 def _fill_adhesion(coef, law, table):

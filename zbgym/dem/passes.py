@@ -20,8 +20,8 @@ from .contact import (CHUNK, G_BETA, G_D2, G_DX, G_DY, G_DZ, G_E_STAR, G_G_STAR,
                       G_MU_S, G_R_EFF, G_RI, G_RJ, G_VIX, G_VJX, G_WIX, G_WJX, O_H, O_OUT, common_law_chunk, contact_force,
                       jkr_holds, pair_coefficients, pair_kinematics, pair_torques)
 from .cycles import cycles
-from .model import (C_BETA, C_E_STAR, C_G_STAR, C_MU_R, C_MU_S, M_CLAMP, M_H_NORMAL, M_H_ROLLING, M_H_TANGENTIAL,
-                    M_NORMAL, M_ROLLING, MODEL_LENGTH, NORMAL_JKR, ROLLING_A, ROLLING_C)
+from .model import (C_BETA, C_E_STAR, C_G_STAR, C_MU_R, C_MU_S, C_OVERLAP_SHARE, M_CLAMP, M_H_NORMAL, M_H_ROLLING,
+                    M_H_TANGENTIAL, M_NORMAL, M_ROLLING, MODEL_LENGTH, NORMAL_JKR, ROLLING_A, ROLLING_C)
 from .rotation import quat_to_matrix, rotate_quaternion, world_omega
 from .state import LEFT_DOMAIN, NO_CONTACT, NON_FINITE, OK, OVERLAP, PAIR_OUT_WIDTH, PAIRS_MOVED, WALLS_MOVED
 from .walls import PLANE, update_wall_poses, wall_closest_point, wall_distance, wall_point_velocity, wall_travel
@@ -347,7 +347,9 @@ def sphere_sums(t, bodies, spheres, pairs, walls, law, step_dt):
                 for c in range(w_hist.shape[1]):
                     w_hist[h, c] = 0.0
                 continue
-            arm = r - delta
+            # The contact point lies where the granule's surface gives way: it takes its
+            # compliance's share of the overlap (all of it on steel, almost none on silicone).
+            arm = r - coef[ma, mb, C_OVERLAP_SHARE] * delta
             vwx, vwy, vwz, wwx, wwy, wwz = wall_point_velocity(
                 t, w, w_motion, w_mparam, px - arm * nx, py - arm * ny, pz - arm * nz)
             wix, wiy, wiz = b_omega[b, 0], b_omega[b, 1], b_omega[b, 2]
