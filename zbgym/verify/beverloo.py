@@ -24,17 +24,20 @@ HOPPER_HEIGHT = 0.2
 COUNT = 16000
 SETTLE = 0.3  # s
 DURATION = 0.6  # s of discharge
+STIFFNESS_SCALE = 0.1  # the hopper example's softened granule (zbgym.scene.examples.hopper_scene)
 # Where the bulk density is read: a cylinder in the settled bed, clear of the walls and the top.
 DENSITY_REGION = CylinderRegion((0.0, 0.0, 0.02), 0.05, 0.05)
 
 
 def discharge(orifice: float, count: int = COUNT, seed: int = 0, duration: float = DURATION,
-              height: float = HOPPER_HEIGHT) -> dict:
+              height: float = HOPPER_HEIGHT, stiffness_scale: float = STIFFNESS_SCALE) -> dict:
     """One discharge: the steady rate (kg/s) and its standard error, the bulk density (kg/m^3)
     and the height of the settled bed, and the run's cost. `height`: the hopper's wall, which
-    the fill's lattice must fit under (a deeper fill needs a taller hopper)."""
+    the fill's lattice must fit under (a deeper fill needs a taller hopper); `stiffness_scale`:
+    the granule's Young's modulus over the study's (1: the granule itself, at a step 3.2 times
+    finer than 0.1's)."""
     scene = hopper_scene(orifice_diameter=orifice, count=count, duration=duration, settle=SETTLE, seed=seed,
-                         diameter=HOPPER_DIAMETER, height=height)
+                         diameter=HOPPER_DIAMETER, height=height, stiffness_scale=stiffness_scale)
     scene.probe(Probe("bed", "mass", region=DENSITY_REGION))
     t0 = time.perf_counter()
     result = scene.run()
@@ -50,7 +53,7 @@ def discharge(orifice: float, count: int = COUNT, seed: int = 0, duration: float
             # the settled bed's height as the fill's mass over its bulk density over the floor's area
             "bed_height_m": fill_kg / (rho_b * math.pi * (HOPPER_DIAMETER / 2) ** 2),
             "passed_kg": s["orifice"]["passed_kg"], "granules": count, "seconds": seconds,
-            "time_step_s": s["time_step_s"]}
+            "time_step_s": s["time_step_s"], "stiffness_scale": stiffness_scale}
 
 
 def _model(x, c, k, n):
@@ -101,7 +104,8 @@ def fit(runs: list[dict], d: float) -> dict:
     return out
 
 
-def study(ratios=RATIOS, count: int = COUNT, seeds=(0,), progress=None, height: float = HOPPER_HEIGHT) -> dict:
+def study(ratios=RATIOS, count: int = COUNT, seeds=(0,), progress=None, height: float = HOPPER_HEIGHT,
+          stiffness_scale: float = STIFFNESS_SCALE) -> dict:
     """Discharges at each ratio for each fill seed, and one fit to all of them (a seed's fill
     is another hopper of the same design)."""
     from ..study import STUDY_GRANULE
@@ -110,9 +114,11 @@ def study(ratios=RATIOS, count: int = COUNT, seeds=(0,), progress=None, height: 
     runs = []
     for seed in seeds:
         for ratio in ratios:
-            runs.append({"ratio": ratio, "seed": seed, **discharge(ratio * d, count, seed, height=height)})
+            runs.append({"ratio": ratio, "seed": seed, **discharge(ratio * d, count, seed, height=height,
+                                                                   stiffness_scale=stiffness_scale)})
             if progress:
                 progress(runs[-1])
     per_seed = {str(s): fit([r for r in runs if r["seed"] == s], d) for s in seeds} if len(seeds) > 1 else {}
     return {"granule_diameter_m": d, "hopper_diameter_m": HOPPER_DIAMETER, "hopper_height_m": height,
+            "stiffness_scale": stiffness_scale,
             "seeds": list(seeds), "runs": runs, **fit(runs, d), "per_seed": per_seed}
