@@ -37,8 +37,8 @@ from .dem.model import equivalent_wall, lammps_counterparts, tangential_damping_
 # The rolling and twisting springs' stiffness, as the angle a granule turns per step on them
 # at their natural frequency (omega dt): type A has no spring, so the stiffer the better, up to
 # what the explicit step carries. Measured on the drop deck of a shape 0.3 card (seeds 0-3):
-# springs of E* R_eff (omega dt 0.05) put LAMMPS 0.4-6 % off zbgym, 0.15 up to 1 % off, 0.47
-# within 0.03 %.
+# springs of E* R_eff put LAMMPS 0.04-6 % off zbgym; 10 times stiffer, up to 1 % off; at 0.4,
+# within 0.03 % (docs/calibration.md).
 SPRING_TURN_PER_STEP = 0.4
 PILE_CONTACTS = 6
 
