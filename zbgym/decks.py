@@ -386,10 +386,13 @@ def _repose(card: MaterialCard, c: dict, given: dict, seed: int, notes: list) ->
     if setup.levelled:
         raise ValueError("export lammps --bench repose: a fill given by fill_height_mm is struck off at the rim in "
                          "zbgym and not scripted in the deck; give --condition n_granules=N")
-    deck, files = repose_deck(setup)
+    from .study import GRANULE_ID
+
     radius = float(setup.sim.s_radius[0])
-    notes.append("rolling is LAMMPS's sds (its saturation matches type A in steady rolling); the angle is "
-                 "measured by zbgym from final.dump (python3 -m zbgym.verify.pile_angle)")
+    # the card's laws for the granule as the preset runs it (its stiffness), at its step
+    pair, wall = contact_laws(card, radius, "repose", setup.sim.dt, setup.sim.materials[GRANULE_ID])
+    deck, files = repose_deck(setup, laws=(pair, wall[len("granular "):]))
+    notes.append("the angle is measured by zbgym from final.dump (python3 -m zbgym.verify.pile_angle)")
     deck = (f"{_header(card, 'repose', seed, c, notes)}\n{deck}"
             f"shell python3 -m zbgym.verify.pile_angle final.dump {radius:.17g}\n")
     return Deck("repose", "angle_of_repose_deg", {"in.deck": deck, **files}, notes)

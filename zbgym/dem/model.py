@@ -130,8 +130,9 @@ SUB_MODELS = {
         "none": SubModel(ROLLING_NONE, vectorised=True, lammps="", doc="no rolling resistance"),
         "A": SubModel(ROLLING_A, vectorised=True, lammps="rolling sds, twisting sds",
                       lammps_note="rolling and twisting sds are spring-dashpot-sliders, elastic below their torque "
-                                  "limits (stiff and critically damped, so they slide after micrometres); zbgym's "
-                                  "type A is a constant torque mu_r R_i F_n against the whole relative spin",
+                                  "limits (as stiff as the step carries and critically damped, so they slide almost "
+                                  "at once); zbgym's type A is a constant torque mu_r R_i F_n against the whole "
+                                  "relative spin, LAMMPS caps its rolling and twisting parts apart",
                       doc="constant directional torque mu_r F_n R"),
         "C": SubModel(ROLLING_C, 3, {"rolling_damping": (0.3, 0.0, 10.0)}, columns=("rolling_damping",),
                       fill=_fill_rolling_damping, lammps_note="rolling type C has no LAMMPS equivalent here",

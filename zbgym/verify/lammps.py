@@ -392,7 +392,8 @@ def bed_run(sim, steps: int, ranks: int, newton: str = "on") -> dict:
             "box": [list(lo), list(hi)], "deck": deck, "positions": read_dump(out["final.dump"])[:, 1:4]}
 
 
-def repose_deck(setup, ranks_side_by_side: bool = True, newton: str = "off") -> tuple[str, dict[str, str]]:
+def repose_deck(setup, ranks_side_by_side: bool = True, newton: str = "off",
+                laws: tuple[str, str] | None = None) -> tuple[str, dict[str, str]]:
     """The repose test of `setup` (zbgym.benches.repose.prepare) as a LAMMPS deck and its data
     file: the same granules at the same places, the same laws (particle-particle and
     particle-silicone), time step, skin and stiffness; the same procedure: settle the fill
@@ -401,8 +402,10 @@ def repose_deck(setup, ranks_side_by_side: bool = True, newton: str = "off") -> 
     again. The sheet and the cylinder are `wall/gran/region` walls (a block, a tube with open
     ends) with the particle-silicone law; rolling is `sds` (its saturation matches type A in
     steady rolling); "still" counts translational plus rotational energy, as zbgym does.
-    `newton` as in granular_deck. Returns (deck, {file name: text}); the deck writes
-    `final.dump` (id x y z)."""
+    `newton` as in granular_deck. `laws`: the (pair, wall) laws as `pair_coeff` and
+    `wall/gran granular` write them, for a material card's deck (zbgym.export.contact_laws);
+    by default the bed race's (sds at a fixed stiffness, undamped). Returns (deck, {file name:
+    text}); the deck writes `final.dump` (id x y z)."""
     from ..benches.repose import MAX_SETTLE_TIME, MIN_PHASE_TIME
     from ..study import GRANULE_ID, SILICONE_ID
 
@@ -421,6 +424,8 @@ def repose_deck(setup, ranks_side_by_side: bool = True, newton: str = "off") -> 
     e_wall, nu_wall = equivalent_wall(t.e_star[g, w], t.g_star[g, w])
     law_w = granular_law(e_wall, t.restitution[g, w], nu_wall, tangential_damping_ratio(t.e_star[g, w], t.g_star[g, w]),
                          t.mu_s[g, w], t.mu_r[g, w], 1000.0, 0.0)
+    if laws is not None:
+        law_pp, law_w = laws
     half = float(sim.w_geom0[1, 9])  # the sheet's half side
     # Granules that fall off the sheet leave the box below it and are dropped ("lost"), as
     # zbgym drops those 2 radii below the sheet.
