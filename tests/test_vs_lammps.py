@@ -413,20 +413,33 @@ def test_the_slip_deck_gives_the_bench_angle(effects):
 
 
 def test_the_repose_deck_is_the_benchs_fill_and_refuses_what_it_cannot_map():
-    """The repose deck: the bench's fill for the seed (verify.lammps.repose_deck) and, last,
-    the pile's angle measured by zbgym's silhouette on the final positions. Run on a 700-granule
-    fill in a 40 mm cylinder lifted at 5 mm/s (docs/calibration.md): 21.5 deg in LAMMPS against
-    22.7 in zbgym, 31 s each; not run here (a pile takes half a minute to minutes)."""
+    """The repose deck: the bench's fill for the seed (verify.lammps.repose_deck), spheres of
+    one size or a spread, and, last, the pile's angle measured by zbgym's silhouette on the
+    final positions and radii. Run on a 700-granule fill in a 40 mm cylinder lifted at 5 mm/s
+    (docs/calibration.md): seeds 0-2, 22.6 deg in LAMMPS against 21.8 in zbgym; not run here
+    (a pile takes half a minute to minutes)."""
+    from zbgym.benches import repose
     from zbgym.decks import bench_deck
 
     card = _deck_card()
     c = {"n_granules": 700, "cylinder_diameter_mm": 40.0, "sheet_side_mm": 120.0, "lift_speed_mm_s": 5.0}
     deck = bench_deck(card, "repose", conditions=c, seed=3)
     text = deck.files["in.deck"]
-    assert text.rstrip().splitlines()[-1].startswith("shell python3 -m zbgym.verify.pile_angle final.dump ")
+    assert text.rstrip().splitlines()[-1] == "shell python3 -m zbgym.verify.pile_angle final.dump"
+    assert "write_dump all custom final.dump id x y z radius" in text
     data = next(v for k, v in deck.files.items() if k != "in.deck")
     assert "700 atoms" in data  # the bench's fill
-    with pytest.raises(ValueError, match="equal spheres"):
+    # a size spread: each sphere's diameter, the fill's own
+    sizes = _deck_card({"size_spread": 1.0})
+    deck = bench_deck(sizes, "repose", conditions=c, seed=3)
+    data = next(v for k, v in deck.files.items() if k != "in.deck")
+    atoms = data.split("Atoms # sphere")[1].split("Velocities")[0].split()
+    diameters = np.array(atoms[2::7], dtype=float)
+    setup = repose.prepare(sizes.parameters, c, 3, sizes.engine_config(), "paper", sizes.granule)
+    np.testing.assert_allclose(np.sort(diameters), np.sort(2 * setup.sim.s_radius), rtol=1e-9)
+    assert np.ptp(diameters) > 0.1 * diameters.mean()
+    assert "different sizes" in deck.files["in.deck"]  # the rolling limit's approximation, said
+    with pytest.raises(ValueError, match="card of spheres"):
         bench_deck(_deck_card({"shape": 0.3}), "repose", conditions=c)
     with pytest.raises(ValueError, match="n_granules"):
         bench_deck(card, "repose", conditions={"fill_height_mm": 60.0})
@@ -446,4 +459,7 @@ def test_the_pile_angle_of_a_dump_is_the_benchs_measure(tmp_path):
                                                           enumerate(pos)]
     angle = pile_angle("\n".join(lines) + "\n", r)
     assert angle == pytest.approx(res.value, rel=1e-12) and angle > 0  # the bench's own measure
+    # the radii from the dump's fifth column, as the deck writes it
+    lines = lines[:8] + ["ITEM: ATOMS id x y z radius"] + [f"{line} {r!r}" for line in lines[9:]]
+    assert pile_angle("\n".join(lines) + "\n") == angle
     assert angle == pytest.approx(np.mean([v.angle_deg for v in silhouette.measure(pos, r)]), rel=1e-12)

@@ -373,14 +373,15 @@ def _repose(card: MaterialCard, c: dict, given: dict, seed: int, notes: list) ->
     """The repose at the `paper` preset (or its given conditions): the bench's own fill for
     `seed`, laws, step and procedure (zbgym.verify.lammps.repose_deck: settle, lift until the
     rim clears the pile, settle), then the pile's angle measured as the bench measures it, by
-    zbgym (its last line runs `python3 -m zbgym.verify.pile_angle` on the final positions:
-    the silhouette fit is not LAMMPS's). Equal spheres and the default law only."""
+    zbgym (its last line runs `python3 -m zbgym.verify.pile_angle` on the final positions and
+    radii: the silhouette fit is not LAMMPS's). Spheres, of one size or a spread, and the
+    default law only."""
     from .benches import repose
     from .verify.lammps import repose_deck
 
-    if not card.granule.is_sphere or card.granule.random or card.law.normal != "hertz" or card.law.rolling != "A":
-        raise ValueError("export lammps --bench repose: the deck is written for a card of equal spheres with the "
-                         "default law (Hertz, restitution damping, type A); this card's effects "
+    if not card.granule.is_sphere or card.law.normal != "hertz" or card.law.rolling != "A":
+        raise ValueError("export lammps --bench repose: the deck is written for a card of spheres (one size or a "
+                         "spread) with the default law (Hertz, restitution damping, type A); this card's effects "
                          f"({', '.join(card.effects) or 'its law'}) are not mapped")
     setup = repose.prepare(card.parameters, given, seed, card.engine_config(), "paper", card.granule)
     if setup.levelled:
@@ -388,13 +389,19 @@ def _repose(card: MaterialCard, c: dict, given: dict, seed: int, notes: list) ->
                          "zbgym and not scripted in the deck; give --condition n_granules=N")
     from .study import GRANULE_ID
 
-    radius = float(setup.sim.s_radius[0])
-    # the card's laws for the granule as the preset runs it (its stiffness), at its step
-    pair, wall = contact_laws(card, radius, "repose", setup.sim.dt, setup.sim.materials[GRANULE_ID])
+    material = setup.sim.materials[GRANULE_ID]
+    radius = float(setup.sim.s_radius.min())
+    # The card's laws for the granule as the preset runs it (its stiffness), at its step, the
+    # rolling springs set for the fill's smallest sphere (the quickest to turn).
+    pair, wall = contact_laws(card, radius, "repose", setup.sim.dt, material,
+                              mass=material.density * 4.0 / 3.0 * math.pi * radius**3)
     deck, files = repose_deck(setup, laws=(pair, wall[len("granular "):]))
+    if np.ptp(setup.sim.s_radius) > 0:
+        notes.append("between two granules of different sizes LAMMPS's rolling limit is mu_roll R* F_n, set to type "
+                     "A's for two of one size (zbgym: mu_r R_i F_n)")
     notes.append("the angle is measured by zbgym from final.dump (python3 -m zbgym.verify.pile_angle)")
     deck = (f"{_header(card, 'repose', seed, c, notes)}\n{deck}"
-            f"shell python3 -m zbgym.verify.pile_angle final.dump {radius:.17g}\n")
+            "shell python3 -m zbgym.verify.pile_angle final.dump\n")
     return Deck("repose", "angle_of_repose_deg", {"in.deck": deck, **files}, notes)
 
 

@@ -90,12 +90,14 @@ def unsupported(card: MaterialCard, granule_ok: bool = False) -> list[str]:
 
 
 def contact_laws(card: MaterialCard, r: float, bench: str | None = None, dt: float | None = None,
-                 material=None) -> tuple[str, str]:
+                 material=None, mass: float | None = None) -> tuple[str, str]:
     """(pair law, wall law) for granule spheres of radius r, on `bench`'s surfaces (the
     granule card's material for them, zbgym.granule.WALL_SURFACES) or the card's wall, at
     time step dt (default: zbgym's, 20 % of the Rayleigh step; the rolling springs follow it).
     `material`: the granule's material as a bench runs it, where that differs from the card's
-    (the repose presets' softened granule)."""
+    (the repose presets' softened granule). `mass`: the granule the rolling springs are set
+    for (default the card's mean granule; a fill of several sizes sets them for its smallest,
+    the quickest to turn)."""
     law = card.law
     p = card.parameters
     m, w = material or card.granule.material, card.granule.wall(bench, card.wall)
@@ -103,7 +105,7 @@ def contact_laws(card: MaterialCard, r: float, bench: str | None = None, dt: flo
     e_pw, g_pw = effective_youngs_modulus(m, w), effective_shear_modulus(m, w)
     xt_pp, xt_pw = tangential_damping_ratio(e_pp, g_pp), tangential_damping_ratio(e_pw, g_pw)
     e_wall, nu_wall = equivalent_wall(e_pw, g_pw)
-    mass = m.density * card.granule.mean_volume()
+    mass = m.density * card.granule.mean_volume() if mass is None else mass
     dt = 0.2 * rayleigh_time_step(r, m) if dt is None else dt
     pair = (f"hertz/material {m.youngs_modulus:.10g} {p['e_pp']:.10g} {m.poisson_ratio:.10g} "
             f"tangential mindlin NULL {xt_pp:.10g} {p['mu_s_pp']:.10g} damping coeff_restitution"

@@ -83,15 +83,16 @@ def write_data(path, pos, vel, diameter, density, box_lo, box_hi, omega=None):
 
 
 def data_text(pos, vel, diameter, density, box_lo, box_hi, omega=None) -> str:
-    """The text of write_data's file."""
+    """The text of write_data's file; `diameter` one for all or one per sphere."""
     omega = np.zeros((len(pos), 3)) if omega is None else np.asarray(omega, dtype=np.float64)
     n = len(pos)
+    diameters = np.broadcast_to(np.asarray(diameter, dtype=np.float64), (n,))
     lines = ["LAMMPS data file written by zbgym", "", f"{n} atoms", "1 atom types", ""]
     for a, name in enumerate("xyz"):
         lines.append(f"{box_lo[a]:.10g} {box_hi[a]:.10g} {name}lo {name}hi")
     lines += ["", "Atoms # sphere", ""]
-    lines += [f"{i + 1} 1 {diameter:.10g} {density:.10g} {p[0]:.12g} {p[1]:.12g} {p[2]:.12g}"
-              for i, p in enumerate(pos)]
+    lines += [f"{i + 1} 1 {d:.10g} {density:.10g} {p[0]:.12g} {p[1]:.12g} {p[2]:.12g}"
+              for i, (p, d) in enumerate(zip(pos, diameters))]
     lines += ["", "Velocities", ""]
     lines += [f"{i + 1} {v[0]:.12g} {v[1]:.12g} {v[2]:.12g} {w[0]:.12g} {w[1]:.12g} {w[2]:.12g}"
               for i, (v, w) in enumerate(zip(vel, omega))]
@@ -410,13 +411,13 @@ def repose_deck(setup, ranks_side_by_side: bool = True, newton: str = "off",
     from ..study import GRANULE_ID, SILICONE_ID
 
     sim = setup.sim
-    if not (np.all(sim.b_inv_i_sphere > 0) and np.ptp(sim.s_radius) == 0.0):
-        raise ValueError("the LAMMPS repose deck needs equal spheres (no shape or size spread)")
+    if not np.all(sim.b_inv_i_sphere > 0):
+        raise ValueError("the LAMMPS repose deck needs spheres (a shape's clumps are not written)")
     if sim.config.law.rolling != "A" or sim.config.law.normal != "hertz" or sim.config.law.damping != "coeff_restitution":
         raise ValueError("the LAMMPS repose deck maps zbgym's default law only (Hertz, restitution damping, type A)")
     t, g, w = sim.table, GRANULE_ID, SILICONE_ID
     granule = sim.materials[g]
-    r = float(sim.s_radius[0])
+    r = float(sim.s_radius.max())  # the box and its margins: the largest sphere
     # sds saturates at mu_roll R_eff F_n: R_eff = R/2 between equal spheres, R on a wall.
     law_pp = granular_law(granule.youngs_modulus, t.restitution[g, g], granule.poisson_ratio,
                           tangential_damping_ratio(t.e_star[g, g], t.g_star[g, g]), t.mu_s[g, g],
@@ -432,7 +433,7 @@ def repose_deck(setup, ranks_side_by_side: bool = True, newton: str = "off",
     lo = (-half - 0.05, -half - 0.05, -2 * r)
     hi = (half + 0.05, half + 0.05, float(sim.s_pos[:, 2].max()) + 4 * r)
     data = "fill.data"
-    text = data_text(sim.b_pos, sim.b_vel, 2 * r, granule.density, lo, hi)
+    text = data_text(sim.b_pos, sim.b_vel, 2 * sim.s_radius, granule.density, lo, hi)
     n_check = setup.check_steps
     n_min = int(math.ceil(MIN_PHASE_TIME / sim.dt))
     n_max = int(math.ceil(MAX_SETTLE_TIME / sim.dt))
@@ -468,7 +469,7 @@ unfix rim
 variable dz equal $(v_dz)
 # pile: settle until still
 {settle}
-write_dump all custom final.dump id x y z modify format float %.12g
+write_dump all custom final.dump id x y z radius modify format float %.12g
 """
     deck = granular_deck(law_pp, sim.dt, sim.skin, body, data_file=data, newton=newton)
     if ranks_side_by_side:
