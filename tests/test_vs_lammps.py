@@ -360,6 +360,32 @@ def test_the_drop_deck_of_a_shape_card_runs_the_same_clump(seed):
         assert abs(ours - drop.run(material=bare, seed=seed, config=EngineConfig()).value) > 0.05 * ours
 
 
+def test_the_drop_deck_runs_the_speed_dependent_restitution_and_jkr():
+    """zbgym's power-law dashpot at exponent 0.2 (Kuwabara-Kono) is LAMMPS's viscoelastic
+    damping, eta m* a v_n: measured 1e-7 apart at 10, 40 and 160 mm, where the same card's e
+    falls with the speed (the rebounds are not those of constant e). JKR with it: LAMMPS's jkr
+    at half the work of adhesion lets a stretched contact go at about half zbgym's separation,
+    measured 0.47-0.62 % apart at 10-160 mm. JKR under EDEM's dashpot, which LAMMPS's
+    coeff_restitution refuses for a cohesive model: viscoelastic matched at the reference speed
+    only, 5-34 % apart (said in the deck)."""
+    from zbgym.benches import drop
+    from zbgym.decks import bench_deck, run_deck
+
+    speed = _deck_card({"restitution_speed": 1.0})
+    assert "damping viscoelastic" in bench_deck(speed, "drop").files["in.deck"]
+    for height in (10.0, 160.0):
+        c = {"drop_height_mm": height}
+        ours = drop.run(conditions=c, material=speed, config=EngineConfig()).value
+        assert run_deck(bench_deck(speed, "drop", c)) == pytest.approx(ours, rel=1e-6)
+        assert abs(ours - drop.run(conditions=c, material=_deck_card(), config=EngineConfig()).value) > 0.05 * ours
+    sticky = _deck_card({"cohesion": 0.5, "restitution_speed": 1.0})
+    deck = bench_deck(sticky, "drop")
+    assert " jkr " in deck.files["in.deck"] and "lets a stretched contact go" in deck.files["in.deck"]
+    ours = drop.run(material=sticky, config=EngineConfig()).value
+    assert run_deck(deck) == pytest.approx(ours, rel=0.01)
+    assert abs(ours - drop.run(material=speed, config=EngineConfig()).value) > 0.1 * ours  # the adhesion acts
+
+
 @pytest.mark.slow
 def test_the_roll_deck_of_a_sphere_card_gives_the_bench_observable():
     """The roll deck (looks every 200 steps, at rest after 0.05 s below 0.1 mm/s, as the

@@ -6,7 +6,9 @@ that outgrows one computer. The lines written:
 - `pair_style granular` and `pair_coeff` for granule on granule: `hertz/material E e nu`
   (LAMMPS forms E* and G* of the pair from each type's E and nu as zbgym does),
   `tangential mindlin NULL xt mu`, with xt = sqrt(4 G*/E*) so that LAMMPS's tangential
-  damping (xt times the normal one) equals EDEM's, `damping coeff_restitution`;
+  damping (xt times the normal one) equals EDEM's, `damping coeff_restitution`; the
+  power-law dashpot at speed exponent 0.2 as `damping viscoelastic` (the same law), JKR
+  adhesion as `jkr E eta nu Gamma/2` with viscoelastic damping (_normal);
 - a string variable `zb_wall` holding the granule-on-silicone law for `fix wall/gran`, in
   the form of an equivalent wall: LAMMPS's wall takes the particle's own E and nu, so E and
   nu are chosen to give the granule-silicone pair's E* and G*
@@ -20,9 +22,10 @@ that outgrows one computer. The lines written:
 What LAMMPS cannot express exactly is written as comments: sds is a spring-dashpot-slider,
 elastic below its limit (zbgym's type A is a constant torque opposing the spin); the springs
 are made as stiff as the time step carries (SPRING_TURN_PER_STEP) so that they slide almost
-at once, and critically damped so that a granule at rest does not rock on them. A contact law other than hertz / coeff_restitution / mindlin, an adhesive granule, a
-clump or a size spread has no line here and is refused; `zbgym export lammps CARD --bench
-drop|roll|slip|repose --out DIR` (zbgym.decks) writes a whole bench for any granule.
+at once, and critically damped so that a granule at rest does not rock on them. A law with
+no LAMMPS line (rolling type C, normal-force clamping), a clump or a size spread is refused
+here; `zbgym export lammps CARD --bench drop|roll|slip|repose --out DIR` (zbgym.decks) writes
+a whole bench for any granule.
 """
 from __future__ import annotations
 
@@ -31,7 +34,8 @@ import math
 from . import __version__
 from .dem.materials import effective_shear_modulus, effective_youngs_modulus, rayleigh_time_step
 from .material import MaterialCard, MaterialError
-from .dem.model import equivalent_wall, lammps_counterparts, tangential_damping_ratio
+from .dem.model import (REFERENCE_IMPACT_SPEED, equivalent_wall, lammps_counterparts, power_dashpot_constant,
+                        tangential_damping_ratio)
 
 
 # The rolling and twisting springs' stiffness, as the angle a granule turns per step on them
@@ -105,22 +109,52 @@ def contact_laws(card: MaterialCard, r: float, bench: str | None = None, dt: flo
     e_pw, g_pw = effective_youngs_modulus(m, w), effective_shear_modulus(m, w)
     xt_pp, xt_pw = tangential_damping_ratio(e_pp, g_pp), tangential_damping_ratio(e_pw, g_pw)
     e_wall, nu_wall = equivalent_wall(e_pw, g_pw)
-    mass = m.density * card.granule.mean_volume() if mass is None else mass
+    body = m.density * card.granule.mean_volume()  # the dampers' mass: the granule's (a clump's body)
+    mass = body if mass is None else mass
     dt = 0.2 * rayleigh_time_step(r, m) if dt is None else dt
-    pair = (f"hertz/material {m.youngs_modulus:.10g} {p['e_pp']:.10g} {m.poisson_ratio:.10g} "
-            f"tangential mindlin NULL {xt_pp:.10g} {p['mu_s_pp']:.10g} damping coeff_restitution"
+    gamma = card.granule.work_of_adhesion
+    normal_pp, damping = _normal(law, m.youngs_modulus, p["e_pp"], m.poisson_ratio, gamma, e_pp, r / 2, body / 2)
+    normal_pw, _ = _normal(law, e_wall, p["e_pw"], nu_wall, gamma, e_pw, r, body)
+    pair = (f"{normal_pp} tangential mindlin NULL {xt_pp:.10g} {p['mu_s_pp']:.10g} {damping}"
             + _rolling(law.rolling, p["mu_r_pp"], r, r / 2, mass, dt, pair=True))
-    wall = (f"granular hertz/material {e_wall:.10g} {p['e_pw']:.10g} {nu_wall:.10g} "
-            f"tangential mindlin NULL {xt_pw:.10g} {p['mu_s_pw']:.10g} damping coeff_restitution"
+    wall = (f"granular {normal_pw} tangential mindlin NULL {xt_pw:.10g} {p['mu_s_pw']:.10g} {damping}"
             + _rolling(law.rolling, p["mu_r_pw"], r, r, mass, dt, pair=False))
     return pair, wall
 
 
+# zbgym's power-law dashpot C delta^n at n = 1/2 (speed exponent 0.2, Kuwabara-Kono) is LAMMPS's
+# viscoelastic damping, eta m* a v_n (a = sqrt(R* delta) for Hertz, JKR's contact radius for JKR).
+KUWABARA_KONO = 0.2
+
+
+def _normal(law, youngs: float, e: float, poisson: float, work_of_adhesion: float, e_star: float,
+            r_eff: float, m_eff: float) -> tuple[str, str]:
+    """(normal model with its coefficients, damping model) of one contact type. Hertz with
+    EDEM's dashpot: hertz/material at e with coeff_restitution (the same law). The power-law
+    dashpot at n = 1/2, and any dashpot under JKR (LAMMPS's coeff_restitution refuses a
+    cohesive model): viscoelastic, with eta from zbgym's D_ref (model.power_dashpot_constant),
+    so that an impact at the reference speed restitutes e; exact for the power law at n = 1/2,
+    EDEM's dashpot matched at that speed only. A power law at another exponent without JKR:
+    coeff_restitution at e, exact at the reference speed only (as the sub-models' notes say)."""
+    jkr = law.normal == "jkr"
+    power = law.damping == "power"
+    exponent = law.coefficient("speed_exponent") if power else None
+    if not jkr and (not power or exponent != KUWABARA_KONO):
+        return f"hertz/material {youngs:.10g} {e:.10g} {poisson:.10g}", "damping coeff_restitution"
+    v_ref = law.coefficient("reference_speed") if power else REFERENCE_IMPACT_SPEED
+    d_ref = power_dashpot_constant(float(e), KUWABARA_KONO)
+    # zbgym: C = D_ref m* v_ref / d0^(3/2) sqrt(delta), d0 = (m* v_ref^2 / k)^(2/5), k = 4/3 E* sqrt(R*)
+    d0 = (m_eff * v_ref * v_ref / (4.0 / 3.0 * e_star * math.sqrt(r_eff))) ** 0.4
+    eta = d_ref * v_ref / (d0**1.5 * math.sqrt(r_eff))
+    if jkr:
+        # LAMMPS's jkr takes the surface energy, half the work of adhesion zbgym's JKR takes
+        return (f"jkr {youngs:.10g} {eta:.10g} {poisson:.10g} {work_of_adhesion / 2:.10g}",
+                "damping viscoelastic")
+    return f"hertz/material {youngs:.10g} {eta:.10g} {poisson:.10g}", "damping viscoelastic"
+
+
 def lammps_lines(card: MaterialCard) -> str:
     unsupported(card)  # refuses what has no line here; its notes are the comments below
-    if card.law.damping != "coeff_restitution":
-        raise MaterialError(f"export lammps: damping {card.law.damping} has no LAMMPS line here; "
-                            "only coeff_restitution (a bench deck approximates it: --bench)")
     g = card.granule
     m, w = g.material, card.wall
     r = g.diameter / 2

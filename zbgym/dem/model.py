@@ -108,7 +108,10 @@ SUB_MODELS = {
                           doc="Hertz, 4/3 E* sqrt(R*) delta^1.5"),
         # One float: the contact radius's root while the contact exists (it outlives zero overlap).
         "jkr": SubModel(NORMAL_JKR, 1, columns=("work_of_adhesion",), fill=_fill_adhesion,
-                        lammps_note="LAMMPS's jkr normal model is not mapped to zbgym's yet",
+                        lammps="jkr",
+                        lammps_note="LAMMPS's jkr (surface energy Gamma/2) lets a stretched contact go at about half "
+                                    "the separation zbgym's JKR does, and damps it as viscoelastic (zbgym's dashpot "
+                                    "matched at the reference speed)",
                         doc="JKR adhesion; Gamma per pair (Interaction.work_of_adhesion)"),
     },
     "damping": {
@@ -117,9 +120,10 @@ SUB_MODELS = {
         "power": SubModel(DAMPING_POWER, 0, {"speed_exponent": (0.2, 0.0, 0.2),
                                              "reference_speed": (REFERENCE_IMPACT_SPEED, 1e-3, 100.0)},
                           columns=("damping_exponent", "damping_d_ref", "reference_speed"), fill=_fill_power_dashpot,
-                          lammps="damping coeff_restitution",
-                          lammps_note="speed-dependent restitution (damping power): LAMMPS's coeff_restitution at e, "
-                                      "exact only at the speed of a 40 mm drop",
+                          lammps="damping viscoelastic or coeff_restitution",
+                          lammps_note="speed-dependent restitution (damping power): exact as LAMMPS's viscoelastic "
+                                      "at speed exponent 0.2; at another exponent LAMMPS's coeff_restitution at e, "
+                                      "exact only at the reference speed",
                           doc="C delta^n dashpot: e falls with impact speed (Kuwabara-Kono at 0.2)"),
     },
     "tangential": {
