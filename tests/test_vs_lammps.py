@@ -378,6 +378,12 @@ def test_the_drop_deck_runs_the_speed_dependent_restitution_and_jkr():
         ours = drop.run(conditions=c, material=speed, config=EngineConfig()).value
         assert run_deck(bench_deck(speed, "drop", c)) == pytest.approx(ours, rel=1e-6)
         assert abs(ours - drop.run(conditions=c, material=_deck_card(), config=EngineConfig()).value) > 0.05 * ours
+    # a drawn granule of a size spread: its own mass in the dashpot (eta goes as m*^-0.6)
+    spread = _deck_card({"restitution_speed": 1.0, "size_spread": 1.0})
+    deck = bench_deck(spread, "drop", seed=1)
+    result = drop.run(material=spread, seed=1, config=EngineConfig())
+    assert abs(result.details["diameter_mm"] / (spread.granule.diameter * 1e3) - 1) > 0.05
+    assert run_deck(deck) == pytest.approx(result.value, rel=1e-6)
     sticky = _deck_card({"cohesion": 0.5, "restitution_speed": 1.0})
     deck = bench_deck(sticky, "drop")
     assert " jkr " in deck.files["in.deck"] and "lets a stretched contact go" in deck.files["in.deck"]
@@ -485,7 +491,11 @@ def test_the_pile_angle_of_a_dump_is_the_benchs_measure(tmp_path):
                                                           enumerate(pos)]
     angle = pile_angle("\n".join(lines) + "\n", r)
     assert angle == pytest.approx(res.value, rel=1e-12) and angle > 0  # the bench's own measure
-    # the radii from the dump's fifth column, as the deck writes it
-    lines = lines[:8] + ["ITEM: ATOMS id x y z radius"] + [f"{line} {r!r}" for line in lines[9:]]
-    assert pile_angle("\n".join(lines) + "\n") == angle
+    # the radii from the dump's fifth column, as the deck writes it, each with its atom (the
+    # dump's rows shuffled: read_dump sorts them by id)
+    radii = r * (1.0 + 0.3 * np.sin(np.arange(len(pos))))
+    rows = [f"{line} {float(q)!r}" for line, q in zip(lines[9:], radii)]
+    rows = [rows[k] for k in np.random.default_rng(0).permutation(len(rows))]
+    varied = pile_angle("\n".join(lines[:8] + ["ITEM: ATOMS id x y z radius"] + rows) + "\n")
+    assert varied == pytest.approx(np.mean([v.angle_deg for v in silhouette.measure(pos, radii)]), rel=1e-12)
     assert angle == pytest.approx(np.mean([v.angle_deg for v in silhouette.measure(pos, r)]), rel=1e-12)

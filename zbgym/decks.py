@@ -102,6 +102,12 @@ def _granule(card: MaterialCard, seed: int):
     return d, q, offsets, radii
 
 
+def _mass(card: MaterialCard, d: float, q) -> float:
+    """The mass of the bench's granule for the seed (diameter d, turned q), whose contacts'
+    dashpots and springs are set for it."""
+    return float(card.granule.body((0.0, 0.0, 0.0), 0, d, q).mass)
+
+
 def _time_step(card: MaterialCard, radii, fraction: float) -> float:
     return fraction * rayleigh_time_step(float(np.min(radii)), card.granule.material)
 
@@ -200,7 +206,7 @@ def _drop(card: MaterialCard, c: dict, seed: int, notes: list, fraction: float) 
     com = np.array([0.0, 0.0, h - float(np.min(offsets[:, 2] - radii))])
     reach = card.granule.bounding_radius(d)
     dt = _time_step(card, radii, fraction)
-    pair, wall = contact_laws(card, float(radii[0]), "drop", dt)
+    pair, wall = contact_laws(card, float(radii[0]), "drop", dt, mass=_mass(card, d, q))
     lo, hi = (-0.1 - h, -0.1 - h, -reach), (0.1 + h, 0.1 + h, h + 4 * reach + 0.01)
     create, files = _body(card, d, q, offsets, radii, com)
     g = GRAVITY
@@ -262,7 +268,7 @@ def _roll(card: MaterialCard, c: dict, seed: int, notes: list, fraction: float) 
     top = float(-down[2] * face) + 4 * r
     lo, hi = (-face - 0.02, -roll.SHEET_LENGTH / 2, -r), (roll.SHEET_LENGTH, roll.SHEET_LENGTH / 2, top)
     dt = _time_step(card, radii, fraction)
-    pair, wall = contact_laws(card, float(radii[0]), "roll", dt)
+    pair, wall = contact_laws(card, float(radii[0]), "roll", dt, mass=_mass(card, d, q))
     create, files = _body(card, d, q, offsets, radii, start)
     chunk = roll._CHUNK
     rest_looks = int(math.ceil(roll.REST_TIME / (chunk * dt)))
@@ -324,7 +330,7 @@ def _slip(card: MaterialCard, c: dict, seed: int, notes: list, fraction: float) 
     com = np.asarray(board.position, dtype=np.float64)
     reach = float(np.max(np.linalg.norm(board.offsets, axis=1) + radii))
     dt = _time_step(card, radii, fraction)
-    pair, wall = contact_laws(card, float(radii.min()), "slip", dt)
+    pair, wall = contact_laws(card, float(radii.min()), "slip", dt, mass=float(board.mass))
     lo, hi = (-0.1 - reach, -0.1 - reach, -reach), (0.1 + reach, 0.1 + reach, 4 * reach + 0.01)
     gravity = f"{GRAVITY} vector v_gx 0 v_gz"
     create, files = _rigid(board, com, gravity)
@@ -394,11 +400,12 @@ def _repose(card: MaterialCard, c: dict, given: dict, seed: int, notes: list) ->
     # The card's laws for the granule as the preset runs it (its stiffness), at its step, the
     # rolling springs set for the fill's smallest sphere (the quickest to turn).
     pair, wall = contact_laws(card, radius, "repose", setup.sim.dt, material,
-                              mass=material.density * 4.0 / 3.0 * math.pi * radius**3)
+                              spring_mass=material.density * 4.0 / 3.0 * math.pi * radius**3)
     deck, files = repose_deck(setup, laws=(pair, wall[len("granular "):]))
     if np.ptp(setup.sim.s_radius) > 0:
         notes.append("between two granules of different sizes LAMMPS's rolling limit is mu_roll R* F_n, set to type "
-                     "A's for two of one size (zbgym: mu_r R_i F_n)")
+                     "A's for two of one size (zbgym: mu_r R_i F_n), its twisting limit that of the smallest, and "
+                     "a viscoelastic dashpot (JKR, the speed's restitution) that of the mean granule")
     notes.append("the angle is measured by zbgym from final.dump (python3 -m zbgym.verify.pile_angle)")
     deck = (f"{_header(card, 'repose', seed, c, notes)}\n{deck}"
             "shell python3 -m zbgym.verify.pile_angle final.dump\n")

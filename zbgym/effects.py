@@ -43,10 +43,10 @@ from typing import Callable
 from .dem import EngineConfig
 from .granule import Granule
 
-# The diagnosis's strength grids (full, quick): the default, and one for an effect that is
-# not nested and moves most near S = 0 (a node at 0.05: a clump's mean rebound falls from the
-# sphere's to a third of it already at S = 0.05 and then barely moves, so nodes from 0.25 up
-# would misplace a weak shape).
+# The diagnosis's strength grids (full, quick): the default, and one for an effect that moves
+# most near S = 0 (a node at 0.05: a clump's mean rebound falls from the sphere's to a third of
+# it already at S = 0.05 and then barely moves, so nodes from 0.25 up would misplace a weak
+# shape; cohesion keeps it too).
 STRENGTHS = ((0.25, 0.5, 0.75, 1.0), (0.5, 1.0))
 LOW_STRENGTHS = ((0.05, 0.25, 0.5, 0.75, 1.0), (0.05, 0.25, 0.5, 1.0))
 CLUMP_SPHERES = 3

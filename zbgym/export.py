@@ -94,14 +94,17 @@ def unsupported(card: MaterialCard, granule_ok: bool = False) -> list[str]:
 
 
 def contact_laws(card: MaterialCard, r: float, bench: str | None = None, dt: float | None = None,
-                 material=None, mass: float | None = None) -> tuple[str, str]:
+                 material=None, mass: float | None = None,
+                 spring_mass: float | None = None) -> tuple[str, str]:
     """(pair law, wall law) for granule spheres of radius r, on `bench`'s surfaces (the
     granule card's material for them, zbgym.granule.WALL_SURFACES) or the card's wall, at
     time step dt (default: zbgym's, 20 % of the Rayleigh step; the rolling springs follow it).
     `material`: the granule's material as a bench runs it, where that differs from the card's
-    (the repose presets' softened granule). `mass`: the granule the rolling springs are set
-    for (default the card's mean granule; a fill of several sizes sets them for its smallest,
-    the quickest to turn)."""
+    (the repose presets' softened granule). `mass`: the body whose contacts these are (a drawn
+    granule, a clump, the slip's board; default the card's mean granule), as zbgym and LAMMPS
+    damp each contact with its body's mass; `spring_mass`: the body the rolling springs are
+    set for, if not that one (a fill of several sizes sets them for its smallest, the quickest
+    to turn)."""
     law = card.law
     p = card.parameters
     m, w = material or card.granule.material, card.granule.wall(bench, card.wall)
@@ -109,16 +112,16 @@ def contact_laws(card: MaterialCard, r: float, bench: str | None = None, dt: flo
     e_pw, g_pw = effective_youngs_modulus(m, w), effective_shear_modulus(m, w)
     xt_pp, xt_pw = tangential_damping_ratio(e_pp, g_pp), tangential_damping_ratio(e_pw, g_pw)
     e_wall, nu_wall = equivalent_wall(e_pw, g_pw)
-    body = m.density * card.granule.mean_volume()  # the dampers' mass: the granule's (a clump's body)
-    mass = body if mass is None else mass
+    body = m.density * card.granule.mean_volume() if mass is None else mass
+    springs = body if spring_mass is None else spring_mass
     dt = 0.2 * rayleigh_time_step(r, m) if dt is None else dt
     gamma = card.granule.work_of_adhesion
     normal_pp, damping = _normal(law, m.youngs_modulus, p["e_pp"], m.poisson_ratio, gamma, e_pp, r / 2, body / 2)
     normal_pw, _ = _normal(law, e_wall, p["e_pw"], nu_wall, gamma, e_pw, r, body)
     pair = (f"{normal_pp} tangential mindlin NULL {xt_pp:.10g} {p['mu_s_pp']:.10g} {damping}"
-            + _rolling(law.rolling, p["mu_r_pp"], r, r / 2, mass, dt, pair=True))
+            + _rolling(law.rolling, p["mu_r_pp"], r, r / 2, springs, dt, pair=True))
     wall = (f"granular {normal_pw} tangential mindlin NULL {xt_pw:.10g} {p['mu_s_pw']:.10g} {damping}"
-            + _rolling(law.rolling, p["mu_r_pw"], r, r, mass, dt, pair=False))
+            + _rolling(law.rolling, p["mu_r_pw"], r, r, springs, dt, pair=False))
     return pair, wall
 
 
@@ -154,7 +157,8 @@ def _normal(law, youngs: float, e: float, poisson: float, work_of_adhesion: floa
 
 
 def lammps_lines(card: MaterialCard) -> str:
-    unsupported(card)  # refuses what has no line here; its notes are the comments below
+    notes = unsupported(card)  # refuses what has no line here; the others are said below
+    notes = [n for n in notes if not n.startswith("rolling and twisting sds")]  # said at length below
     g = card.granule
     m, w = g.material, card.wall
     r = g.diameter / 2
@@ -175,7 +179,7 @@ def lammps_lines(card: MaterialCard) -> str:
 # almost at once; critically damped); zbgym's type A is a constant torque mu_r R_i F_n opposing the
 # whole relative spin. mu_roll = mu_r R_i / R_eff and mu_twist = mu_r R_i make the limits equal. The wall is an equivalent wall: E and nu chosen so that LAMMPS's particle-wall
 # E* and G* equal those of the granule on silicone (E {w.youngs_modulus:.4g} Pa, nu {w.poisson_ratio:.4g}).
-pair_style granular
+{"".join(f"# Not exact in LAMMPS: {n}" + chr(10) for n in notes)}pair_style granular
 pair_coeff 1 1 {pair}
 variable zb_wall string "{wall}"
 """ + "".join(f'# the {b} bench\'s surfaces, of {mat.name} (E {mat.youngs_modulus:.4g} Pa, nu {mat.poisson_ratio:.4g}):\n'

@@ -334,8 +334,9 @@ def mesh_contacts(t, bodies, spheres, meshes, law, step_dt):
             s_torque[s, 1] += -arm * (nz * ctx - nx * ctz) + my
             s_torque[s, 2] += -arm * (nx * cty - ny * ctx) + mz
             s_overlap[s] = max(s_overlap[s], delta / r)
-            # On the mesh: -F at the contact point and -M; the power the mesh puts in.
-            rx, ry, rz = cx - ref[m, 0], cy - ref[m, 1], cz - ref[m, 2]
+            # On the mesh: -F at the contact point (where the sphere's force acts, arm from its
+            # centre) and -M; the power the mesh puts in.
+            rx, ry, rz = px - arm * nx - ref[m, 0], py - arm * ny - ref[m, 1], pz - arm * nz - ref[m, 2]
             cand_load[s, c, 0], cand_load[s, c, 1], cand_load[s, c, 2] = -cfx, -cfy, -cfz
             cand_load[s, c, 3] = -(ry * cfz - rz * cfy) - mx
             cand_load[s, c, 4] = -(rz * cfx - rx * cfz) - my

@@ -122,8 +122,8 @@ SUB_MODELS = {
                           columns=("damping_exponent", "damping_d_ref", "reference_speed"), fill=_fill_power_dashpot,
                           lammps="damping viscoelastic or coeff_restitution",
                           lammps_note="speed-dependent restitution (damping power): exact as LAMMPS's viscoelastic "
-                                      "at speed exponent 0.2; at another exponent LAMMPS's coeff_restitution at e, "
-                                      "exact only at the reference speed",
+                                      "at speed exponent 0.2; at another exponent LAMMPS's coeff_restitution at e "
+                                      "(under JKR viscoelastic at e), exact only at the reference speed",
                           doc="C delta^n dashpot: e falls with impact speed (Kuwabara-Kono at 0.2)"),
     },
     "tangential": {

@@ -406,7 +406,7 @@ def repose_deck(setup, ranks_side_by_side: bool = True, newton: str = "off",
     `newton` as in granular_deck. `laws`: the (pair, wall) laws as `pair_coeff` and
     `wall/gran granular` write them, for a material card's deck (zbgym.export.contact_laws);
     by default the bed race's (sds at a fixed stiffness, undamped). Returns (deck, {file name:
-    text}); the deck writes `final.dump` (id x y z)."""
+    text}); the deck writes `final.dump` (id x y z radius)."""
     from ..benches.repose import MAX_SETTLE_TIME, MIN_PHASE_TIME
     from ..study import GRANULE_ID, SILICONE_ID
 
@@ -492,8 +492,7 @@ def repose_run(setup, ranks: int = 2, newton: str = "off") -> dict:
     log, out = run_deck(deck, files, ranks=ranks, timeout=3600)
     loops = re.findall(r"Loop time of ([0-9.eE+-]+) on \d+ procs for (\d+) steps with (\d+) atoms", log)
     rows = read_dump(out["final.dump"])
-    r = float(setup.sim.s_radius[0])
-    views = silhouette.measure(rows[:, 1:4], r)
+    views = silhouette.measure(rows[:, 1:4], rows[:, 4])  # each sphere's radius (id x y z radius)
     version = next((line.strip() for line in log.splitlines() if line.startswith("LAMMPS (")), "LAMMPS (unknown)")
     lifted = re.findall(r"^variable dz equal ([0-9.eE+-]+)\s*$", log, flags=re.M)
     return {"lifted_mm": float(lifted[-1]) * 1e3 if lifted else math.nan,
