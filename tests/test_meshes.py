@@ -142,6 +142,26 @@ def test_loads_on_a_mesh_balance_the_weight_resting_on_it():
     assert load["impulse"][2] / t == pytest.approx(-weight, rel=0.05)  # averaged over the settling
 
 
+def test_a_mesh_takes_the_reaction_where_the_granule_feels_the_force():
+    """Angular momentum balances contact by contact: the torque a sliding granule puts on a
+    silicone mesh (about its centroid) is minus the force's moment on the granule about the
+    same point plus the granule's own torque. The contact point lies where the softer surface
+    gives way, on the granule's surface here: taking the reaction at the triangle instead
+    leaves 1e-3 of the moment unbalanced."""
+    from zbgym.study import SILICONE
+
+    mesh = plane_mesh((0, 0, 0), (1, 0, 0), (0, 1, 0), 0.05, 0.05, 1, n_triangles=50, name="floor")
+    sim = Simulation([make_sphere((0.01, 0.003, R * 0.99), R, 0, GRANULE.density)], [mesh], [GRANULE, SILICONE],
+                     LAW, BOX)
+    sim.set_body_velocity(0, (0.3, 0.1, 0.0), (0.0, 0.0, 0.0))  # sliding: friction at its cap
+    sim.run(30)
+    load = sim.mesh_load(0)
+    moment = np.cross(sim.s_pos[0], sim.s_force[0])
+    np.testing.assert_allclose(load["force"], -sim.s_force[0], rtol=0, atol=1e-15)
+    assert np.linalg.norm(moment) > 1e-6
+    np.testing.assert_allclose(load["torque"], -(moment + sim.s_torque[0]), rtol=0, atol=1e-12 * np.linalg.norm(moment))
+
+
 def test_a_rotating_mesh_drives_a_granule_and_reports_its_power():
     # A sphere pressed on a turning disc by gravity: the disc's torque times its rate is the
     # power it reports, and the power goes into the granule (it spins up).
