@@ -58,12 +58,12 @@ def _rolling(law: str, mu_r: float, r_i: float, r_eff: float, mass: float, dt: f
         return ""
     mu_roll = mu_r * r_i / r_eff
     inertia = 0.4 * mass * r_i * r_i
-    if pair:
-        inertia /= 2.0  # two granules turn against each other
     rate = SPRING_TURN_PER_STEP / dt  # the springs' natural frequency (rad/s)
     if pair:
-        # In a pile a granule sits on about PILE_CONTACTS others at once, whose springs and
-        # dampers add: each is set so that all of them together turn it at `rate`.
+        # Two granules turn against each other; in a pile a granule sits on about
+        # PILE_CONTACTS others at once, whose springs and dampers add: each is set so that all
+        # of them together turn it at `rate`.
+        inertia /= 2.0
         rate /= math.sqrt(PILE_CONTACTS)
     # Rolling: LAMMPS's torque is R_eff times the spring's force, so the spring turns the
     # granule at rate with k_roll R_eff^2 = rate^2 I, its damper critical for that inertia.
@@ -157,8 +157,7 @@ def _normal(law, youngs: float, e: float, poisson: float, work_of_adhesion: floa
 
 
 def lammps_lines(card: MaterialCard) -> str:
-    notes = unsupported(card)  # refuses what has no line here; the others are said below
-    notes = [n for n in notes if not n.startswith("rolling and twisting sds")]  # said at length below
+    notes = unsupported(card)  # refuses what has no line here; says what LAMMPS runs only approximately
     g = card.granule
     m, w = g.material, card.wall
     r = g.diameter / 2
@@ -172,13 +171,11 @@ def lammps_lines(card: MaterialCard) -> str:
 #   units si / atom_style sphere / comm_modify vel yes / newton off / fix ... nve/sphere
 #   set type 1 diameter {g.diameter:.10g}   and   set type 1 density {m.density:.10g}
 #   fix floor all wall/gran ${{zb_wall}} zplane 0.0 NULL     (a silicone sheet at z = 0)
-# Time step: zbgym uses 20 % of the Rayleigh step, {dt:.4g} s for this granule (the rolling
-# springs below are set for it: a larger step needs them softer).
-# Not exact in LAMMPS: rolling and twisting sds are spring-dashpot-sliders, elastic below
-# their torque limits (their springs as stiff as a step of {dt:.4g} s carries, so they slide
-# almost at once; critically damped); zbgym's type A is a constant torque mu_r R_i F_n opposing the
-# whole relative spin. mu_roll = mu_r R_i / R_eff and mu_twist = mu_r R_i make the limits equal. The wall is an equivalent wall: E and nu chosen so that LAMMPS's particle-wall
-# E* and G* equal those of the granule on silicone (E {w.youngs_modulus:.4g} Pa, nu {w.poisson_ratio:.4g}).
+# Time step: zbgym uses 20 % of the Rayleigh step, {dt:.4g} s for this granule; the rolling and
+# twisting springs below are as stiff as that step carries (a larger step needs them softer).
+# mu_roll = mu_r R_i / R_eff and mu_twist = mu_r R_i give type A's torque limits. The wall is an
+# equivalent wall: E and nu chosen so that LAMMPS's particle-wall E* and G* equal those of the
+# granule on silicone (E {w.youngs_modulus:.4g} Pa, nu {w.poisson_ratio:.4g}).
 {"".join(f"# Not exact in LAMMPS: {n}" + chr(10) for n in notes)}pair_style granular
 pair_coeff 1 1 {pair}
 variable zb_wall string "{wall}"
