@@ -152,6 +152,42 @@ def test_the_plan_counts_the_campaigns_runs_and_prices_them_from_the_store(tmp_p
     assert again["runs"] == ran and {r["priced_by"] for r in again["rows"]} == {"store"}
     # a drawn granule's stages average 4 runs an evaluation, and the fit runs 8 seeds
     shaped = plan_calibration(tests=("drop",), quick=True, effects={"shape": 0.3})
-    assert {r["part"]: r["runs"] for r in shaped["rows"]} == {"drop stage": 36, "drop fit at the card": 8}
+    assert {r["part"]: r["runs"] for r in shaped["rows"]} == {"drop stage": 36, "drop stage if its check misses": 36,
+                                                               "drop fit at the card": 8}
+    # the extension is priced in the worst case only
+    assert shaped["runs"] == 44 and shaped["worst_case_runs"] == 80
+    assert shaped["worst_case_core_seconds"] > shaped["core_seconds"]
     rc, _, err = _cli(["calibrate", "--plan", "--evals", "0"], capsys)
     assert rc == 2 and "--evals" in err  # judged as the run judges it
+
+
+def test_a_stage_whose_check_misses_goes_on_for_one_budget_more():
+    from types import SimpleNamespace
+
+    from zbgym.campaign.campaign import _check_missed
+
+    st = SimpleNamespace(ranges={"e_pw": (0.1, 0.9)}, varied=["e_pw"], target_se=0.1)
+    hist = [{"parameters": {"e_pw": x}, "value": 10 * x, "status": "ok"} for x in (0.2, 0.3, 0.4, 0.5, 0.6)]
+    ok = {"status": "ok", "value": 5.0}
+    # 0.5 off: over the tolerance (0.05) and over 2 standard errors (0.2): extended
+    assert _check_missed(ok, 4.5, 0.05, st, hist, 0.45)
+    # within 2 standard errors, or within the tolerance, or a failed check: not
+    assert not _check_missed(ok, 4.85, 0.05, st, hist, 0.45)
+    assert not _check_missed(ok, 4.5, 0.6, st, hist, 0.45)
+    assert not _check_missed({"status": "failed", "value": None}, 4.5, 0.05, st, hist, 0.45)
+    # at the box's edge more evaluations cannot help
+    assert not _check_missed(ok, 4.5, 0.05, st, hist, 0.9)
+    assert not _check_missed(ok, 4.5, 0.05, st, hist, 0.1)
+
+
+def test_an_extended_stage_runs_its_budget_twice_and_resumes_to_the_same_card(tmp_path, monkeypatch):
+    import zbgym.campaign.campaign as campaign
+
+    monkeypatch.setattr(campaign, "_check_missed", lambda *a: True)
+    res = campaign.calibrate(tests=("drop",), quick=True, out=tmp_path / "c", workers=1)
+    (stage,) = json.loads((tmp_path / "c" / "results.json").read_text())["stages"]
+    assert stage["extended"] == 8 and stage["evaluations"] == 16
+    # the check and the extension replay from the store: nothing is run again, the card is the same
+    again = campaign.calibrate(tests=("drop",), quick=True, out=tmp_path / "c", workers=1, resume=True)
+    assert again["evaluations"]["run"] == 0
+    assert again["parameters"] == res["parameters"]

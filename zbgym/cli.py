@@ -645,10 +645,11 @@ def _calibration_plan(a, budget, repose_budget, workers, batch, seed, ranges, te
         return 0
     print(f"calibration of {p['data']}: {p['runs']} runs")
     for r in p["rows"]:
-        print(f"  {r['part']:<34} {r['runs']:>6} runs x {r['seconds_per_run']:.3g} s ({r['priced_by']}) = "
-              f"{r['core_seconds']:.0f} core-s")
+        print(f"  {r['part']:<42} {r['runs']:>6} runs x {r['seconds_per_run']:.3g} s ({r['priced_by']}) = "
+              f"{r['core_seconds']:.0f} core-s{' (worst case only)' if r['worst_case_only'] else ''}")
     print(f"about {p['core_seconds']:.0f} core-s, at least {p['seconds_at_least']:.0f} s on {workers} worker(s)"
-          f"{note}; retries of failed runs come on top")
+          f"{note}; at worst (every stage's check missing) {p['worst_case_core_seconds']:.0f} core-s; "
+          "retries of failed runs come on top")
     return 0
 
 

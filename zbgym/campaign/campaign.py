@@ -38,7 +38,7 @@ from ..pool import WorkerPool
 from .driver import (RANDOM_REPEATS, SEED_STRIDE, build_calibrator, calibrator_for, env_target, evaluate_points,
                      local_fit, run_stage)
 from .evaluate import Evaluator
-from .fit import REPOSE_RUNS, fit_kwargs, fit_points, fit_status, fit_tasks
+from .fit import REPOSE_RUNS, Z_MET, fit_kwargs, fit_points, fit_status, fit_tasks
 from .multifidelity import run_repose_stage
 from .stages import ORDER, parse_ranges, stages_from
 from .store import CampaignStore
@@ -240,16 +240,29 @@ def _run_stages(stages, calibrator, spec, effects: dict, evaluator, show, out: P
             repeats = RANDOM_REPEATS if _random_granule(spec, effects) else 1
             history = run_stage(st.test + tag, st.env_id, kwargs, cal, spec["budget"], spec["batch"], evaluator,
                                 base, bar, repeats)
+            rec = cal.recommend()
+            name = st.varied[0]
+            # The stage's check: one run at the calibrated value with the stage's own fixed values
+            # (the fit at the card's values follows the stages).
+            check_row = evaluate_points(evaluator, st.test + tag, st.env_id, kwargs, [rec.parameters], [base + 999],
+                                        repeats)[0]
+            extended = 0
+            if _check_missed(check_row, target, tolerance, st, history, rec.parameters[name]):
+                # A budget spent before the check met the target (a drawn granule's noisy runs can
+                # mislead the first evaluations): the same calibrator goes on for one budget more.
+                extended = spec["budget"]
+                if bar is not None:
+                    bar.total += extended
+                    bar.refresh()
+                run_stage(st.test + tag, st.env_id, kwargs, cal, extended, spec["batch"], evaluator, base, bar,
+                          repeats, history)
+                rec = cal.recommend()
+                check_row = evaluate_points(evaluator, st.test + tag, st.env_id, kwargs, [rec.parameters],
+                                            [base + 998], repeats)[0]
         finally:
             if bar is not None:
                 bar.close()
-        rec = cal.recommend()
-        name = st.varied[0]
         value = rec.parameters[name]
-        # The stage's check: one run at the calibrated value with the stage's own fixed values
-        # (the fit at the card's values follows the stages).
-        check_row = evaluate_points(evaluator, st.test + tag, st.env_id, kwargs, [rec.parameters], [base + 999],
-                                    repeats)[0]
         slope, fit_se = local_fit(history, name, value)
         # The measured mean's standard error; for a randomised granule the stage's own (the
         # value was read off runs that scatter); and how far the calibrator stopped from the
@@ -265,7 +278,7 @@ def _run_stages(stages, calibrator, spec, effects: dict, evaluator, show, out: P
             "tolerance": tolerance,
             "target_se": st.target_se, "measured_sd": st.target_sd, "n_measured": st.n,
             "conditions": st.conditions, "simulated": check_row["value"], "check_status": check_row["status"],
-            "evaluations": len(history), "runs_per_evaluation": repeats,
+            "evaluations": len(history), "extended": extended, "runs_per_evaluation": repeats,
             "failed": sum(h["status"] != "ok" for h in history),
             "note": rec.note, "history": history,
             "at_edge": bool(min(abs(value - st.ranges[name][0]), abs(value - st.ranges[name][1]))
@@ -277,6 +290,20 @@ def _run_stages(stages, calibrator, spec, effects: dict, evaluator, show, out: P
                  "weight": w, "simulated": v} for pt, w, v in zip(st.points, st.weights(), check_row["values"])]
         fixed.update(rec.parameters)
     return fixed, results_stages
+
+
+def _check_missed(check_row: dict, target: float, tolerance: float, st, history: list, value: float) -> bool:
+    """Whether a stage's check run at its recommendation missed the target by more than both
+    the stage's tolerance and Z_MET standard errors (the measurement's and the runs' own
+    scatter), away from the search box's edges (where more evaluations cannot help)."""
+    if check_row["status"] != "ok":
+        return False
+    lo, hi = st.ranges[st.varied[0]]
+    if min(value - lo, hi - value) <= 0.01 * (hi - lo):
+        return False
+    miss = abs(check_row["value"] - target)
+    _, fit_se = local_fit(history, st.varied[0], value)
+    return miss > tolerance and miss > Z_MET * math.sqrt((st.target_se or 0.0) ** 2 + fit_se ** 2)
 
 
 def _random_granule(spec: dict, effects: dict) -> bool:

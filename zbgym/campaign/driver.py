@@ -95,14 +95,15 @@ def evaluate_points(evaluator, stage_name: str, env_id: str, env_kwargs, points:
 
 
 def run_stage(stage_name: str, env_id: str, env_kwargs, calibrator, budget: int, batch: int,
-              evaluator, seed_base: int, bar=None, repeats: int = 1) -> list[dict]:
+              evaluator, seed_base: int, bar=None, repeats: int = 1, history: list | None = None) -> list[dict]:
     """Run `calibrator` for `budget` evaluations; returns the history (one dict per
     evaluation, in order: n, parameters, value, status, recommendation after the batch).
     `env_kwargs`: the environment's keyword arguments, or a list of them, one per condition set
-    with its "_weight" (evaluate_points)."""
+    with its "_weight" (evaluate_points). `history`: a stage's evaluations so far, to go on
+    from (the same calibrator, already told them); the new ones are appended to it."""
     target, tolerance, observable = env_target(env_id, env_kwargs)
-    history = []
-    best = [math.inf]
+    history = [] if history is None else history
+    best = [min((abs(h["value"] - target) for h in history if h["status"] == "ok"), default=math.inf)]
 
     def evaluate(xs):
         return evaluate_points(evaluator, stage_name, env_id, env_kwargs, [dict(zip(calibrator.names, x)) for x in xs],

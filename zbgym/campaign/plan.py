@@ -2,7 +2,7 @@
 nothing. The inputs are judged by the calibration's own check (the same refusals); the runs
 are counted stage by stage as the campaign makes them (each single-granule stage's budget and
 its check, times its condition sets, times the runs averaged per evaluation for a drawn
-granule, again at each end of an effect's strength interval; the repose's fast and paper piles;
+granule, and in the worst case once more where its check misses, again at each end of an effect's strength interval; the repose's fast and paper piles;
 the fit's runs at the card); each run is priced by the median time of the same kind of run
 in DIR's store, or, where the store has none, by the shipped table of measured run times
 (zbgym/data/run_times.csv). Failed runs retried with another seed come on top.
@@ -48,9 +48,14 @@ def plan_rows(stages, spec: dict, random_granule: bool, clump: bool) -> list[dic
         m = max(1, len(st.points))
         stage = (spec["budget"] + 1) * m * reps
         rows.append({"part": f"{st.test} stage", "test": st.test, "fidelity": "", "runs": stage})
+        # a stage whose check misses goes on for one budget more (campaign._check_missed): the worst case
+        rows.append({"part": f"{st.test} stage if its check misses", "test": st.test, "fidelity": "",
+                     "runs": stage, "worst_case_only": True})
         if ends:
             rows.append({"part": f"{st.test} at the interval's ends", "test": st.test, "fidelity": "",
                          "runs": ends * stage})
+            rows.append({"part": f"{st.test} at the ends if a check misses", "test": st.test, "fidelity": "",
+                         "runs": ends * stage, "worst_case_only": True})
     for st in stages:
         n = runs_for(st.test, random_granule, spec["fit_runs"]) * max(1, len(st.points))
         if n:
@@ -107,6 +112,10 @@ def plan_calibration(data=None, workers: int = 1, out=None, **options) -> dict:
     clump = any(e == "shape" for e in spec["effects"]) or (granule is not None and not granule.is_sphere)
     rows = price(plan_rows(stages, spec, _random_granule(spec, spec["effects"]), clump),
                  None if out is None else Path(out) / STORE)
-    core = sum(r["core_seconds"] for r in rows)
-    return {"data": label, "rows": rows, "runs": sum(r["runs"] for r in rows), "core_seconds": core,
-            "workers": workers, "seconds_at_least": core / workers}
+    for r in rows:
+        r.setdefault("worst_case_only", False)
+    core = sum(r["core_seconds"] for r in rows if not r["worst_case_only"])
+    worst = sum(r["core_seconds"] for r in rows)
+    return {"data": label, "rows": rows, "runs": sum(r["runs"] for r in rows if not r["worst_case_only"]),
+            "core_seconds": core, "workers": workers, "seconds_at_least": core / workers,
+            "worst_case_runs": sum(r["runs"] for r in rows), "worst_case_core_seconds": worst}
