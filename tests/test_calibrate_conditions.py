@@ -187,6 +187,7 @@ def test_an_extended_stage_runs_its_budget_twice_and_resumes_to_the_same_card(tm
     res = campaign.calibrate(tests=("drop",), quick=True, out=tmp_path / "c", workers=1)
     (stage,) = json.loads((tmp_path / "c" / "results.json").read_text())["stages"]
     assert stage["extended"] == 8 and stage["evaluations"] == 16
+    assert "after 16 evaluations (its first check missed, so 8 more were run)" in (tmp_path / "c" / "report.md").read_text()
     # the check and the extension replay from the store: nothing is run again, the card is the same
     again = campaign.calibrate(tests=("drop",), quick=True, out=tmp_path / "c", workers=1, resume=True)
     assert again["evaluations"]["run"] == 0

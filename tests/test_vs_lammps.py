@@ -446,7 +446,7 @@ def test_the_slip_deck_gives_the_bench_angle(effects):
 
 def test_the_repose_deck_is_the_benchs_fill_and_refuses_what_it_cannot_map():
     """The repose deck: the bench's fill for the seed (verify.lammps.repose_deck), spheres of
-    one size or a spread, and, last, the pile's angle measured by zbgym's silhouette on the
+    one size or a spread or clumps, and, last, the pile's angle measured by zbgym's silhouette on the
     final positions and radii. Run on a 700-granule fill in a 40 mm cylinder lifted at 5 mm/s
     (docs/calibration.md): seeds 0-2, 22.6 deg in LAMMPS against 21.8 in zbgym; not run here
     (a pile takes half a minute to minutes)."""
@@ -471,8 +471,31 @@ def test_the_repose_deck_is_the_benchs_fill_and_refuses_what_it_cannot_map():
     np.testing.assert_allclose(np.sort(diameters), np.sort(2 * setup.sim.s_radius), rtol=1e-9)
     assert np.ptp(diameters) > 0.1 * diameters.mean()
     assert "different sizes" in deck.files["in.deck"]  # the rolling limit's approximation, said
-    with pytest.raises(ValueError, match="card of spheres"):
-        bench_deck(_deck_card({"shape": 0.3}), "repose", conditions=c)
+    # a shape: each clump a molecule of its spheres, the union's mass, centre and inertia in
+    # fix rigid/small's infile, the fill's own places
+    shaped = _deck_card({"shape": 0.3})
+    deck = bench_deck(shaped, "repose", conditions=c, seed=3)
+    setup = repose.prepare(shaped.parameters, c, 3, shaped.engine_config(), "paper", shaped.granule)
+    sim = setup.sim
+    text = deck.files["in.deck"]
+    assert "atom_style hybrid sphere molecular" in text and "rigid/small molecule infile body.txt gravity g" in text
+    assert "evaporate" in text and "molecule yes" in text and "ke/rigid" in text
+    data = deck.files["fill.data"]
+    atoms = np.array(data.split("Atoms # hybrid")[1].split("Velocities")[0].split(), dtype=float).reshape(-1, 8)
+    np.testing.assert_allclose(atoms[:, 2:5], sim.s_pos, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(atoms[:, 7].astype(int) - 1, sim.s_body)  # molecule = body
+    body = np.array(deck.files["body.txt"].split()[1:], dtype=float).reshape(-1, 20)
+    assert len(body) == sim.n_bodies == 700 and len(atoms) == len(sim.s_radius) > 700
+    np.testing.assert_allclose(body[:, 1], sim.b_mass, rtol=1e-12)
+    np.testing.assert_allclose(body[:, 2:5], sim.b_pos, rtol=0, atol=1e-15)
+    # an atom's density gives its clump the union's mass over the spheres' summed volume
+    vol = 4 / 3 * np.pi * (atoms[:, 5] / 2) ** 3
+    np.testing.assert_allclose(np.bincount(sim.s_body, vol * atoms[:, 6]), sim.b_mass, rtol=1e-9)
+    # the world inertia's trace is the body's, however it lies
+    inertia = np.linalg.inv(sim.b_inv_inertia)
+    np.testing.assert_allclose(body[:, 5:8].sum(axis=1), np.trace(inertia, axis1=1, axis2=2), rtol=1e-9)
+    with pytest.raises(ValueError, match="default law"):
+        bench_deck(_deck_card({"cohesion": 0.5}), "repose", conditions=c)
     with pytest.raises(ValueError, match="n_granules"):
         bench_deck(card, "repose", conditions={"fill_height_mm": 60.0})
 

@@ -380,15 +380,14 @@ def _repose(card: MaterialCard, c: dict, given: dict, seed: int, notes: list) ->
     `seed`, laws, step and procedure (zbgym.verify.lammps.repose_deck: settle, lift until the
     rim clears the pile, settle), then the pile's angle measured as the bench measures it, by
     zbgym (its last line runs `python3 -m zbgym.verify.pile_angle` on the final positions and
-    radii: the silhouette fit is not LAMMPS's). Spheres, of one size or a spread, and the
-    default law only."""
+    radii: the silhouette fit is not LAMMPS's). Spheres, of one size or a spread, or clumps
+    (molecules under fix rigid/small), with the default law only."""
     from .benches import repose
     from .verify.lammps import repose_deck
 
-    if not card.granule.is_sphere or card.law.normal != "hertz" or card.law.rolling != "A":
-        raise ValueError("export lammps --bench repose: the deck is written for a card of spheres (one size or a "
-                         "spread) with the default law (Hertz, restitution damping, type A); this card's effects "
-                         f"({', '.join(card.effects) or 'its law'}) are not mapped")
+    if card.law.normal != "hertz" or card.law.rolling != "A" or card.law.damping != "coeff_restitution":
+        raise ValueError("export lammps --bench repose: the deck is written for the default law (Hertz, restitution "
+                         f"damping, type A); this card's ({', '.join(card.effects) or 'its law'}) is not mapped")
     setup = repose.prepare(card.parameters, given, seed, card.engine_config(), "paper", card.granule)
     if setup.levelled:
         raise ValueError("export lammps --bench repose: a fill given by fill_height_mm is struck off at the rim in "
@@ -398,9 +397,10 @@ def _repose(card: MaterialCard, c: dict, given: dict, seed: int, notes: list) ->
     material = setup.sim.materials[GRANULE_ID]
     radius = float(setup.sim.s_radius.min())
     # The card's laws for the granule as the preset runs it (its stiffness), at its step, the
-    # rolling springs set for the fill's smallest sphere (the quickest to turn).
-    pair, wall = contact_laws(card, radius, "repose", setup.sim.dt, material,
-                              spring_mass=material.density * 4.0 / 3.0 * math.pi * radius**3)
+    # rolling springs set for the fill's smallest granule (the quickest to turn).
+    smallest = (material.density * 4.0 / 3.0 * math.pi * radius**3 if card.granule.is_sphere
+                else float(setup.sim.b_mass.min()))
+    pair, wall = contact_laws(card, radius, "repose", setup.sim.dt, material, spring_mass=smallest)
     deck, files = repose_deck(setup, laws=(pair, wall[len("granular "):]))
     if np.ptp(setup.sim.s_radius) > 0:
         notes.append("between two granules of different sizes LAMMPS's rolling limit is mu_roll R* F_n, set to type "

@@ -259,7 +259,8 @@ def _markdown(res: dict, stages) -> str:
             L += _repose_md(s)
             continue
         name = next(iter(s["parameters"]))
-        L.append(f"{name} = {s['parameters'][name]:.5g} after {s['evaluations']} evaluations ({s['calibrator']}): "
+        more = (f" (its first check missed, so {s['extended']} more were run)" if s.get("extended") else "")
+        L.append(f"{name} = {s['parameters'][name]:.5g} after {s['evaluations']} evaluations{more} ({s['calibrator']}): "
                  f"simulated {s['simulated']:.4g} against {s['target']:.4g} measured "
                  f"(tolerance {s['tolerance']:.3g}). Slope d(observable)/d({name}) = {_fmt(s['slope'], 3)}. "
                  + ("**At the edge of its range: widen it with --range.** " if s["at_edge"] else "")

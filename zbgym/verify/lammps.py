@@ -48,20 +48,25 @@ def granular_law(E, e, nu, xt, mu, mu_roll=0.0, k_roll=0.0, gamma_roll=0.0) -> s
 
 
 def granular_deck(pair_law, dt, skin, body="", data_file="in.data", rigid=False, rigid_options="",
-                  newton="off") -> str:
+                  newton="off", clumps=False) -> str:
     """An input deck for equal spheres read from `data_file`, with `pair_style granular`,
     velocity-Verlet (nve/sphere) and a checked neighbour list; `body` holds the walls,
     gravity, runs and outputs of the case. `rigid`: all spheres are one rigid body (fix rigid
     single with `rigid_options`, no pair forces inside it, thermo output reduced to the step:
     a rigid body leaves the temperature compute no degrees of freedom). `newton` pair "on" or
-    "off": pair forces across ranks computed once or on both sides."""
+    "off": pair forces across ranks computed once or on both sides. `clumps`: the data file's
+    molecules are clumps (clump_data_text): no pair forces inside one, no integrator here (the
+    case's `body` puts them under fix rigid/small)."""
     if newton not in ("on", "off"):
         raise ValueError(f"newton must be 'on' or 'off', got {newton!r}")
     motion = ("fix int all nve/sphere" if not rigid
               else f"fix body all rigid single {rigid_options}".rstrip() + "\nthermo_style custom step")
     exclude = " exclude type 1 1" if rigid else ""
+    style = "sphere"
+    if clumps:  # molecules of spheres, each a body that `body` puts under fix rigid/small
+        motion, exclude, style = "", " exclude molecule/intra all", "hybrid sphere molecular"
     return f"""units si
-atom_style sphere
+atom_style {style}
 atom_modify map array
 boundary f f f
 newton {newton}
@@ -400,7 +405,8 @@ def repose_deck(setup, ranks_side_by_side: bool = True, newton: str = "off",
     particle-silicone), time step, skin and stiffness; the same procedure: settle the fill
     until still (mean kinetic energy per granule below 1 mm/s's, checked every 10 ms, at least
     0.1 s), lift the cylinder until its rim clears every granule inside it, stop it, settle
-    again. The sheet and the cylinder are `wall/gran/region` walls (a block, a tube with open
+    again. Spheres are atoms; clumps (one sphere count, a shape's) are molecules under fix
+    rigid/small (clump_data_text). The sheet and the cylinder are `wall/gran/region` walls (a block, a tube with open
     ends) with the particle-silicone law; rolling is `sds` (its saturation matches type A in
     steady rolling); "still" counts translational plus rotational energy, as zbgym does.
     `newton` as in granular_deck. `laws`: the (pair, wall) laws as `pair_coeff` and
@@ -411,8 +417,9 @@ def repose_deck(setup, ranks_side_by_side: bool = True, newton: str = "off",
     from ..study import GRANULE_ID, SILICONE_ID
 
     sim = setup.sim
-    if not np.all(sim.b_inv_i_sphere > 0):
-        raise ValueError("the LAMMPS repose deck needs spheres (a shape's clumps are not written)")
+    clumps = not np.all(sim.b_inv_i_sphere > 0)
+    if clumps and len(np.unique(np.diff(sim.b_sph_start))) != 1:
+        raise ValueError("the LAMMPS repose deck writes clumps of one sphere count (a shape template)")
     if sim.config.law.rolling != "A" or sim.config.law.normal != "hertz" or sim.config.law.damping != "coeff_restitution":
         raise ValueError("the LAMMPS repose deck maps zbgym's default law only (Hertz, restitution damping, type A)")
     t, g, w = sim.table, GRANULE_ID, SILICONE_ID
@@ -433,7 +440,27 @@ def repose_deck(setup, ranks_side_by_side: bool = True, newton: str = "off",
     lo = (-half - 0.05, -half - 0.05, -2 * r)
     hi = (half + 0.05, half + 0.05, float(sim.s_pos[:, 2].max()) + 4 * r)
     data = "fill.data"
-    text = data_text(sim.b_pos, sim.b_vel, 2 * sim.s_radius, granule.density, lo, hi)
+    files = {}
+    if clumps:
+        # Each clump a molecule of its spheres under fix rigid/small, its mass, centre and
+        # inertia those of the union (body.txt; summed over its atoms LAMMPS would count the
+        # spheres' overlaps twice), gravity on the body at its centre (rigid/small's keyword,
+        # the gravity fix itself on an empty group). A clump that falls off the sheet leaves
+        # whole: fix evaporate takes its molecule once an atom is 2 radii below the sheet
+        # (zbgym takes it once its centre is), and the box reaches below that.
+        lo = (lo[0], lo[1], -2 * r - 0.05)
+        text, files["body.txt"] = clump_data_text(sim, lo, hi)
+        per = int(sim.b_sph_start[1] - sim.b_sph_start[0])
+        gravity = ("group none empty\nfix g none gravity 9.81 vector 0 0 -1\n"
+                   "fix move all rigid/small molecule infile body.txt gravity g\n"
+                   f"region below block INF INF INF INF INF {-2 * r:.10g} units box\n"
+                   f"fix gone all evaporate {setup.check_steps} 1000000000 below 1 molecule yes")
+        energy = ("compute kin all ke/rigid move\ncompute rot all erotate/rigid move\n"
+                  f"variable ke_each equal (c_kin+c_rot)/(atoms/{per})")
+    else:
+        text = data_text(sim.b_pos, sim.b_vel, 2 * sim.s_radius, granule.density, lo, hi)
+        gravity = "fix g all gravity 9.81 vector 0 0 -1"
+        energy = "compute kin all ke\ncompute rot all erotate/sphere\nvariable ke_each equal (c_kin+c_rot)/atoms"
     n_check = setup.check_steps
     n_min = int(math.ceil(MIN_PHASE_TIME / sim.dt))
     n_max = int(math.ceil(MAX_SETTLE_TIME / sim.dt))
@@ -442,16 +469,14 @@ def repose_deck(setup, ranks_side_by_side: bool = True, newton: str = "off",
 fix still all halt {n_check} v_ke_each < {setup.still_ke:.10g} error continue
 run {n_max - n_min}
 unfix still"""
-    body = f"""fix g all gravity 9.81 vector 0 0 -1
+    body = f"""{gravity}
 region sheet block {-half:.10g} {half:.10g} {-half:.10g} {half:.10g} -0.01 0.0 side out units box
 fix sheet all wall/gran/region granular {law_w} region sheet
 variable t_lift equal 1e30
 variable dz equal {lift:.10g}*(time>v_t_lift)*(time-v_t_lift)
 region tube cylinder z 0 0 {rc:.10g} 0 {setup.tube_height:.10g} side in open 1 open 2 move NULL NULL v_dz units box
 fix lining all wall/gran/region granular {law_w} region tube
-compute kin all ke
-compute rot all erotate/sphere
-variable ke_each equal (c_kin+c_rot)/atoms
+{energy}
 variable inside atom (x*x+y*y)<({rc:.10g}+radius)^2
 variable top_in atom v_inside*(z+radius)
 compute top all reduce max v_top_in
@@ -471,10 +496,45 @@ variable dz equal $(v_dz)
 {settle}
 write_dump all custom final.dump id x y z radius modify format float %.12g
 """
-    deck = granular_deck(law_pp, sim.dt, sim.skin, body, data_file=data, newton=newton)
+    deck = granular_deck(law_pp, sim.dt, sim.skin, body, data_file=data, newton=newton, clumps=clumps)
     if ranks_side_by_side:
         deck = deck.replace("read_data", "processors * * 1\nread_data", 1)
-    return deck, {data: text}
+    return deck, {data: text, **files}
+
+
+def clump_data_text(sim, box_lo, box_hi) -> tuple[str, str]:
+    """(data file, fix rigid/small infile) of `sim`'s bodies as clumps: atom_style hybrid sphere
+    molecular, each sphere an atom of its body's molecule, at its place and with its velocity
+    (the body's at the sphere) and spin (the body's); an atom's density is its body's mass over
+    its spheres' summed volume (the per-atom masses are not the body's: the infile holds the
+    union's mass, centre and world inertia, velocity and angular momentum)."""
+    from ..dem.simulation import _quat_matrix
+
+    nb, ns = sim.n_bodies, len(sim.s_radius)
+    vol = 4.0 / 3.0 * np.pi * sim.s_radius**3
+    body_vol = np.bincount(sim.s_body, weights=vol, minlength=nb)
+    density = sim.b_mass[sim.s_body] / body_vol[sim.s_body]
+    arm = sim.s_pos - sim.b_pos[sim.s_body]
+    w = sim.b_omega[sim.s_body]
+    vel = sim.b_vel[sim.s_body] + np.cross(w, arm)
+    lines = ["LAMMPS data file written by zbgym (clumps)", "", f"{ns} atoms", "1 atom types", ""]
+    for a, name in enumerate("xyz"):
+        lines.append(f"{box_lo[a]:.10g} {box_hi[a]:.10g} {name}lo {name}hi")
+    lines += ["", "Atoms # hybrid", ""]
+    lines += [f"{i + 1} 1 {p[0]:.12g} {p[1]:.12g} {p[2]:.12g} {2 * sim.s_radius[i]:.12g} {density[i]:.12g} "
+              f"{sim.s_body[i] + 1}" for i, p in enumerate(sim.s_pos)]
+    lines += ["", "Velocities", ""]
+    lines += [f"{i + 1} {v[0]:.12g} {v[1]:.12g} {v[2]:.12g} {o[0]:.12g} {o[1]:.12g} {o[2]:.12g}"
+              for i, (v, o) in enumerate(zip(vel, w))]
+    rows = [str(nb)]
+    for b in range(nb):
+        R = _quat_matrix(sim.b_quat[b])
+        i = R @ np.linalg.inv(sim.b_inv_inertia[b]) @ R.T
+        x, v, L = sim.b_pos[b], sim.b_vel[b], sim.b_angmom[b]
+        rows.append(f"{b + 1} {sim.b_mass[b]:.17g} {x[0]:.17g} {x[1]:.17g} {x[2]:.17g} {i[0, 0]:.17g} {i[1, 1]:.17g} "
+                    f"{i[2, 2]:.17g} {i[0, 1]:.17g} {i[0, 2]:.17g} {i[1, 2]:.17g} {v[0]:.17g} {v[1]:.17g} {v[2]:.17g} "
+                    f"{L[0]:.17g} {L[1]:.17g} {L[2]:.17g} 0 0 0")
+    return "\n".join(lines) + "\n", "\n".join(rows) + "\n"
 
 
 def repose_run(setup, ranks: int = 2, newton: str = "off") -> dict:
