@@ -238,6 +238,16 @@ def test_link_finds_a_constant_offset_and_a_real_slope():
     assert not const.fitted_slope and const.a == pytest.approx(9, abs=0.4)
     sloped = fit_link(f, 2 + 1.5 * f + 0.3 * rng.standard_normal(8), np.zeros(8))
     assert sloped.fitted_slope and sloped.b == pytest.approx(1.5, abs=0.1) and sloped.slope_p < 1e-3
+    assert sloped.refused_slope is None
+    # paper flat in fast (the default run's paper runs: b = -0.08 +- 0.19, far from 1): the
+    # F-test rejects b = 1, but a slope not credibly positive is refused and the offset kept
+    flat = fit_link(f, 22 + 0.0 * f + 0.8 * rng.standard_normal(8), np.zeros(8))
+    assert flat.slope_p < 0.05 and not flat.fitted_slope and flat.b == 1.0
+    assert flat.refused_slope is not None and flat.refused_slope[0] < 0.3
+    assert flat.to_dict()["refused_slope"] == list(flat.refused_slope)
+    # a weak but credible slope is kept
+    weak = fit_link(f, 10 + 0.5 * f + 0.2 * rng.standard_normal(8), np.zeros(8))
+    assert weak.fitted_slope and weak.b == pytest.approx(0.5, abs=0.1)
 
 
 @pytest.mark.parametrize("calibrator", ["gpbo", "rsm", "random"])

@@ -9,7 +9,8 @@ but reads about 9 deg low, so calibrating on it alone gives wrong parameters. Th
    a Gaussian process f(x) with its standard error (calibrators.reference.ReferenceSurface);
 2. a first `paper` batch at design points spread over f's range;
 3. the link paper = a + b f(x), fitted to the `paper` runs: b = 1 (a constant offset) unless
-   at least 4 runs show a slope that an F-test finds at p < 0.05;
+   at least 4 runs show a slope that an F-test finds at p < 0.05 and that is credibly
+   positive (its one-sided 97.5 % bound above 0);
 4. the calibrator's campaign on `fast` against the target mapped through the link,
    T_fast = (T - a) / b, for the other half of the low-fidelity budget;
 5. the remaining `paper` runs in batches on the predicted solution set (first the
@@ -65,6 +66,7 @@ class Link:
     m: int
     slope_p: float | None  # F-test of a free slope against b = 1 (None: too few runs)
     fitted_slope: bool
+    refused_slope: tuple | None = None  # (b, its s.e.) of a free slope the F-test found but not credibly > 0
 
     def __call__(self, f):
         return self.a + self.b * np.asarray(f)
@@ -81,7 +83,8 @@ class Link:
     def to_dict(self):
         return {"a": self.a, "b": self.b, "a_se": math.sqrt(self.cov[0, 0]),
                 "b_se": math.sqrt(self.cov[1, 1]) if self.fitted_slope else None, "residual_sd": self.s,
-                "runs": self.m, "slope_p": self.slope_p, "slope_fitted": self.fitted_slope}
+                "runs": self.m, "slope_p": self.slope_p, "slope_fitted": self.fitted_slope,
+                "refused_slope": None if self.refused_slope is None else list(self.refused_slope)}
 
 
 def fit_link(f: np.ndarray, y: np.ndarray, f_se: np.ndarray) -> Link:
@@ -108,7 +111,18 @@ def fit_link(f: np.ndarray, y: np.ndarray, f_se: np.ndarray) -> Link:
     if p >= SLOPE_P:
         return const
     s1 = math.sqrt(rss1 / dof)
-    return Link(float(beta[0]), float(beta[1]), s1 * s1 * np.linalg.inv(X.T @ X), s1, m, p, True)
+    cov = s1 * s1 * np.linalg.inv(X.T @ X)
+    b, b_se = float(beta[1]), math.sqrt(cov[1, 1])
+    # A fast pile and a paper pile of the same parameters are one physics at two numerics: a
+    # higher fast angle cannot mean a lower paper angle. A slope whose one-sided 97.5 % bound
+    # reaches 0 says that the fast surface does not predict paper at these runs, and inverting
+    # it (T_fast = (T - a) / b) sends the fast campaign to angles no pile reaches (76.7 deg in
+    # one default run, from b = -0.08 +- 0.19). The constant offset is kept; the discrepancy
+    # term (PaperSurface) takes up what the paper runs say beyond it.
+    if b - stats.t.ppf(0.975, dof) * b_se <= 0.0:
+        const.refused_slope = (b, b_se)
+        return const
+    return Link(float(beta[0]), b, cov, s1, m, p, True)
 
 
 class PaperSurface:

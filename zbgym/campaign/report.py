@@ -304,8 +304,12 @@ def _repose_md(s) -> list[str]:
     if s["corrected"]:
         k = s["link"]
         slope = (f"a free slope b = {k['b']:.2f} +- {k['b_se']:.2f} (F-test p = {k['slope_p']:.2g})" if k["slope_fitted"]
-                 else "b = 1 (constant offset" + (f"; a free slope is not supported, F-test p = {k['slope_p']:.2g})"
-                                                 if k["slope_p"] is not None else "; too few runs to test a slope)"))
+                 else "b = 1 (constant offset" + (
+                     f"; the free slope the F-test found, b = {k['refused_slope'][0]:.2f} +- {k['refused_slope'][1]:.2f} "
+                     f"(p = {k['slope_p']:.2g}), is not credibly positive: fast does not predict paper at these runs, "
+                     "and the discrepancy term carries what they say)" if k.get("refused_slope")
+                     else f"; a free slope is not supported, F-test p = {k['slope_p']:.2g})" if k["slope_p"] is not None
+                     else "; too few runs to test a slope)"))
         L.append(f"Link to `paper` from {k['runs']} paper runs: paper = a + b fast, a = {k['a']:.2f} +- {k['a_se']:.2f} deg, "
                  f"{slope}; the paper runs scatter about it by {k['residual_sd']:.2f} deg. The target mapped to the "
                  f"fast scale: {s['target_low']:.2f} deg.")
