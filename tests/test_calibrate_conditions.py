@@ -167,7 +167,8 @@ def test_a_stage_whose_check_misses_goes_on_for_one_budget_more():
     from zbgym.campaign.campaign import _check_missed
 
     st = SimpleNamespace(ranges={"e_pw": (0.1, 0.9)}, varied=["e_pw"], target_se=0.1)
-    hist = [{"parameters": {"e_pw": x}, "value": 10 * x, "status": "ok"} for x in (0.2, 0.3, 0.4, 0.5, 0.6)]
+    xs = (0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
+    hist = [{"parameters": {"e_pw": x}, "value": 10 * x, "status": "ok"} for x in xs]
     ok = {"status": "ok", "value": 5.0}
     # 0.5 off: over the tolerance (0.05) and over 2 standard errors (0.2): extended
     assert _check_missed(ok, 4.5, 0.05, st, hist, 0.45)
@@ -178,6 +179,17 @@ def test_a_stage_whose_check_misses_goes_on_for_one_budget_more():
     # at the box's edge more evaluations cannot help
     assert not _check_missed(ok, 4.5, 0.05, st, hist, 0.9)
     assert not _check_missed(ok, 4.5, 0.05, st, hist, 0.1)
+    # a drawn granule's evaluations scatter (here by about 0.5 about the line): the check's own
+    # scatter enters, so the same 0.5 miss is noise, and a 2.0 miss is not
+    noise = [0.5, -0.6, 0.4, -0.5, 0.6, -0.4]
+    noisy = [{**h, "value": h["value"] + e} for h, e in zip(hist, noise)]
+    assert not _check_missed(ok, 4.5, 0.05, st, noisy, 0.45)
+    assert _check_missed(ok, 3.0, 0.05, st, noisy, 0.45)
+    # a budget whose extension would reach the checks' seeds is refused before any run
+    from zbgym.campaign.campaign import MAX_BUDGET, check
+
+    with pytest.raises(ValueError, match="--evals must be a whole number in"):
+        check(budget=MAX_BUDGET + 1, tests=("drop",))
 
 
 def test_an_extended_stage_runs_its_budget_twice_and_resumes_to_the_same_card(tmp_path, monkeypatch):

@@ -491,9 +491,17 @@ def test_the_repose_deck_is_the_benchs_fill_and_refuses_what_it_cannot_map():
     # an atom's density gives its clump the union's mass over the spheres' summed volume
     vol = 4 / 3 * np.pi * (atoms[:, 5] / 2) ** 3
     np.testing.assert_allclose(np.bincount(sim.s_body, vol * atoms[:, 6]), sim.b_mass, rtol=1e-9)
-    # the world inertia's trace is the body's, however it lies
-    inertia = np.linalg.inv(sim.b_inv_inertia)
-    np.testing.assert_allclose(body[:, 5:8].sum(axis=1), np.trace(inertia, axis1=1, axis2=2), rtol=1e-9)
+    # the world inertia (R I R^T: xx yy zz xy xz yz), the velocity and the angular momentum
+    from zbgym.dem.simulation import _quat_matrix
+
+    for b in (0, 350, 699):
+        R = _quat_matrix(sim.b_quat[b])
+        i = R @ np.linalg.inv(sim.b_inv_inertia[b]) @ R.T
+        np.testing.assert_allclose(body[b, 5:11], [i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]],
+                                   rtol=1e-12, atol=1e-12 * i[0, 0])
+        assert abs(i[0, 1]) > 1e-3 * i[0, 0]  # turned: the off-diagonal terms are tested too
+    np.testing.assert_allclose(body[:, 11:14], sim.b_vel, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(body[:, 14:17], sim.b_angmom, rtol=1e-12, atol=1e-20)
     with pytest.raises(ValueError, match="default law"):
         bench_deck(_deck_card({"cohesion": 0.5}), "repose", conditions=c)
     with pytest.raises(ValueError, match="n_granules"):

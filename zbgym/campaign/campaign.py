@@ -36,7 +36,7 @@ from ..effects import resolve as resolve_effects
 from ..measurements import MeasurementError, load_measurements, study_measurements
 from ..pool import WorkerPool
 from .driver import (RANDOM_REPEATS, SEED_STRIDE, build_calibrator, calibrator_for, env_target, evaluate_points,
-                     local_fit, run_stage)
+                     local_fit, local_scatter, run_stage)
 from .evaluate import Evaluator
 from .fit import REPOSE_RUNS, Z_MET, fit_kwargs, fit_points, fit_status, fit_tasks
 from .multifidelity import run_repose_stage
@@ -45,6 +45,7 @@ from .store import CampaignStore
 
 DEFAULT_CALIBRATOR = "gpbo"  # the competition's winner (docs/calibrators.md)
 BUDGET = {"full": 12, "quick": 8}  # evaluations per single-parameter stage
+MAX_BUDGET = 499  # seeds base + n (n < 2 x 499 when extended) stay below the checks' base + 998, + 999
 REPOSE_BUDGET = {"full": (40, 10), "quick": (16, 0)}  # (fast runs, paper runs)
 # What the file's repose measurement is: a real pile, matched through the multi-fidelity stage
 # at the converged `paper` numerics; or a pile made at the `fast` bench's numerics (a
@@ -108,6 +109,9 @@ def check(data=None, calibrator=DEFAULT_CALIBRATOR, budget=None, repose_budget=N
                          "stage runs no paper pile; give FAST,0")
     n_low, n_high = REPOSE_BUDGET[mode] if repose_budget is None else repose_budget
     n_high = 0 if consistent else n_high
+    if not isinstance(budget, int) or not 1 <= budget <= MAX_BUDGET:
+        # a stage's evaluation seeds (base + n, twice the budget if extended) stay below its checks'
+        raise ValueError(f"--evals must be a whole number in [1, {MAX_BUDGET}], got {budget!r}")
     if not isinstance(seed, int) or seed < 0:
         raise ValueError(f"seed must be a whole number >= 0, got {seed!r}")
     if not isinstance(workers, int) or workers < 1:
@@ -294,16 +298,17 @@ def _run_stages(stages, calibrator, spec, effects: dict, evaluator, show, out: P
 
 def _check_missed(check_row: dict, target: float, tolerance: float, st, history: list, value: float) -> bool:
     """Whether a stage's check run at its recommendation missed the target by more than both
-    the stage's tolerance and Z_MET standard errors (the measurement's and the runs' own
-    scatter), away from the search box's edges (where more evaluations cannot help)."""
+    the stage's tolerance and Z_MET standard errors of the difference (the measured mean's and
+    the check's own: one evaluation's scatter about the stage's local quadratic), away from
+    the search box's edges (where more evaluations cannot help)."""
     if check_row["status"] != "ok":
         return False
     lo, hi = st.ranges[st.varied[0]]
     if min(value - lo, hi - value) <= 0.01 * (hi - lo):
         return False
     miss = abs(check_row["value"] - target)
-    _, fit_se = local_fit(history, st.varied[0], value)
-    return miss > tolerance and miss > Z_MET * math.sqrt((st.target_se or 0.0) ** 2 + fit_se ** 2)
+    _, _, scatter = local_scatter(history, st.varied[0], value)
+    return miss > tolerance and miss > Z_MET * math.sqrt((st.target_se or 0.0) ** 2 + scatter ** 2)
 
 
 def _random_granule(spec: dict, effects: dict) -> bool:

@@ -139,10 +139,17 @@ def local_fit(history: list[dict], name: str, at: float) -> tuple[float | None, 
     as it carries to a quadratic's value at `at` through the SE_POINTS nearest evaluations
     (their residuals' degrees of freedom, not the slope's two, set how well it is known); 0
     for a deterministic bench or too few points."""
+    slope, se, _ = local_scatter(history, name, at)
+    return slope, se
+
+
+def local_scatter(history: list[dict], name: str, at: float) -> tuple[float | None, float, float]:
+    """local_fit's (slope, standard error at `at`) and the scatter of one evaluation about the
+    quadratic (the residuals' s.d.; 0 with too few points)."""
     pts = sorted({(h["parameters"][name], h["value"]) for h in history if h["status"] == "ok"})
     slope = local_slope_of(pts, at)
     if slope is None or len(pts) < 5:
-        return slope, 0.0
+        return slope, 0.0, 0.0
     x = np.array([p[0] for p in pts])
     y = np.array([p[1] for p in pts])
     near = np.argsort(np.abs(x - at), kind="stable")[:SE_POINTS]
@@ -152,7 +159,7 @@ def local_fit(history: list[dict], name: str, at: float) -> tuple[float | None, 
     residual = v - V @ coef
     s2 = float(residual @ residual) / (len(u) - 3)
     # the fitted value at u = 0 is the intercept: its variance s^2 [(V^T V)^-1]_{last, last}
-    return slope, math.sqrt(s2 * float(np.linalg.pinv(V.T @ V)[-1, -1]))
+    return slope, math.sqrt(s2 * float(np.linalg.pinv(V.T @ V)[-1, -1])), math.sqrt(s2)
 
 
 SE_POINTS = 8
