@@ -112,7 +112,7 @@ def test_bad_repose_fidelity_options_are_exit_2(extra, message, tmp_path, capsys
     assert rc == 2 and message in err and err.count("\n") == 1
 
 
-@pytest.mark.slow  # 16 fast piles and 4 more at the card: about 100 s on 2 cores
+@pytest.mark.slow  # 16 fast piles, 4 checking them (and 20 more if they miss), 4 at the card: 2-4 min on 2 cores
 def test_a_fast_repose_file_is_calibrated_and_judged_at_its_own_numerics(tmp_path, capsys):
     truth = {"e_pp": 0.3, "mu_s_pp": 0.6, "mu_r_pp": 0.03}
     table = synthesize({}, ("repose",), conditions=[("repose", {"cylinder_diameter_mm": 40.0})], repeats=4, seed=5,
@@ -129,6 +129,10 @@ def test_a_fast_repose_file_is_calibrated_and_judged_at_its_own_numerics(tmp_pat
     results = json.loads((tmp_path / "c" / "results.json").read_text())
     (stage,) = results["stages"]
     assert stage["consistent"] and stage["high_runs"] == []
+    # checked by fast piles at the stage's recommendation, once more with a budget if they missed
+    check = stage["check"]
+    assert check["fidelity"] == "fast" and check["runs"] == 4 and check["extended"] in (0, 16)
+    assert stage["low"]["runs"] == 16 + check["extended"]
     spans = stage["solution_set"]["span"]
     assert all(spans[n][0] <= v <= spans[n][1] for n, v in truth.items())
     assert "the file's repose was made at the fast bench's numerics" in (tmp_path / "c" / "report.md").read_text()

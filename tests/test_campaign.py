@@ -226,9 +226,9 @@ def test_a_failed_evaluation_is_stored_retried_once_then_skipped(tmp_path):
 
 
 # -- the multi-fidelity repose stage ------------------------------------------------------------
-def _surrogate_stage(env=surrogate_env.ENV_ID):
+def _surrogate_stage(env=surrogate_env.ENV_ID, target=17.559):
     varied = ("e_pp", "mu_s_pp", "mu_r_pp")
-    return Stage("repose", varied, {k: DEFAULT_RANGES[k] for k in varied}, 17.559, None, None, 5, {}, env=env)
+    return Stage("repose", varied, {k: DEFAULT_RANGES[k] for k in varied}, target, None, None, 5, {}, env=env)
 
 
 def test_link_finds_a_constant_offset_and_a_real_slope():
@@ -248,6 +248,35 @@ def test_link_finds_a_constant_offset_and_a_real_slope():
     # a weak but credible slope is kept
     weak = fit_link(f, 10 + 0.5 * f + 0.2 * rng.standard_normal(8), np.zeros(8))
     assert weak.fitted_slope and weak.b == pytest.approx(0.5, abs=0.1)
+
+
+def test_a_consistent_repose_stage_is_checked_at_its_recommendation_and_goes_on_once_when_it_misses(tmp_path,
+                                                                                                      monkeypatch):
+    """At the file's own (fast) numerics no paper pile checks the stage: CHECK_PILES piles at
+    the recommendation do; where they miss, they join the surface and the calibrator runs one
+    budget more, then new piles (new seeds) check the new recommendation."""
+    import zbgym.campaign.multifidelity as mf
+
+    def stage_run(folder):
+        (tmp_path / folder).mkdir()
+        ev = Evaluator(CampaignStore(tmp_path / folder / "s.sqlite"), WorkerPool(1))
+        # a file made at the fast numerics: its angle on the fast scale (the surrogate's 2-16.5 deg)
+        return run_repose_stage(_surrogate_stage(target=10.0), "gpbo", 12, 0, 2, ev, {}, seed=0, seed_base=0,
+                                consistent=True), ev
+
+    res, _ = stage_run("a")
+    check = res["check"]
+    assert check["runs"] == mf.CHECK_PILES and check["fidelity"] == "fast" and check["extended"] == 0
+    truth = surrogate_env.true_angle(res["parameters"], "fast")
+    # on a surface it can learn, the piles confirm the recommendation, and read its true angle
+    assert check["confirmed"] and check["mean"] == pytest.approx(truth, abs=3 * surrogate_env.SCATTER["fast"])
+    assert res["low"]["runs"] == 12
+    monkeypatch.setattr(mf, "_check_missed", lambda *a: True)
+    res, ev = stage_run("b")
+    assert res["check"]["extended"] == 12 and res["low"]["runs"] == 24
+    assert res["low"]["ok"] == 24 + mf.CHECK_PILES  # the first check's piles joined the surface
+    seeds = sorted(r["seed"] for r in ev.store.rows())
+    assert len(seeds) == len(set(seeds)) == 24 + 2 * mf.CHECK_PILES  # every pile at its own seed
 
 
 @pytest.mark.parametrize("calibrator", ["gpbo", "rsm", "random"])

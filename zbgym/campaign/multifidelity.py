@@ -43,6 +43,7 @@ from calibrators.driver import ask_tell
 from calibrators.reference import ReferenceSurface, sobol_design
 
 from ..effects import EFFECTS
+from ..envs.repose import TOLERANCE_DEG as REPOSE_TOLERANCE
 from ..synth import REPOSE_STIFFNESS_SCALE
 from .driver import build_calibrator
 from .evaluate import make_task
@@ -229,7 +230,41 @@ def run_repose_stage(stage, calibrator_name: str, n_low: int, n_high: int, batch
     low = st.surface()
     while n_high > 0 and st.counts["high"] < n_high:
         st.run_high(st.solution_points(calibrator_name, low, min(batch, n_high - st.counts["high"])), "set")
-    return {**st.result(calibrator_name, low), "consistent": consistent}
+    if not consistent:
+        return {**st.result(calibrator_name, low), "consistent": False}
+    # At the file's own numerics no paper pile checks the recommendation: CHECK_PILES piles at
+    # it do (the paper runs' part). Where they miss the target, the fast surface misled the
+    # calibrator (a few piles over a 3-parameter box, each scattering by a degree): the piles
+    # join the surface, the calibrator goes on for one budget more, and new piles check its
+    # new recommendation.
+    angles = st.check_piles(calibrator_name, low)
+    extended = 0
+    if _check_missed(angles, st.T, stage.target_se):
+        extended = n_low
+        if bar is not None:
+            bar.total += n_low + CHECK_PILES
+            bar.refresh()
+        x = st.calibrated(calibrator_name, low)[3]
+        st.low_X += [np.asarray(x, dtype=np.float64)] * len(angles)
+        st.low_y += angles
+        cal.tell(np.array([x] * len(angles)), np.array(angles))
+        ask_tell(cal, st.run_low, n_low, batch)
+        low = st.surface()
+        angles = st.check_piles(calibrator_name, low)
+    out = st.result(calibrator_name, low)
+    out["check"] = {**_check(angles, st.T, stage.target_se), "fidelity": LOW, "extended": extended}
+    return {**out, "consistent": True}
+
+
+CHECK_PILES = 4  # fast piles at a consistent stage's recommendation
+CHECK_SEED_OFFSET = 40_000  # their seeds: seed_base + CHECK_SEED_OFFSET + j
+
+
+def _check_missed(angles, target: float, target_se) -> bool:
+    """Whether the check piles' mean misses the target by more than two standard errors of the
+    difference (theirs and the measured mean's) and by more than the stage's 0.25 deg."""
+    c = _check(angles, target, target_se)
+    return c is not None and c["z"] is not None and not c["confirmed"] and abs(c["mean"] - target) > REPOSE_TOLERANCE
 
 
 class _ReposeRuns:
@@ -293,6 +328,19 @@ class _ReposeRuns:
             self.bar.update(len(X))
             if self.high:
                 self.bar.set_postfix_str(f"paper runs {len(self.high)}, last {self.high[-1]['value']:.2f} deg")
+
+    def check_piles(self, calibrator_name: str, low) -> list[float]:
+        """CHECK_PILES fast piles at the recommendation now, at seeds of their own (the next
+        ones after any earlier check's); their angles (the failed ones left out)."""
+        x = self.calibrated(calibrator_name, low)[3]
+        first = self.counts.get("check", 0)
+        tasks = [make_task("repose", self.stage.env_id, self.low_kwargs, dict(zip(self.names, map(float, x))),
+                           self.seed_base + CHECK_SEED_OFFSET + first + i) for i in range(CHECK_PILES)]
+        rows = self.evaluator.run(tasks)
+        self.counts["check"] = first + CHECK_PILES
+        if self.bar is not None:
+            self.bar.update(CHECK_PILES)
+        return [r["value"] for r in rows if r["status"] == "ok"]
 
     def surface(self):
         return ReferenceSurface(self.bounds, np.array(self.low_X), np.array(self.low_y), seed=self.seed)

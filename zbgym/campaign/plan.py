@@ -19,6 +19,7 @@ import pandas as pd
 
 from .driver import RANDOM_REPEATS
 from .fit import runs_for
+from .multifidelity import CHECK_PILES
 from .store import CampaignStore
 
 STORE = "campaign.sqlite"
@@ -44,6 +45,10 @@ def plan_rows(stages, spec: dict, random_granule: bool, clump: bool) -> list[dic
             rows.append({"part": "repose stage", "test": "repose", "fidelity": stiff, "runs": n_low})
             if n_high:
                 rows.append({"part": "repose stage", "test": "repose", "fidelity": "paper", "runs": n_high})
+            if fidelity == "fast":  # its check piles, and once more with a budget if they miss
+                rows.append({"part": "repose stage's check", "test": "repose", "fidelity": stiff, "runs": CHECK_PILES})
+                rows.append({"part": "repose stage if its check misses", "test": "repose", "fidelity": stiff,
+                             "runs": n_low + CHECK_PILES, "worst_case_only": True})
             continue
         m = max(1, len(st.points))
         stage = (spec["budget"] + 1) * m * reps

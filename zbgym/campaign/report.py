@@ -237,8 +237,10 @@ def _markdown(res: dict, stages) -> str:
                + f" ({t.get('simulated_runs', 1)} run{'s' if t.get('simulated_runs', 1) != 1 else ''})")
         own = t.get("stage_check", {})
         if t["test"] == "repose":
-            check = (f"{own['simulated']:.3g} +- {_fmt(own.get('simulated_se'), 2)} (paper runs spread over the "
-                     f"solution set); predicted at the card {t['predicted']:.3g} +- {t['predicted_se']:.2g}"
+            where = ("fast piles at the stage's recommendation" if t.get("fidelity") == "fast"
+                     else "paper runs spread over the solution set")
+            check = (f"{own['simulated']:.3g} +- {_fmt(own.get('simulated_se'), 2)} ({where}); "
+                     f"predicted at the card {t['predicted']:.3g} +- {t['predicted_se']:.2g}"
                      if own.get("simulated") is not None else
                      f"{t['predicted']:.3g} +- {t['predicted_se']:.2g} predicted ({t['fidelity']})")
         else:
@@ -319,10 +321,19 @@ def _repose_md(s) -> list[str]:
                      f"correlation length {dd['length']:.2f} of the box, one run's scatter {dd['scatter_sd']:.2f} deg.")
         if s["check"]:
             ch = s["check"]
-            L.append(f"Check: {ch['runs']} paper runs at calibrated combinations average {ch['mean']:.2f}"
+            fast = ch.get("fidelity") == "fast"
+            what = "fast piles at the recommendation" if fast else "paper runs at calibrated combinations"
+            L.append(f"Check: {ch['runs']} {what} average {ch['mean']:.2f}"
                      + (f" +- {ch['se']:.2f}" if ch["se"] else "") + f" deg against {s['target']:.2f} measured"
-                     + (f" (z = {ch['z']:.1f})" if ch["z"] is not None else "") + ".")
-            if ch["confirmed"] is False:
+                     + (f" (z = {ch['z']:.1f})" if ch["z"] is not None else "")
+                     + (f"; the first check missed, so the calibrator ran {ch['extended']} fast piles more" if
+                        ch.get("extended") else "") + ".")
+            if fast and ch["confirmed"] is not None:
+                L.append("Confirmed: the piles at the recommendation read the measured angle within two standard "
+                         "errors." if ch["confirmed"] else
+                         "**Not confirmed: the piles at the recommendation do not read the measured angle**; more fast "
+                         "runs (--repose-evals FAST,0) are needed before these values are used.")
+            elif ch["confirmed"] is False:
                 why = ("as expected: the box does not reach the measured angle (below)." if not s["reach"]["reachable"]
                        else "the low-fidelity surface and the link do not carry to `paper` closely enough here; "
                             "more paper runs (--repose-evals FAST,PAPER) are needed before these values are used.")

@@ -3,6 +3,8 @@ from ..benches import repose
 from ..data import measurement
 from .bench_env import BenchEnv
 
+TOLERANCE_DEG = 0.25  # the default tolerance, in deg whatever the target
+
 
 class ReposeEnv(BenchEnv):
     """Target: the measured angle, 17.559 deg (or `target=` in deg). `fidelity` ("paper",
@@ -14,6 +16,6 @@ class ReposeEnv(BenchEnv):
 
     def __init__(self, fidelity="fast", tolerance=None, absolute_tolerance=None, **kwargs):
         if tolerance is None and absolute_tolerance is None:
-            absolute_tolerance = 0.25  # deg, whatever the target
+            absolute_tolerance = TOLERANCE_DEG
         super().__init__(fidelity=fidelity, tolerance=0.01 if tolerance is None else tolerance,
                          absolute_tolerance=absolute_tolerance, **kwargs)
