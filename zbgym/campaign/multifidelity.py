@@ -252,7 +252,8 @@ def run_repose_stage(stage, calibrator_name: str, n_low: int, n_high: int, batch
         low = st.surface()
         angles = st.check_piles(calibrator_name, low)
     out = st.result(calibrator_name, low)
-    out["check"] = {**_check(angles, st.T, stage.target_se), "fidelity": LOW, "extended": extended}
+    checked = _check(angles, st.T, stage.target_se)  # None: every check pile failed (the fit then judges)
+    out["check"] = None if checked is None else {**checked, "fidelity": LOW, "extended": extended}
     return {**out, "consistent": True}
 
 
