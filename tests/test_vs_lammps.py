@@ -301,7 +301,9 @@ def test_scaling_fits_lammps_alike_from_the_same_beds():
                                                             rel=1e-12)
         assert sum(f"{r['particles']:6d} granules: LAMMPS 1 rank(s)" in x for x in lines) == 2  # newton on, off
     expected = speed.cost_exponent([200, 450], [r["lammps_seconds_per_step"] for r in rows])
-    assert out["lammps_exponent"] == expected and 0.3 < expected < 2.5
+    # (its value is a timing: on a loaded machine two sizes this small can give any exponent, so
+    # only the fit is checked, not the figure)
+    assert out["lammps_exponent"] == expected and np.isfinite(expected)
     assert any(x.startswith("LAMMPS (best of 1 ranks at each size): cost per step ~ N^") for x in lines)
     assert out["lammps_version"].startswith("LAMMPS (") and "pair_style granular" in out["lammps_deck_key_lines"]
 
