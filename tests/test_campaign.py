@@ -271,7 +271,7 @@ def test_a_consistent_repose_stage_is_checked_at_its_recommendation_and_goes_on_
     # on a surface it can learn, the piles confirm the recommendation, and read its true angle
     assert check["confirmed"] and check["mean"] == pytest.approx(truth, abs=3 * surrogate_env.SCATTER["fast"])
     assert res["low"]["runs"] == 12
-    monkeypatch.setattr(mf, "_check_missed", lambda *a: True)
+    monkeypatch.setattr(mf, "_piles_missed", lambda *a: True)
     res, ev = stage_run("b")
     assert res["check"]["extended"] == 12 and res["low"]["runs"] == 24
     assert res["low"]["ok"] == 24 + mf.CHECK_PILES  # the first check's piles joined the surface

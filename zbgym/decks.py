@@ -398,9 +398,7 @@ def _repose(card: MaterialCard, c: dict, given: dict, seed: int, notes: list) ->
     radius = float(setup.sim.s_radius.min())
     # The card's laws for the granule as the preset runs it (its stiffness), at its step, the
     # rolling springs set for the fill's smallest granule (the quickest to turn).
-    smallest = (material.density * 4.0 / 3.0 * math.pi * radius**3 if card.granule.is_sphere
-                else float(setup.sim.b_mass.min()))
-    pair, wall = contact_laws(card, radius, "repose", setup.sim.dt, material, spring_mass=smallest)
+    pair, wall = contact_laws(card, radius, "repose", setup.sim.dt, material, spring_mass=float(setup.sim.b_mass.min()))
     deck, files = repose_deck(setup, laws=(pair, wall[len("granular "):]))
     if np.ptp(setup.sim.s_radius) > 0:
         notes.append("between two granules of different sizes LAMMPS's rolling limit is mu_roll R* F_n, set to type "

@@ -39,7 +39,7 @@ from .driver import (RANDOM_REPEATS, SEED_STRIDE, build_calibrator, calibrator_f
                      local_fit, local_scatter, run_stage)
 from .evaluate import Evaluator
 from .fit import REPOSE_RUNS, Z_MET, fit_kwargs, fit_points, fit_status, fit_tasks
-from .multifidelity import run_repose_stage
+from .multifidelity import CHECK_PILES, run_repose_stage
 from .stages import ORDER, parse_ranges, stages_from
 from .store import CampaignStore
 
@@ -409,6 +409,8 @@ def _bar(show, st, spec, tag=""):
         return None
     from tqdm import tqdm
 
-    total = spec["budget"] if st.test != "repose" else sum(spec["repose_budget"])
+    # a repose stage at the file's fast numerics runs its check piles as well (multifidelity.CHECK_PILES)
+    total = (spec["budget"] if st.test != "repose" else
+             sum(spec["repose_budget"]) + (CHECK_PILES if spec["repose_fidelity"] == "fast" else 0))
     return tqdm(total=total, desc=f"{st.test}{tag} ({', '.join(st.varied)})", unit=" eval", file=sys.stderr)
 

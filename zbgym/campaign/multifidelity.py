@@ -237,20 +237,19 @@ def run_repose_stage(stage, calibrator_name: str, n_low: int, n_high: int, batch
     # calibrator (a few piles over a 3-parameter box, each scattering by a degree): the piles
     # join the surface, the calibrator goes on for one budget more, and new piles check its
     # new recommendation.
-    angles = st.check_piles(calibrator_name, low)
+    x, angles = st.check_piles(calibrator_name, low)
     extended = 0
-    if _check_missed(angles, st.T, stage.target_se):
+    if _piles_missed(angles, st.T, stage.target_se):
         extended = n_low
         if bar is not None:
             bar.total += n_low + CHECK_PILES
             bar.refresh()
-        x = st.calibrated(calibrator_name, low)[3]
         st.low_X += [np.asarray(x, dtype=np.float64)] * len(angles)
         st.low_y += angles
         cal.tell(np.array([x] * len(angles)), np.array(angles))
         ask_tell(cal, st.run_low, n_low, batch)
         low = st.surface()
-        angles = st.check_piles(calibrator_name, low)
+        _, angles = st.check_piles(calibrator_name, low)
     out = st.result(calibrator_name, low)
     checked = _check(angles, st.T, stage.target_se)  # None: every check pile failed (the fit then judges)
     out["check"] = None if checked is None else {**checked, "fidelity": LOW, "extended": extended}
@@ -261,7 +260,7 @@ CHECK_PILES = 4  # fast piles at a consistent stage's recommendation
 CHECK_SEED_OFFSET = 40_000  # their seeds: seed_base + CHECK_SEED_OFFSET + j
 
 
-def _check_missed(angles, target: float, target_se) -> bool:
+def _piles_missed(angles, target: float, target_se) -> bool:
     """Whether the check piles' mean misses the target by more than two standard errors of the
     difference (theirs and the measured mean's) and by more than the stage's 0.25 deg."""
     c = _check(angles, target, target_se)
@@ -330,9 +329,9 @@ class _ReposeRuns:
             if self.high:
                 self.bar.set_postfix_str(f"paper runs {len(self.high)}, last {self.high[-1]['value']:.2f} deg")
 
-    def check_piles(self, calibrator_name: str, low) -> list[float]:
+    def check_piles(self, calibrator_name: str, low) -> tuple[np.ndarray, list[float]]:
         """CHECK_PILES fast piles at the recommendation now, at seeds of their own (the next
-        ones after any earlier check's); their angles (the failed ones left out)."""
+        ones after any earlier check's); (the recommendation, their angles without the failed)."""
         x = self.calibrated(calibrator_name, low)[3]
         first = self.counts.get("check", 0)
         tasks = [make_task("repose", self.stage.env_id, self.low_kwargs, dict(zip(self.names, map(float, x))),
@@ -341,7 +340,7 @@ class _ReposeRuns:
         self.counts["check"] = first + CHECK_PILES
         if self.bar is not None:
             self.bar.update(CHECK_PILES)
-        return [r["value"] for r in rows if r["status"] == "ok"]
+        return x, [r["value"] for r in rows if r["status"] == "ok"]
 
     def surface(self):
         return ReferenceSurface(self.bounds, np.array(self.low_X), np.array(self.low_y), seed=self.seed)
