@@ -32,6 +32,8 @@ def main(argv=None):
                     help="the chance that a case is none (default %(default)s; 1: a study of the false alarms)")
     ap.add_argument("--full", action="store_true", help="the diagnosis's full grids (default: --quick)")
     ap.add_argument("--repose-diameters", default=None, metavar="D1,D2,...")
+    ap.add_argument("--fidelity", default="paper", choices=("paper", "fast"),
+                    help="the repose's numerics, for the files and the diagnosis (default %(default)s)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="a Dask scheduler (tcp://HOST:PORT): every case's runs on its cluster")
@@ -60,8 +62,9 @@ def main(argv=None):
     with pool, tempfile.TemporaryDirectory(prefix="zbgym-blind-") as tmp:
         results, summary = blind_study(a.cases, a.seed, tests, quick=not a.full, workers=pool,
                                        scratch=a.scratch or tmp, progress=True, conditions=conditions,
-                                       rescore=a.rescore, none_share=a.none_share)
-    summary.update({"tests": a.tests, "seed": a.seed, "none_share": a.none_share, "quick": not a.full, "repose_diameters": a.repose_diameters})
+                                       rescore=a.rescore, none_share=a.none_share, fidelity=a.fidelity)
+    summary.update({"tests": a.tests, "seed": a.seed, "none_share": a.none_share, "quick": not a.full, "repose_diameters": a.repose_diameters,
+                    "fidelity": a.fidelity})
     print(results[["case", "truth", "strength", "verdict", "right", "strength_found", "gap_reduction"]]
           .to_string(index=False, float_format=lambda x: f"{x:.2f}"))
     print("\nconfusion (rows: truth, columns: verdict):")

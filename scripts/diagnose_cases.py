@@ -4,7 +4,7 @@ and, with --compare, again on fewer tests (what the extra ones add).
 
     python scripts/diagnose_cases.py --case rolling_type_c=0.6 --case none \\
         --tests drop,roll,repose --compare drop,roll --repose-diameters 40,50 --seed-base 50 \\
-        [--full] [--effects rolling_type_c,...] [--repeat N] [--png FILE] [--workers 2] [--scratch DIR] [--json]
+        [--fidelity paper|fast] [--full] [--effects rolling_type_c,...] [--repeat N] [--png FILE] [--workers 2] [--scratch DIR] [--json]
 
 --repeat N writes N files of each case (their own noise and granules), and the script then
 prints per case the files detected and named right with exact 95 % intervals (--png: that
@@ -31,6 +31,8 @@ def main(argv=None):
     ap.add_argument("--tests", default="drop,roll")
     ap.add_argument("--compare", default=None, metavar="TESTS")
     ap.add_argument("--repose-diameters", default=None, metavar="D1,D2,...")
+    ap.add_argument("--fidelity", default="paper", choices=("paper", "fast"),
+                    help="the repose's numerics, for the files and the diagnosis (default %(default)s)")
     ap.add_argument("--seed-base", type=int, default=0)
     ap.add_argument("--full", action="store_true", help="the diagnosis's full grids (default: --quick)")
     ap.add_argument("--effects", default=None, metavar="E1,E2,...", help="the candidates (default: every effect)")
@@ -63,7 +65,8 @@ def main(argv=None):
         try:
             rows = listed_study(cases, tests, a.compare.split(",") if a.compare else None, conditions,
                                 quick=not a.full, workers=a.workers, cache_dir=runs, seed_base=a.seed_base,
-                                progress=True, candidates=a.effects.split(",") if a.effects else None)
+                                progress=True, candidates=a.effects.split(",") if a.effects else None,
+                                fidelity=a.fidelity)
         except ValueError as err:
             print(f"error: {err}", file=sys.stderr)
             return 2

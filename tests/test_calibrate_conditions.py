@@ -116,7 +116,7 @@ def test_bad_repose_fidelity_options_are_exit_2(extra, message, tmp_path, capsys
 def test_a_fast_repose_file_is_calibrated_and_judged_at_its_own_numerics(tmp_path, capsys):
     truth = {"e_pp": 0.3, "mu_s_pp": 0.6, "mu_r_pp": 0.03}
     table = synthesize({}, ("repose",), conditions=[("repose", {"cylinder_diameter_mm": 40.0})], repeats=4, seed=5,
-                       parameters=truth, workers=2)
+                       parameters=truth, workers=2, fidelity="fast")
     path = tmp_path / "r.csv"
     write_measurements(table, path)
     rc, out, err = _cli(["calibrate", "--data", str(path), "--tests", "repose", "--quick", "--workers", "2",

@@ -290,3 +290,76 @@ def test_a_budget_in_core_seconds_refuses_a_dearer_plan_before_any_run(tmp_path,
     assert main(["diagnose", str(path), "--quick", "--effects", "air_drag", "--budget", "2h", "--plan", "--json",
                  "--out", str(out)]) == 0
     assert json.loads(capsys.readouterr().out)["estimated_core_seconds"] < 7200
+
+
+def test_the_sequential_plan_prices_its_first_round_and_its_worst_case(tmp_path, capsys):
+    """A repose file at two cylinders, two candidates: the first round is the sphere's piles
+    (3 parameter nodes x 3 seeds x 2 cylinders), the worst case every candidate's as well; each
+    pile priced by the shipped table, scaled by its granules against the preset's fill."""
+    from zbgym.benches.repose import FIDELITIES, fill_count
+    from zbgym.diagnosis import plan_diagnosis
+    from zbgym.diagnosis.cost import table_price
+    from zbgym.measurements import read_measurements
+
+    table = read_measurements(["test,cylinder_diameter_mm,fill_height_mm,lift_speed_mm_s,observable,value,repeat"]
+                              + [f"repose,{d},61.3,2,angle_of_repose_deg,{v},{r}" for d in (40, 50)
+                                 for r, v in enumerate((12.1, 13.0, 12.6))], "p.csv")
+    kw = dict(effects=["rolling_type_c", "size_spread"], quick=True, tests=["repose"])
+    p = plan_diagnosis(table, **kw)
+    assert p["design"] == "sequential" and p["first_round"]["runs"] == 18
+    # type C: two strength nodes (not nested); size spread: its top node (the sphere is its 0)
+    assert p["runs"] == 18 + 36 + 18
+    costs = p["costs"]
+    assert set(costs.loc[costs["sequential"] == "first round", "effect"]) == {"none"}
+    per_pile = {d: table_price("repose", False, "paper") * fill_count(61.3, d) / FIDELITIES["paper"]["n_granules"]
+                for d in (40.0, 50.0)}
+    assert p["first_round"]["estimated_core_seconds"] == pytest.approx(9 * (per_pile[40.0] + per_pile[50.0]), rel=1e-9)
+    full = plan_diagnosis(table, design="full", **kw)
+    assert full["design"] == "full" and "first_round" not in full and full["runs"] == p["runs"]
+    # A budget between the two admits the sequential design and refuses the full one.
+    budget = 1.5 * p["first_round"]["estimated_core_seconds"]
+    assert plan_diagnosis(table, core_budget=budget, **kw)["first_round"]["runs"] == 18
+    with pytest.raises(ValueError, match="core-s"):
+        plan_diagnosis(table, core_budget=budget, design="full", **kw)
+    path = tmp_path / "p.csv"
+    write_measurements(table, path)
+    assert main(["diagnose", str(path), "--tests", "repose", "--effects", "rolling_type_c,size_spread", "--quick",
+                 "--plan", "--out", str(tmp_path / "d")]) == 0
+    out = capsys.readouterr().out
+    assert "sequential design: its first round" in out and "if needed" in out
+    assert main(["diagnose", str(path), "--tests", "repose", "--design", "neither", "--plan"]) == 2
+
+
+@pytest.mark.slow  # 54 small piles and two drop surfaces: 3-8 min on 2 cores
+def test_the_sequential_design_simulates_the_piles_of_the_candidates_that_can_change_the_verdict(tmp_path):
+    """A drop file with air drag and a repose file of small piles (at `tiny` numerics, a few
+    seconds each): the drop alone puts air drag's bound far above the threshold, so its piles
+    are made; size spread's bound then stays below air drag's statistic and its piles are not.
+    The full design on the same cache makes them too, names the same effect, and its threshold
+    is at most the sequential rule's."""
+    import pandas as pd
+
+    from zbgym.measurements import read_measurements
+
+    drop = synthesize({"air_drag": 0.8}, ("drop",), repeats=5, seed=5)
+    rng = np.random.default_rng(0)
+    piles = read_measurements(["test,cylinder_diameter_mm,fill_height_mm,lift_speed_mm_s,observable,value,repeat"]
+                              + [f"repose,{d},30,40,angle_of_repose_deg,{abs(rng.normal(0.5, 0.3)):.3f},{r}"
+                                 for d in (26, 30) for r in range(5)], "p.csv")
+    table = pd.concat([drop, piles], ignore_index=True)
+    kw = dict(effects=["air_drag", "size_spread"], quick=True, tests=["drop", "repose"], fidelity="tiny",
+              cache_dir=tmp_path, progress=False)
+    r = diagnose(table, **kw)
+    assert r["design"] == "sequential" and r["verdict"] == "air_drag" and r["settled"]
+    assert r["rounds"][0]["simulated"] == [] and r["rounds"][0]["open"][0] == "air_drag"
+    assert r["rounds"][-1]["simulated"] == ["air_drag"]
+    made = pd.read_csv(tmp_path / "repose.csv")
+    assert set(made["effects"]) == {"{}", json.dumps({"air_drag": 1.0})}  # the sphere's and air drag's piles only
+    spread = next(x for x in r["ranking"] if x["effect"] == "size_spread")
+    assert spread["statistic_is_bound"] and not spread["simulated_in_every_test"] and spread["p_value"] is None
+    assert spread["statistic"] < next(x for x in r["ranking"] if x["effect"] == "air_drag")["statistic"]
+    assert len(made) == 2 * 18  # 3 parameter nodes x 3 seeds x 2 cylinders, the sphere's and air drag's
+    full = diagnose(table, design="full", **kw)
+    assert full["verdict"] == "air_drag" and full["threshold"] <= r["threshold"] + 1e-9
+    assert len(pd.read_csv(tmp_path / "repose.csv")) == 3 * 18  # size spread's piles too
+    assert full["runs_full_design"] == r["runs_full_design"]

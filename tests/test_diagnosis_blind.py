@@ -63,7 +63,7 @@ def test_a_case_whose_file_fails_is_kept_out_of_the_scores_and_tried_again(monke
                                   f"drop,160,rebound_height_mm,{30 + seed},1"])
 
     monkeypatch.setattr(blind, "synthesize", synthesize)
-    monkeypatch.setattr(blind, "score", lambda case, table, tests, *a: {
+    monkeypatch.setattr(blind, "score", lambda case, table, tests, *a, **k: {
         **case, "verdict": case["truth"], "right": True, "statistic": 9.0, "threshold": 3.0, "named_statistic": 9.0,
         "truth_statistic": 9.0, "strength_found": case["strength"], "gap_reduction": 0.8, "seconds": 1.0,
         "strength_interval": [case["strength"] + d for d in ((-0.05, 0.05) if case["case"] % 2 else (0.05, 0.1))],
@@ -91,7 +91,7 @@ def test_a_rescore_diagnoses_each_cases_kept_file_again(monkeypatch, tmp_path):
 
     seen = []
 
-    def score(case, table, tests, *a):
+    def score(case, table, tests, *a, **k):
         seen.append((case["case"], table["value"].tolist(), table["drop_height_mm"].tolist()))
         return {**case, "verdict": "none", "right": case["truth"] == "none", "statistic": 1.0, "threshold": 3.0,
                 "named_statistic": None, "truth_statistic": None, "strength_found": 0.0, "strength_interval": None,
@@ -137,7 +137,7 @@ def test_a_false_alarm_study_draws_only_none_and_gives_each_rate_an_exact_interv
         return read_measurements(["test,drop_height_mm,observable,value,repeat",
                                   f"drop,160,rebound_height_mm,{30 + seed % 7},1"])
 
-    def score(case, table, tests, *a):  # case 1 a false alarm, named shape
+    def score(case, table, tests, *a, **k):  # case 1 a false alarm, named shape
         verdict = "shape" if case["case"] == 1 else "none"
         return {**case, "verdict": verdict, "right": verdict == case["truth"], "statistic": 1.0, "threshold": 3.0,
                 "named_statistic": None, "truth_statistic": None, "strength_found": 0.0, "strength_interval": None,

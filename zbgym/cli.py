@@ -6,7 +6,7 @@
     zbgym synth --effect NAME[=S] | none [--effect ...] [--set NAME=V ...] [--material CARD] [--tests LIST]
           [--conditions FILE] [--repeats 5] [--noise-sd TEST=SD ...] [--seed N]
           [--fidelity fast] [--workers N] --out FILE [--json]
-    zbgym diagnose FILE [--effects all|LIST] [--tests LIST] [--fidelity F] [--budget N] [--workers N]
+    zbgym diagnose FILE [--effects all|LIST] [--tests LIST] [--fidelity F] [--design sequential|full] [--budget N] [--workers N]
                    [--scheduler ADDRESS] [--out DIR] [--quick] [--plan] [--material CARD]
           [--noise-sd TEST=SD ...] [--seed N] [--json]
     zbgym calibrate [--data FILE] [--calibrator gpbo|rsm|grid|random] [--evals N]
@@ -151,7 +151,7 @@ def _synth_parser(sub):
                    help="measurement noise s.d. per repeat, in the observable's unit (default "
                         + ", ".join(f"{k}={v:g}" for k, v in NOISE_SD.items()) + ")")
     s.add_argument("--seed", default="0", help="random seed (integer >= 0; default %(default)s)")
-    s.add_argument("--fidelity", default=REPOSE_FIDELITY, help="the repose bench's preset of numerics: paper, fast (default) or tiny")
+    s.add_argument("--fidelity", default=REPOSE_FIDELITY, help=f"the repose bench's preset of numerics: paper, fast or tiny (default {REPOSE_FIDELITY})")
     s.add_argument("--workers", default="1", help="runs at once, in processes (default 1)")
     s.add_argument("--out", required=True, metavar="FILE", help="the measurement file to write (CSV)")
     s.add_argument("--json", action="store_true", help="print one JSON object")
@@ -174,7 +174,10 @@ def _diagnose_parser(sub):
     d.add_argument("--tests", default=None, metavar="LIST",
                    help="tests to diagnose, comma-separated (default: the file's, repose only when named)")
     d.add_argument("--fidelity", default=REPOSE_FIDELITY, help="the repose bench's preset of numerics: "
-                   "paper, fast (default) or tiny")
+                   f"paper, fast or tiny (default {REPOSE_FIDELITY})")
+    d.add_argument("--design", default="sequential", choices=("sequential", "full"),
+                   help="how the repose's piles are spent: sequential (default: candidate by candidate, while they "
+                        "can change the verdict) or full (every candidate's at once)")
     d.add_argument("--noise-sd", action="append", metavar="TEST=SD",
                    help="measurement noise s.d. per repeat (default " + ", ".join(f"{k}={v:g}" for k, v in NOISE_SD.items()) + ")")
     d.add_argument("--seed", default="0", help="seed of the bootstrap (integer >= 0; default %(default)s)")
@@ -482,17 +485,24 @@ def cmd_diagnose(a) -> int:
     try:
         result = diagnose(table, effects=effects, quick=a.quick, workers=workers, out_dir=a.out, noise_sd=noise,
                           budget=budget, seed=seed, progress=None, name=a.file, tests=tests, fidelity=a.fidelity,
-                          scheduler=a.scheduler, material=material, granule=granule, core_budget=core_budget)
+                          scheduler=a.scheduler, material=material, granule=granule, core_budget=core_budget,
+                          design=a.design)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if a.json:
         keys = ("verdict", "ranking", "located", "gap_before", "gap_after", "ties", "threshold", "tests",
-                "skipped_tests", "notes", "seconds", "runs")
+                "skipped_tests", "notes", "seconds", "runs", "design", "rounds", "settled", "runs_full_design")
         print(json.dumps({k: result[k] for k in keys} | {"report": f"{a.out}/report.md"}))
     else:
         top = result["ranking"][0]
+        strength = "" if top["strength"] is None else f", strength {top['strength']:.2f}"
         print(f"verdict: {result['verdict']} (threshold {result['threshold']:.2f}; best {top['effect']} "
-              f"statistic {top['statistic']:.1f}, strength {top['strength']:.2f})")
+              f"statistic {'at most ' if top.get('statistic_is_bound') else ''}{top['statistic']:.1f}{strength})")
+        if result["design"] == "sequential":
+            simulated = result["rounds"][-1]["simulated"]
+            print(f"repose piles: the sphere's{', ' + ', '.join(simulated) if simulated else ''} "
+                  f"({result['runs']} of the full design's {result['runs_full_design']} runs"
+                  f"{'' if result['settled'] else '; not settled, see the notes'})")
         b, w = result["gap_before"], result["gap_after"]
         print(f"gap (root mean deviance per condition): {b['deviance_gap']:.2f} before, {w['deviance_gap']:.2f} after")
         print(f"report: {a.out}/report.md ({result['seconds']:.0f} s, {result['runs']} bench runs)")
@@ -526,7 +536,7 @@ def _diagnosis_plan(a, table, effects, tests, budget, workers, material=None, no
     try:
         p = plan_diagnosis(table, effects=effects, quick=a.quick, tests=tests, fidelity=a.fidelity, budget=budget,
                            cache_dir=cache if cache.is_dir() else None, workers=workers, material=material,
-                           noise_sd=noise, granule=granule, core_budget=core_budget)
+                           noise_sd=noise, granule=granule, core_budget=core_budget, design=a.design)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     costs = p.pop("costs")
@@ -549,6 +559,11 @@ def _diagnosis_plan(a, table, effects, tests, budget, workers, material=None, no
     print(f"{p['runs']} bench runs, {p['cached']} cached ({p['spent_core_seconds']:.0f} core-s when made), "
           f"{p['to_run']} to run" + (f": {cost}" if p["to_run"] else "")
           + "; a winner's strength refinement comes on top")
+    if "first_round" in p:
+        f = p["first_round"]
+        print(f"sequential design: its first round (rows 'first round') {f['to_run']} runs to make, about "
+              f"{f['estimated_core_seconds']:.0f} core-s; the rows 'if needed' only where their candidate can change "
+              f"the verdict; at worst the {p['to_run']} above")
     return 0
 
 

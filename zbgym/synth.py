@@ -35,7 +35,10 @@ DEFAULT_TESTS = ("drop", "roll", "slip")  # repose costs minutes per run; ask fo
 # a protractor on the plate (slip), a tape over metres of sheet and where a real granule
 # comes to rest on it (roll: about 1 % of the study's distances), the silhouette fit (repose).
 NOISE_SD = {"drop": 0.2, "slip": 0.3, "roll": 10.0, "repose": 0.3}
-REPOSE_FIDELITY = "fast"
+# Real piles are converged: a file made or diagnosed at `fast` numerics (a 5 mm/s lift, a 120 mm
+# sheet) reads 4-9 deg lower than at `paper` (2 mm/s, 180 mm), by more at 40 mm than at 50, and
+# the diagnosis read that bias as an effect (docs/diagnosis.md, "The repose at converged numerics").
+REPOSE_FIDELITY = "paper"
 # The `fast` preset's granules are 100 times softer than the real ones; clumps (whose spheres
 # are smaller than the granule) and mixed sizes (small granules under large ones) then overlap
 # past the engine's 50 % limit while the fill settles. Ten times softer holds for every effect

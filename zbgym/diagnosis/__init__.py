@@ -15,7 +15,10 @@ lies, which unmodelled effect closes it, and by how much (docs/diagnosis.md).
    threshold is the 95 % quantile of the largest statistic over all candidates under the
    fitted sphere model (parametric bootstrap), and an effect must also predict left-out
    conditions better than the sphere. Ties (likelihood ratio below 20) are named with the
-   condition that would separate them.
+   condition that would separate them. A costly test (the repose) is simulated sequentially
+   (zbgym.diagnosis.sequential): the sphere's piles first, then a candidate's only while its
+   bound, the most its statistic could be, can still change the verdict; the threshold is the
+   bootstrap's for the rule as run.
 3. How far: lack of fit and held-out error before and after, the strength with its
    profile-likelihood interval, both read from the winner's surfaces refined with strength
    nodes at the estimate and the interval's ends; the interval then widened by the surfaces'

@@ -21,7 +21,7 @@ import pandas as pd
 from ..effects import EFFECTS
 from ..measurements import load_measurements, write_measurements
 from ..pool import pool_for
-from ..synth import DEFAULT_CONDITIONS, synthesize
+from ..synth import DEFAULT_CONDITIONS, REPOSE_FIDELITY, synthesize
 from .procedure import candidate_effects, diagnose
 
 NONE_SHARE = 0.25
@@ -65,11 +65,13 @@ def draw_cases(n: int, seed: int, effects=tuple(EFFECTS), none_share: float = NO
     return cases
 
 
-def case_file(folder, case: dict, tests, seed: int, conditions=None) -> Path:
+def case_file(folder, case: dict, tests, seed: int, conditions=None, fidelity: str = REPOSE_FIDELITY) -> Path:
     """Where a case's measurement file is kept: its name carries a digest of everything that
-    made it (truth, strength, tests, conditions, synth seed), so a file is reused only for
-    the same case."""
-    made = json.dumps([case["truth"], float(case["strength"]), list(tests), conditions, seed], sort_keys=True)
+    made it (truth, strength, tests, conditions, synth seed, and a repose's numerics where they
+    are not `fast`, the numerics of the files kept before `paper` became the default), so a file
+    is reused only for the same case."""
+    made = json.dumps([case["truth"], float(case["strength"]), list(tests), conditions, seed]
+                      + ([fidelity] if "repose" in tests and fidelity != "fast" else []), sort_keys=True)
     return Path(folder, f"case{case['case']:03d}_{hashlib.sha256(made.encode()).hexdigest()[:12]}.csv")
 
 
@@ -79,19 +81,21 @@ def case_seed(case: dict, seed: int) -> int:
 
 
 def run_case(case: dict, tests, quick: bool, workers, cache_dir, seed: int, conditions=None,
-             synth_seed: int | None = None, files=None) -> dict:
+             synth_seed: int | None = None, files=None, fidelity: str = REPOSE_FIDELITY) -> dict:
     """Write the case's file with zbgym synth (`conditions`: synth's, default its defaults)
     and diagnose it without telling; `synth_seed` defaults to case_seed's. With
     `files` (a folder) the file is kept there and read back on a rerun instead of written
-    again (a repose file takes minutes), so that the cases can be scored again cheaply."""
+    again (a repose file takes minutes), so that the cases can be scored again cheaply.
+    `fidelity`: the repose's numerics, for the file and the diagnosis alike."""
     effects = {} if case["truth"] == "none" else {case["truth"]: case["strength"]}
     synth_seed = case_seed(case, seed) if synth_seed is None else synth_seed
-    path = None if files is None else case_file(files, case, tests, synth_seed, conditions)
+    path = None if files is None else case_file(files, case, tests, synth_seed, conditions, fidelity)
     if path is not None and path.exists():
-        return {**score(case, load_measurements(path), tests, quick, workers, cache_dir), "synth_seed": synth_seed}
+        return {**score(case, load_measurements(path), tests, quick, workers, cache_dir, fidelity=fidelity),
+                "synth_seed": synth_seed}
     try:
         table = synthesize(effects, tests, conditions=conditions, repeats=5, seed=synth_seed, workers=workers,
-                           progress=False)
+                           progress=False, fidelity=fidelity)
     except RuntimeError as err:  # a bench run of the file failed (synth says which and why)
         return {**case, "verdict": FAILED, "right": False, "error": str(err), "tests": ",".join(tests),
                 "synth_seed": synth_seed}
@@ -99,14 +103,15 @@ def run_case(case: dict, tests, quick: bool, workers, cache_dir, seed: int, cond
         path.parent.mkdir(parents=True, exist_ok=True)
         write_measurements(table, path)
         table = load_measurements(path)  # diagnosed as read back, as a rerun will
-    return {**score(case, table, tests, quick, workers, cache_dir), "synth_seed": synth_seed}
+    return {**score(case, table, tests, quick, workers, cache_dir, fidelity=fidelity), "synth_seed": synth_seed}
 
 
-def score(case: dict, table, tests, quick: bool, workers, cache_dir, candidates=None) -> dict:
+def score(case: dict, table, tests, quick: bool, workers, cache_dir, candidates=None,
+          fidelity: str = REPOSE_FIDELITY) -> dict:
     """Diagnose a case's table on `tests` (among `candidates`, default every effect) and score
     the verdict against the truth."""
     r = diagnose(table, effects=candidates, quick=quick, workers=workers, cache_dir=cache_dir, seed=case["case"],
-                 progress=False, tests=list(tests))
+                 progress=False, tests=list(tests), fidelity=fidelity)
     named = next((x for x in r["ranking"] if x["effect"] == r["verdict"]), None)
     return {**case, "verdict": r["verdict"], "right": r["verdict"] == case["truth"],
             "statistic": r["ranking"][0]["statistic"], "threshold": r["threshold"], "p_value_any": r["p_value_any"],
@@ -120,7 +125,7 @@ def score(case: dict, table, tests, quick: bool, workers, cache_dir, candidates=
 
 def listed_study(effects: list[tuple[str, float]], tests, compare_tests=None, conditions=None, quick: bool = True,
                  workers=1, cache_dir=None, seed_base: int = 0, progress: bool = False,
-                 candidates=None) -> pd.DataFrame:
+                 candidates=None, fidelity: str = REPOSE_FIDELITY) -> pd.DataFrame:
     """Named cases instead of drawn ones: case k is effect k (or "none") at its strength, its
     file synth's with seed seed_base + k at `conditions`, diagnosed on `tests` and, when
     given, again on `compare_tests` (what the extra tests add), among `candidates` (default
@@ -140,9 +145,9 @@ def listed_study(effects: list[tuple[str, float]], tests, compare_tests=None, co
             case = {"case": k, "truth": effect, "strength": float(strength)}
             truth = {} if effect == "none" else {effect: float(strength)}
             table = synthesize(truth, tests, conditions=conditions, repeats=5, seed=seed_base + k, workers=pool,
-                               progress=False)
+                               progress=False, fidelity=fidelity)
             for test_set in [tests] + ([compare_tests] if compare_tests else []):
-                rows.append(score(case, table, test_set, quick, pool, cache_dir, candidates))
+                rows.append(score(case, table, test_set, quick, pool, cache_dir, candidates, fidelity))
             bar.update(1)
     bar.close()
     return pd.DataFrame(rows)
@@ -299,12 +304,12 @@ def _keep_row(out: Path, row: dict):
 
 def blind_study(cases: int, seed: int = 0, tests=("drop", "roll"), quick: bool = True, workers=1,
                 scratch=None, progress: bool = True, conditions=None, rescore: bool = False,
-                none_share: float = NONE_SHARE) -> tuple[pd.DataFrame, dict]:
+                none_share: float = NONE_SHARE, fidelity: str = REPOSE_FIDELITY) -> tuple[pd.DataFrame, dict]:
     """Run the blind check; with `scratch`, every finished case is kept in scratch/cases.csv
     (a rerun resumes), its file in scratch/files and the runs in scratch/runs. `rescore`
     diagnoses every case again (from its kept file, where there is one) instead of resuming.
     `conditions` (study_conditions) are the files' conditions, synth's defaults when None;
-    `none_share` the chance that a case is none (draw_cases)."""
+    `none_share` the chance that a case is none (draw_cases); `fidelity` the repose's numerics."""
     plan = draw_cases(cases, seed, none_share=none_share)
     done = {}
     out = None
@@ -332,7 +337,8 @@ def blind_study(cases: int, seed: int = 0, tests=("drop", "roll"), quick: bool =
                 rows.append(kept)
                 continue
             row = run_case(case, tests, quick, pool, None if scratch is None else Path(scratch, "runs"), seed,
-                           conditions=conditions, files=None if scratch is None else Path(scratch, "files"))
+                           conditions=conditions, files=None if scratch is None else Path(scratch, "files"),
+                           fidelity=fidelity)
             rows.append(row)
             if out is not None:
                 _keep_row(out, row)

@@ -37,20 +37,39 @@ def _conditions(conditions: dict, names) -> tuple:
 
 
 @lru_cache(maxsize=None)
-def table_price(test: str, clump: bool, fidelity: str) -> float | None:
+def table_price(test: str, clump: bool, fidelity: str, stiff: bool = False) -> float | None:
     """Seconds of one run from the shipped table (zbgym.campaign.plan.run_times): the test, the
-    granule's kind and, for the repose, its numerics. A clump's pile at `fast` is priced as at
-    `fast-stiff`, the table's only fast clump pile (stiffer, so dearer: an upper price)."""
+    granule's kind and, for the repose, its numerics, at the fidelity preset's own fill. A pile
+    at `fast` numerics softened less than the preset (`stiff`: stiffness x 0.1, as the diagnosis
+    and synth run them) is priced as at `fast-stiff`, and so is a clump's, the table's only fast
+    clump pile (stiffer, so dearer: an upper price)."""
     from ..campaign.plan import run_times
 
     table = run_times()
     kind = "clump" if clump else "sphere"
     fid = fidelity if test == "repose" else ""
-    for f in ((fid, "fast-stiff") if fid == "fast" else (fid,)):
+    for f in (("fast-stiff",) if fid == "fast" and stiff else (fid, "fast-stiff") if fid == "fast" else (fid,)):
         hit = table[(table["test"] == test) & (table["granule"] == kind) & (table["fidelity"] == f)]
         if len(hit):
             return float(hit["seconds"].iloc[0])
     return None
+
+
+def _priced_by_table(test: str, task: dict, clump: bool, fidelity: str) -> float | None:
+    """table_price for one run; a pile's scaled by its granules against the preset's fill (a
+    pile's steps do not depend much on its fill, its cost per step goes with the granules)."""
+    if test != "repose":
+        return table_price(test, clump, fidelity)
+    from ..benches.repose import FIDELITIES, fill_count
+
+    c = task["conditions"]
+    stiff = float(c.get("stiffness_scale", FIDELITIES[fidelity]["stiffness_scale"])) >= 0.1
+    price = table_price(test, clump, fidelity, stiff)
+    if price is None:
+        return None
+    n = (fill_count(float(c["fill_height_mm"]), float(c["cylinder_diameter_mm"])) if "fill_height_mm" in c
+         else int(c.get("n_granules", FIDELITIES[fidelity]["n_granules"])))
+    return price * n / FIDELITIES[fidelity]["n_granules"]
 
 
 def _card_is_clump(plan: Plan) -> bool:
@@ -62,17 +81,17 @@ def _card_is_clump(plan: Plan) -> bool:
     return not load_granule(plan.granule).is_sphere
 
 
-def plan_costs(plan: Plan, cache_dir=None) -> pd.DataFrame:
+def plan_costs(plan: Plan, cache_dir=None, calls=None) -> pd.DataFrame:
     """One row per test and effect ("none": the sphere model) of the plan's runs: runs, those
     `cache_dir` holds (cached), those still to run (to_run), the median time of the test's
     cached runs of the effect (seconds_per_run), the time the cached ones took
     (spent_core_seconds; with core_seconds, the diagnosis's cost from nothing), the estimated
     core-seconds of those to run (core_seconds: NaN where none of them could be priced), how
     many of them the shipped table priced for want of a cached peer (priced_by_table) and how
-    many neither could (unpriced)."""
+    many neither could (unpriced). `calls`: those of Plan.calls to price (default: all)."""
     card_clump = _card_is_clump(plan) or "shape" in plan.base_effects
     tasks = {}
-    for call in plan.calls():
+    for call in (plan.calls() if calls is None else calls):
         for task in sweep_plan(**plan.sweep_arguments(call)):
             tasks.setdefault(task["test"], {})[task["key"]] = task  # a run in two calls counts once
     rows = []
@@ -106,7 +125,7 @@ def plan_costs(plan: Plan, cache_dir=None) -> pd.DataFrame:
                 continue
             price = times_here.get((eff, _conditions(task["conditions"], names)), times_effect.get(eff))
             if price is None:
-                price = table_price(test, card_clump or "shape" in task["effects"], plan.fidelity)
+                price = _priced_by_table(test, task, card_clump or "shape" in task["effects"], plan.fidelity)
                 g["table"] += price is not None
             if price is None:
                 g["unpriced"] += 1

@@ -15,7 +15,7 @@ from ..effects import EFFECTS
 from ..pool import pool_for
 from ..study import STUDY_SWEEP_RANGES
 from ..synth import NOISE_SD, REPOSE_FIDELITY
-from . import stats
+from . import sequential, stats
 from .stats import LEVEL, TIE_MARGIN, Model, fit, heldout, lack_of_fit, pool, predictions, standardized
 from .surface import (CALIBRATION, DEFAULT_TESTS, SUPPORTED_TESTS, Plan, Surface, run_plan, simulated_conditions,
                       strength_nodes)
@@ -29,10 +29,13 @@ QUICK_SURFACE_DRAWS = 100
 # strength nodes, on this grid (no two nodes closer).
 REFINE_ROUNDS = 3
 REFINE_STEP = 0.01
+# How a costly test's runs are spent (zbgym.diagnosis.sequential): "sequential", candidate by
+# candidate while they can change the verdict, or "full", every candidate's at once.
+DESIGNS = ("sequential", "full")
 
 
 def check_inputs(table, effects=None, noise_sd=None, budget=None, quick=False, tests=None,
-                 fidelity=REPOSE_FIDELITY, material=None, granule=None):
+                 fidelity=REPOSE_FIDELITY, material=None, granule=None, sequential: bool = False):
     """(the tests diagnosed, tests left out, effects, noise s.d. per test, the plan): every
     input judged before any simulation. `tests`: those to diagnose (default: the file's, but
     repose only when named, for its cost); `material`: a card whose model (its parameters and
@@ -83,8 +86,10 @@ def check_inputs(table, effects=None, noise_sd=None, budget=None, quick=False, t
     data = {t: pool(t, rows, noise[t]) for t, rows in measured.items()}
     plan = Plan({t: simulated_conditions(t, data[t].conditions) for t in tests}, effects, quick, fidelity,
                 base_effects, base_parameters, granule)
-    if budget is not None and plan.runs() > budget:
-        raise ValueError(f"the diagnosis needs {plan.runs()} bench runs, more than --budget {budget}; "
+    first = plan.runs(plan.first_calls(sequential))
+    if budget is not None and first > budget:
+        raise ValueError(f"the diagnosis needs {first} bench runs{' in its first round' if first < plan.runs() else ''}, "
+                         f"more than --budget {budget}; "
                          f"raise the budget, use --quick ({Plan(plan.tests, effects, True, fidelity, base_effects, base_parameters).runs()} runs) "
                          f"or name fewer effects")
     return tests, skipped, effects, noise, data, plan
@@ -92,20 +97,38 @@ def check_inputs(table, effects=None, noise_sd=None, budget=None, quick=False, t
 
 def plan_diagnosis(table, effects=None, quick: bool = False, tests=None, fidelity: str = REPOSE_FIDELITY,
                    budget: int | None = None, cache_dir=None, workers: int = 1, material=None,
-                   noise_sd=None, granule=None, core_budget: float | None = None) -> dict:
+                   noise_sd=None, granule=None, core_budget: float | None = None,
+                   design: str = "sequential") -> dict:
     """What diagnose() with these arguments would simulate, simulating nothing: the inputs
     judged as diagnose() judges them, then its runs per test and effect, those `cache_dir`
     already holds and the estimated cost of the rest (zbgym.diagnosis.cost), as
-    {"tests", "effects", "quick", "costs" (a DataFrame), **totals}."""
+    {"tests", "effects", "quick", "costs" (a DataFrame), **totals}. The totals are the worst
+    case, every run of the plan; in the sequential design (a costly test among `tests`) the
+    costs' column `sequential` says which rows its first round makes ("first round") and which
+    only where their candidate can change the verdict ("if needed"), and `first_round` holds
+    the first round's totals: the design's cost lies between the two."""
     from .cost import check_core_budget, plan_costs, summary
 
+    if design not in DESIGNS:
+        raise ValueError(f"unknown design {design!r}; choose one of: {', '.join(DESIGNS)}")
+    is_sequential = design == "sequential"
     tests, skipped, effects, _, _, plan = check_inputs(table, effects, noise_sd, budget, quick, tests, fidelity,
-                                                       material, granule)
+                                                       material, granule, sequential=is_sequential)
+    is_sequential = is_sequential and bool(plan.costly_tests())
     costs = plan_costs(plan, cache_dir)
     totals = summary(costs, workers)
-    check_core_budget(totals, core_budget)
-    return {"tests": tests, "skipped_tests": skipped, "effects": list(effects), "quick": quick,
-            "costs": costs, **totals}
+    out = {"tests": tests, "skipped_tests": skipped, "effects": list(effects), "quick": quick,
+           "design": "sequential" if is_sequential else "full"}
+    if is_sequential:
+        costly = set(plan.costly_tests())
+        costs["sequential"] = ["if needed" if t in costly and e != "none" else "first round"
+                               for t, e in zip(costs["test"], costs["effect"])]
+        first = summary(costs[costs["sequential"] == "first round"], workers)
+        check_core_budget(first, core_budget)
+        out["first_round"] = first
+    else:
+        check_core_budget(totals, core_budget)
+    return {**out, "costs": costs, **totals}
 
 
 def verdict_notes(winner: dict | None, tests, quick: bool) -> list[str]:
@@ -144,7 +167,8 @@ def candidate_effects(effects=None) -> tuple:
 def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, noise_sd=None,
              budget: int | None = None, seed: int = 0, progress: bool | None = None,
              name: str = "the measurements", cache_dir=None, tests=None, fidelity: str = REPOSE_FIDELITY,
-             scheduler: str | None = None, material=None, granule=None, core_budget: float | None = None) -> dict:
+             scheduler: str | None = None, material=None, granule=None, core_budget: float | None = None,
+             design: str = "sequential") -> dict:
     """Diagnose a measurement table (zbgym.measurements); returns the result as a dict (and,
     with out_dir, writes report.md, figures and diagnosis.json there, its runs under
     out_dir/runs). `cache_dir` keeps the runs elsewhere: they depend only on the conditions,
@@ -155,46 +179,91 @@ def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, 
     Dask scheduler's address (tcp://HOST:PORT), to run the simulations on its cluster;
     `granule`: a granule card every run uses (zbgym.granule_card; the study's sphere by default);
     `budget` caps the bench runs and `core_budget` their price in core-seconds (zbgym.diagnosis.cost),
-    each refused before any run."""
+    each refused before any run (in the sequential design: its first round's, and each later
+    round stops the design where it would pass the budget);
+    `design`: how a costly test's runs are spent (DESIGNS; zbgym.diagnosis.sequential)."""
     t0 = time.perf_counter()
+    if design not in DESIGNS:
+        raise ValueError(f"unknown design {design!r}; choose one of: {', '.join(DESIGNS)}")
     tests, skipped, effects, noise, data, plan = check_inputs(table, effects, noise_sd, budget, quick, tests, fidelity,
-                                                              material, granule)
+                                                              material, granule, sequential=design == "sequential")
+    is_sequential = design == "sequential" and bool(plan.costly_tests())
+    cached = cache_dir if cache_dir is not None else (Path(out_dir) / "runs" if out_dir else None)
+    priced = 0.0  # core-seconds of the runs this diagnosis has had to make, as priced before each round
     if core_budget is not None:
         from .cost import check_core_budget, plan_costs, summary
 
-        cached = cache_dir if cache_dir is not None else (Path(out_dir) / "runs" if out_dir else None)
-        check_core_budget(summary(plan_costs(plan, cached), 1), core_budget)
+        first = summary(plan_costs(plan, cached, calls=plan.first_calls(is_sequential)), 1)
+        check_core_budget(first, core_budget)
+        priced = first["estimated_core_seconds"]
     # One pool for every batch of runs (spawned once; a scheduler is reached before any work).
     with pool_for(workers, scheduler) as pool:
         options = {"effects": list(effects), "quick": quick, "noise_sd": noise, "seed": seed, "tests": list(tests),
                    "fidelity": fidelity, **({"granule": plan.granule} if plan.granule is not None else {})}
         cache = _claim(out_dir, cache_dir, table, name, options, plan)
-        runs = run_plan(plan, pool, cache, progress)
-        surfaces, usable, notes = _surfaces(plan, runs, tests, effects, quick, cache)
-        sphere, sphere_fit, models, fits, threshold, boot, draws = screen(surfaces, data, usable, quick, seed)
+        calls = plan.first_calls(is_sequential)
+        runs = run_plan(plan, pool, cache, progress, calls=calls)
+        made = plan.runs(calls)
+        simulated, rounds, design_notes = [], [], []
+        while True:
+            surfaces, usable, notes = _surfaces(plan, runs, tests, effects, quick, cache,
+                                                simulated if is_sequential else None)
+            scr = sequential.screen(surfaces, data, usable, quick, seed, simulated if is_sequential else None)
+            nxt = scr.next_candidate() if is_sequential else None
+            rounds.append({"simulated": [e for e, f in zip(scr.effects, scr.simulated) if f],
+                           "threshold": scr.threshold, "open": scr.open_candidates(), "runs": made})
+            if nxt is None:
+                break
+            calls = list(plan.calls(tests=plan.costly_tests(), models=(nxt,)))
+            over = None
+            if budget is not None and made + plan.runs(calls) > budget:
+                over = f"its {plan.runs(calls)} runs would pass --budget {budget} runs ({made} made)"
+            if core_budget is not None:
+                from .cost import plan_costs
+
+                price = float(plan_costs(plan, cache, calls=calls)["core_seconds"].fillna(0.0).sum())
+                if priced + price > core_budget:
+                    over = (f"about {price:.0f} core-s would pass --budget {core_budget:g} core-s "
+                            f"({priced:.0f} priced so far)")
+                priced += price
+            if over:
+                design_notes.append(f"the sequential design stopped unsettled: simulating {nxt} in "
+                                    f"{', '.join(plan.costly_tests())}: {over}; {', '.join(scr.open_candidates())} "
+                                    "could still change the verdict, and the verdict is read without them")
+                break
+            new = run_plan(plan, pool, cache, progress, calls=calls)
+            for t, df in new.items():
+                runs[t] = pd.concat([runs[t], df], ignore_index=True)
+            made += plan.runs(calls)
+            simulated.append(nxt)
+        sphere, sphere_fit, threshold, boot, draws = scr.sphere, scr.sphere_fit, scr.threshold, scr.boot, scr.draws
         numerical = sphere.numerical
 
         before = _assess(sphere, sphere_fit, data, fitted=1)
         sphere_heldout = heldout(sphere, data)
         gap0 = _rms([z for *_, z, _ in sphere_heldout]) if sphere_heldout else None
         ranking = []
-        for k, (m, f) in enumerate(zip(models, fits)):
-            lr = 2 * (f.loglik - sphere_fit.loglik)
-            ranking.append({"effect": m.effect, "statistic": lr, "p_value": float((boot[k] >= lr).mean()),
-                            **_scored(m, f, data, before, gap0)})
+        for k, (e, m, f) in enumerate(zip(scr.effects, scr.models, scr.fits)):
+            lr = float(scr.statistics[k])
+            if scr.simulated[k]:
+                ranking.append({"effect": e, "statistic": lr, "p_value": float((boot[k] >= lr).mean()),
+                                "simulated_in_every_test": True, **_scored(m, f, data, before, gap0)})
+            else:
+                ranking.append(_bounded_entry(e, lr, m, f, scr.costly))
         ranking.sort(key=lambda r: -r["statistic"])
         # The family-wise p of the largest statistic: the share of bootstrap draws whose largest
         # statistic over all candidates reaches it. Under the sphere model about a share `level`
         # of files lie at or below any level (with an atom at 1 where no candidate beats the
         # sphere), which a study of none files checks (scripts/blind_diagnosis.py --none-share 1).
         p_any = p_value_any(boot, ranking[0]["statistic"]) if ranking else None
-        winner = next((r for r in ranking if r["statistic"] > threshold and r["heldout_better"] is not False), None)
+        winner = next((r for r in ranking if r["simulated_in_every_test"] and r["statistic"] > threshold
+                       and r["heldout_better"] is not False), None)
         refinement_runs = 0
         if winner is not None:
             refinement_runs = _refine_winner(winner, plan, runs, data, numerical, pool, cache, progress, quick, seed,
                                              sphere_fit, before, gap0, notes)
         ties = _ties(winner, ranking, threshold, sphere, sphere_fit, data, plan) if winner else []
-        notes += verdict_notes(winner, tests, quick)
+        notes += design_notes + verdict_notes(winner, tests, quick)
         after = winner["after"] if winner else before
         result = {
             "file": name,
@@ -209,7 +278,9 @@ def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, 
             "where": before,
             "after": after,
             "tests": tests, "skipped_tests": skipped, "effects": list(effects), "notes": notes,
-            "noise_sd": noise, "quick": quick, "runs": plan.runs() + refinement_runs, "fidelity": fidelity,
+            "noise_sd": noise, "quick": quick, "runs": made + refinement_runs, "fidelity": fidelity,
+            "design": "sequential" if is_sequential else "full", "rounds": rounds,
+            "settled": not rounds[-1]["open"], "runs_full_design": plan.runs(),
             "base": {"effects": plan.base_effects, "parameters": plan.base_parameters},
             "calibrated": {t: CALIBRATION[t].parameter for t in tests},
         }
@@ -219,6 +290,18 @@ def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, 
 
             write_report(result, out_dir, sphere, sphere_fit, winner, data, plan)
         return result
+
+
+def _bounded_entry(effect: str, bound: float, m, f, costly) -> dict:
+    """The ranking entry of a candidate the sequential design did not simulate in the costly
+    tests: its statistic is the bound (at most this), its strength the cheap tests' (if any)."""
+    return {"effect": effect, "statistic": bound, "statistic_is_bound": True, "p_value": None,
+            "simulated_in_every_test": False, "not_simulated_in": list(costly),
+            "heldout_gap": None, "heldout_better": None, "gap_reduction": None,
+            "strength": f.strength if f is not None else None,
+            "strength_interval": list(f.interval) if f is not None else None,
+            "physical": ({EFFECTS[effect].parameter: EFFECTS[effect].physical(f.strength)} if f is not None else {}),
+            "nested": EFFECTS[effect].nested}
 
 
 def _claim(out_dir, cache_dir, table, name: str, options: dict, plan: Plan):
@@ -241,11 +324,16 @@ def _claim(out_dir, cache_dir, table, name: str, options: dict, plan: Plan):
     return cache
 
 
-def _surfaces(plan: Plan, runs: dict, tests, effects, quick: bool, cache):
+def _surfaces(plan: Plan, runs: dict, tests, effects, quick: bool, cache, simulated=None):
     """Every model's surface per test; the candidates whose every surface is usable, and a
-    note for each left out. The sphere's surfaces must all be usable."""
+    note for each left out. The sphere's surfaces must all be usable. `simulated`: the
+    candidates simulated in the costly tests so far (None: all); the others have surfaces of
+    the cheap tests only."""
+    def wanted(e, t):
+        return e == "none" or simulated is None or not CALIBRATION[t].costly or e in simulated
+
     surfaces = {e: {t: Surface(t, e, runs[t], plan.bench_conditions(t), quick, base_effects=plan.base_effects,
-                               base_parameters=plan.base_parameters) for t in tests}
+                               base_parameters=plan.base_parameters) for t in tests if wanted(e, t)}
                 for e in ("none", *effects)}
     bad = [t for t, s in surfaces["none"].items() if not s.usable]
     if bad:
@@ -290,18 +378,12 @@ def _refine_winner(winner: dict, plan: Plan, runs: dict, data: dict, numerical: 
 
 
 def screen(surfaces: dict, data: dict, effects, quick: bool, seed: int):
-    """The screening: the sphere and every candidate fitted on the data, and the bootstrap of
-    the largest statistic under the fitted sphere. Returns (sphere, its fit, models, fits,
-    threshold, bootstrap statistics (candidates, draws), draws)."""
-    sphere = Model.build("none", surfaces["none"], data)
-    sphere_fit = fit(sphere)
-    numerical = sphere.numerical  # every candidate carries the sphere's interpolation error
-    models = [Model.build(e, surfaces[e], data, numerical) for e in effects]
-    fits = [fit(m) for m in models]
-    draws = QUICK_BOOTSTRAP_DRAWS if quick else BOOTSTRAP_DRAWS
-    threshold, boot = stats.bootstrap_threshold(sphere, sphere_fit, models, data, draws,
-                                                np.random.default_rng([seed, 3]))
-    return sphere, sphere_fit, models, fits, threshold, boot, draws
+    """The screening with every candidate simulated in every test (sequential.screen): the
+    sphere and every candidate fitted on the data, and the bootstrap of the largest statistic
+    under the fitted sphere. Returns (sphere, its fit, models, fits, threshold, bootstrap
+    statistics (candidates, draws), draws)."""
+    s = sequential.screen(surfaces, data, effects, quick, seed)
+    return s.sphere, s.sphere_fit, s.models, s.fits, s.threshold, s.boot, s.draws
 
 
 def p_value_any(boot, statistic: float) -> float:
@@ -360,7 +442,7 @@ def _refine_strength(m: Model, f, plan: Plan, runs: dict, data: dict, numerical:
                         if t in cheap else m.surfaces[t]) for t in data}
         if not all(s.usable for s in surfaces.values()):
             break  # a refinement run failed: keep the last usable surfaces
-        m = Model.build(m.effect, surfaces, data, numerical)
+        m = Model.build(m.effect, surfaces, data, numerical, m.scatter)
         f = fit(m)
     return m, f, sorted(added), n_runs
 
@@ -422,6 +504,11 @@ def _ties(winner, ranking, threshold, sphere, sphere_fit, data, plan) -> list[di
     wm, wf = winner["_model"], winner["_fit"]
     for r in ranking:
         if r is winner or r["statistic"] <= threshold or winner["statistic"] - r["statistic"] >= TIE_MARGIN:
+            continue
+        if not r["simulated_in_every_test"]:
+            out.append({"effects": [winner["effect"], r["effect"]], "statistic_difference": None,
+                        "not_simulated_in": r["not_simulated_in"], "signature_cosine": None,
+                        "separating_condition": None})
             continue
         m, f = r["_model"], r["_fit"]
         dev_w, dev_r, best = [], [], None

@@ -143,9 +143,16 @@ def markdown(result, figures) -> str:
               "| effect | statistic | bootstrap p | held-out gap | gap reduction | strength [95 % interval] |",
               "|---|---|---|---|---|---|"]
     for r in result["ranking"]:
-        lines.append(f"| {r['effect']}{'' if r['nested'] else ' (not nested)'} | {r['statistic']:.1f} | "
-                     f"{r['p_value']:.3f} | {_f(r['heldout_gap'])} | {r['gap_reduction']:.0%} | "
-                     f"{r['strength']:.2f} [{r['strength_interval'][0]:.2f}, {r['strength_interval'][1]:.2f}] |")
+        bound = r.get("statistic_is_bound")
+        strength = ("n/a" if r["strength"] is None else
+                    f"{r['strength']:.2f} [{r['strength_interval'][0]:.2f}, {r['strength_interval'][1]:.2f}]"
+                    + (f" (from {', '.join(t for t in result['tests'] if t not in r['not_simulated_in'])})"
+                       if bound else ""))
+        lines.append(f"| {r['effect']}{'' if r['nested'] else ' (not nested)'} | "
+                     f"{'at most ' if bound else ''}{r['statistic']:.1f} | {_f(r['p_value'], '.3f')} | "
+                     f"{_f(r['heldout_gap'])} | {_f(r['gap_reduction'], '.0%')} | {strength} |")
+    if result.get("design") == "sequential":
+        lines += ["", _sequential_lines(result)]
     won = next((r for r in result["ranking"] if r["effect"] == result["verdict"]), None)
     if won and won.get("strength_nodes_added"):
         lines += ["", f"{won['effect']}'s strength and interval are read from its surfaces with strength nodes "
@@ -160,6 +167,11 @@ def markdown(result, figures) -> str:
                       f"likelihood's interval [{lo:.2f}, {hi:.2f}]."]
     for tie in result["ties"]:
         s = tie["separating_condition"]
+        if s is None:  # a candidate the sequential design did not simulate in every test
+            lines += ["", f"Possible tie: {tie['effects'][1]} was not simulated in {', '.join(tie['not_simulated_in'])}, "
+                          f"and its bound comes within the tie margin of {tie['effects'][0]}'s statistic "
+                          f"(`--design full` simulates it)."]
+            continue
         lines += ["", f"Tie: {tie['effects'][0]} and {tie['effects'][1]} explain the data about equally well "
                       f"(statistics {tie['statistic_difference']:.1f} apart, signatures' cosine "
                       f"{tie['signature_cosine']:.2f}); {s['test']} at {_cond(s['condition'])} would separate "
@@ -180,6 +192,21 @@ def markdown(result, figures) -> str:
     if result["notes"]:
         lines += ["", "Notes:"] + [f"- {n}" for n in result["notes"]]
     return "\n".join(lines) + "\n"
+
+
+def _sequential_lines(result) -> str:
+    """The sequential design's rounds in words (zbgym.diagnosis.sequential)."""
+    costly = sorted({t for r in result["ranking"] for t in r.get("not_simulated_in", [])}) or \
+        [t for t in result["tests"] if CALIBRATION[t].costly]
+    parts = []
+    for k, r in enumerate(result["rounds"]):
+        who = ", ".join(["the sphere"] + r["simulated"])
+        parts.append(f"round {k + 1}: {who} simulated in {', '.join(costly)}, threshold {r['threshold']:.2f}, "
+                     f"{r['runs']} runs so far, " + (f"open: {', '.join(r['open'])}" if r["open"] else "settled"))
+    return ("Sequential design (`--design full` simulates every candidate in every test): a candidate not "
+            f"simulated in {', '.join(costly)} enters by its bound, the most its statistic could be whatever those "
+            "runs showed, and the threshold is the bootstrap's for the rule as run (docs/diagnosis.md). "
+            + "; ".join(parts) + f". {result['runs']} runs against the full design's {result['runs_full_design']}.")
 
 
 def _cond(c):

@@ -158,6 +158,37 @@ class SummedTerms:
         return out.reshape((-1, *self.grid)) + self.const
 
 
+@dataclass(frozen=True)
+class Scatter:
+    """A run-to-run scatter that every model of a test shares (the sphere's, pooled over its
+    parameter nodes: Scatter.of), in place of each model's own: per simulated condition the
+    s.d., the runs per node K (the simulated mean's variance is sd^2 / K) and the excess
+    kurtosis. With it the spread of the repeats weighs alike in every model, so a model's
+    likelihood of a test is at most the saturated one (saturated()), which bounds what that
+    test can add to a statistic before its runs are made (zbgym.diagnosis.sequential)."""
+
+    sd: np.ndarray
+    k: int
+    kurtosis: float = 0.0
+
+    @classmethod
+    def of(cls, surface) -> "Scatter":
+        """The scatter of a surface's strength-0 (or lowest) node: per condition, its node s.d.
+        (pooled over the parameter's nodes where the test pools its scatter)."""
+        sd = np.asarray(surface.node_sd)[:, :, 0]
+        count = np.asarray(surface.node_count)[:, :, 0]
+        dof = np.maximum(count - 1, 0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            pooled = np.sqrt((dof * sd**2).sum(axis=1) / dof.sum(axis=1))
+        return cls(np.nan_to_num(pooled), max(1, int(np.asarray(surface.node_count).max())), float(surface.kurtosis))
+
+    def applied(self, mean):
+        """(sd, variance of the simulated mean) broadcast to `mean`'s shape (conditions, ...)."""
+        shape = (-1,) + (1,) * (np.ndim(mean) - 1)
+        sd = np.broadcast_to(self.sd.reshape(shape), np.shape(mean)).copy()
+        return sd, sd**2 / self.k
+
+
 @dataclass
 class Model:
     """One candidate (the sphere, or an effect) evaluated on the fine grid for every test."""
@@ -170,23 +201,30 @@ class Model:
     surfaces: dict = field(default_factory=dict)
     numerical: dict = field(default_factory=dict)  # test -> variance per condition, shared by all models
     kurtosis: dict = field(default_factory=dict)  # test -> excess kurtosis of the model's scatter
+    scatter: dict = field(default_factory=dict)  # test -> Scatter shared by all models (else its own)
 
     @classmethod
-    def build(cls, effect, surfaces: dict, data: dict[str, TestData], numerical: dict | None = None):
+    def build(cls, effect, surfaces: dict, data: dict[str, TestData], numerical: dict | None = None,
+              scatter: dict | None = None):
         """`numerical`: per test, the interpolation variance per simulated condition that every
-        candidate carries alike (the sphere's; default: this model's own)."""
+        candidate carries alike (the sphere's; default: this model's own); `scatter`: per test,
+        a run-to-run scatter every model shares (Scatter; the tests not in it keep each
+        model's own)."""
         any_s = next(iter(surfaces.values()))
         lo, hi = any_s.strength_range()
         strengths = np.array([0.0]) if effect == "none" else np.linspace(lo, hi, STRENGTH_POINTS)
         numerical = numerical or {t: s.numerical_variance() for t, s in surfaces.items()}
+        scatter = {t: c for t, c in (scatter or {}).items() if t in surfaces}
         theta, pred, terms = {}, {}, {}
-        kurtosis = {test: s.kurtosis for test, s in surfaces.items()}
+        kurtosis = {test: (scatter[test].kurtosis if test in scatter else s.kurtosis) for test, s in surfaces.items()}
         for test, s in surfaces.items():
             theta[test] = np.linspace(s.theta_nodes[0], s.theta_nodes[-1], THETA_POINTS)
             mean, sd, mean_var = s.evaluate(theta[test], strengths)
+            if test in scatter:
+                sd, mean_var = scatter[test].applied(mean)
             pred[test] = (mean, sd, mean_var + numerical[test][:, None, None])
             terms[test] = condition_terms(data[test], *pred[test], kurtosis=kurtosis[test])
-        return cls(effect, theta, strengths, pred, terms, dict(surfaces), numerical, kurtosis)
+        return cls(effect, theta, strengths, pred, terms, dict(surfaces), numerical, kurtosis, scatter)
 
 
 def refine(values, axis):
@@ -296,7 +334,7 @@ def surface_interval(model: Model, f: Fit, data: dict, draws: int, rng):
     for _ in range(draws):
         surfaces = {t: s.resampled(rng) for t, s in model.surfaces.items()}
         if all(s.usable for s in surfaces.values()):
-            found.append(fit(Model.build(model.effect, surfaces, data, model.numerical)).strength)
+            found.append(fit(Model.build(model.effect, surfaces, data, model.numerical, model.scatter)).strength)
     found = np.array(found)
     if not len(found):
         return f.interval, found
@@ -310,7 +348,27 @@ def surface_interval(model: Model, f: Fit, data: dict, draws: int, rng):
 def evaluate(model: Model, test: str, theta: float, strength: float):
     """(mean, sd, variance of the mean) at every simulated condition of `test`."""
     mean, sd, mean_var = model.surfaces[test].evaluate(np.array([theta]), np.array([strength]))
+    if test in model.scatter:
+        sd, mean_var = model.scatter[test].applied(mean)
     return mean[:, 0, 0], sd[:, 0, 0], mean_var[:, 0, 0] + model.numerical[test]
+
+
+def saturated(data: TestData, sd, mean_var, kurtosis: float = 0.0, ybar=None, s2=None):
+    """The log-likelihood of a test's data under a model whose mean at every measured
+    condition is the measured mean, with the run-to-run s.d. `sd` and the simulated mean's
+    variance `mean_var` given per simulated condition: the most any model with that scatter can
+    reach (its mean term is at its peak, its spread term is the model's own). With bootstrap
+    data ybar, s2 of shape (B, conditions): one value per draw."""
+    m = data.m
+    sd, mean_var = np.asarray(sd)[:m], np.asarray(mean_var)[:m]
+    cube = lambda a: a[:, None, None]  # noqa: E731
+    if ybar is None:
+        return float(condition_terms(data, cube(data.ybar), cube(sd), cube(mean_var), kurtosis=kurtosis).sum())
+    # condition_terms at a mean of 0, with the mean's squared error added back: the terms at
+    # mean = ybar, draw by draw.
+    terms = condition_terms(data, cube(np.zeros(m)), cube(sd), cube(mean_var), ybar=ybar, s2=s2, kurtosis=kurtosis)
+    var_mean = (data.noise_sd**2 + sd**2) / data.n + mean_var
+    return terms[..., 0, 0].sum(axis=-1) + (np.square(ybar) / (2 * var_mean)).sum(axis=-1)
 
 
 def predictions(model: Model, f: Fit, test: str):
@@ -324,10 +382,31 @@ def standardized(data: TestData, mean, sd, mean_var):
     return (data.ybar - mean[:m]) / np.sqrt(var)
 
 
-def bootstrap_threshold(sphere: Model, sphere_fit: Fit, models: list[Model], data: dict, draws: int, rng):
+def saturated_of(model: Model, test: str, data: TestData, ybar=None, s2=None):
+    """saturated() of a test whose scatter the models share (model.scatter[test]), with the
+    numerical variance they all carry: the most any model's log-likelihood of it can be."""
+    c = model.scatter[test]
+    return saturated(data, c.sd, c.sd**2 / c.k + model.numerical[test], c.kurtosis, ybar, s2)
+
+
+def bound_statistic(sphere_fit: Fit, cheap_fit: Fit | None, saturated_total: float) -> float:
+    """The most a candidate's statistic can be once the tests it has not been simulated in are
+    (zbgym.diagnosis.sequential): its best log-likelihood of the tests it has (cheap_fit; None:
+    none) plus the saturated log-likelihood of the others, against the sphere's fit of all."""
+    return 2 * ((cheap_fit.loglik if cheap_fit is not None else 0.0) + saturated_total - sphere_fit.loglik)
+
+
+def bootstrap_threshold(sphere: Model, sphere_fit: Fit, models: list[Model], data: dict, draws: int, rng,
+                        bounded=(), unsimulated=()):
     """The LEVEL quantile of the largest likelihood-ratio statistic over all candidates on
     data drawn from the fitted sphere model (so the false-alarm rate holds for all at once),
-    and each candidate's bootstrap p-value is computed from the same draws."""
+    and each candidate's bootstrap p-value is computed from the same draws.
+
+    `bounded`: candidates not yet simulated in the tests `unsimulated` (whose scatter the
+    models share), each as its model of the other tests (None: it has none); each enters
+    the largest statistic by its bound (bound_statistic) draw by draw, which is at least its
+    statistic would be, so the threshold is at least the one with every candidate simulated.
+    Returns (threshold, statistics (models then bounded, draws))."""
     ybar, s2 = {}, {}
     for test, d in data.items():
         mean, sd, mean_var = predictions(sphere, sphere_fit, test)
@@ -339,17 +418,23 @@ def bootstrap_threshold(sphere: Model, sphere_fit: Fit, models: list[Model], dat
         s2[test] = np.where(d.has_s, v * rng.chisquare(dof, size=(draws, d.m)) / dof, np.nan)
 
     def total(model):
-        summed = {t: SummedTerms(data[t], *model.pred[t], model.kurtosis.get(t, 0.0)) for t in data}
+        if model is None:
+            return np.zeros(draws)
+        summed = {t: SummedTerms(data[t], *model.pred[t], model.kurtosis.get(t, 0.0)) for t in model.pred}
         out = []
         for a in range(0, draws, BOOTSTRAP_CHUNK):
             part = slice(a, min(draws, a + BOOTSTRAP_CHUNK))
             # profile(), with each test's conditions summed as matrix products
-            tot = sum(refine(summed[t](ybar[t][part], s2[t][part]), axis=-2)[0] for t in data)
+            tot = sum(refine(summed[t](ybar[t][part], s2[t][part]), axis=-2)[0] for t in model.pred)
             out.append(refine(tot, axis=-1)[0])
         return np.concatenate(out)
 
     base = total(sphere)
-    stats = np.array([2 * (total(m) - base) for m in models])  # (models, draws)
+    stats = [2 * (total(m) - base) for m in models]
+    if bounded:
+        sat = sum(saturated_of(sphere, t, data[t], ybar[t], s2[t]) for t in unsimulated)
+        stats += [2 * (total(m) + sat - base) for m in bounded]
+    stats = np.array(stats).reshape(len(stats), draws)  # (candidates, draws)
     return float(np.quantile(stats.max(axis=0), LEVEL)), stats
 
 

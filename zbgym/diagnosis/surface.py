@@ -216,17 +216,34 @@ class Plan:
     def bench_conditions(self, test: str) -> list[dict]:
         return [bench_conditions(test, c, self.fidelity) for c in self.tests[test]]
 
-    def calls(self):
-        """(test, parameter sets, effect sets, seeds) of every sweep call."""
+    def calls(self, tests=None, models=None):
+        """(test, parameter sets, effect sets, seeds) of every sweep call; of `tests` and of the
+        models `models` ("none": the sphere) only, where given."""
         for test in self.tests:
+            if tests is not None and test not in tests:
+                continue
             params = self._parameter_sets(test)
             groups = {}
             for effect in ("none", *self.effects):
+                if models is not None and effect not in models:
+                    continue
                 sets = ([self._effect_set()] if effect == "none" else
                         [self._effect_set(effect, s) for s in strength_nodes(effect, self.quick, test)])
                 groups.setdefault(self.runs_per_node(effect, test), []).extend(sets)
             for k, sets in groups.items():
                 yield test, params, sets, self.seeds(test, k)
+
+    def costly_tests(self) -> list[str]:
+        return [t for t in self.tests if CALIBRATION[t].costly]
+
+    def first_calls(self, sequential: bool):
+        """The calls of a diagnosis's first round: every call, or in the sequential design
+        (zbgym.diagnosis.sequential) every candidate's cheap tests and the sphere's costly ones."""
+        costly = self.costly_tests()
+        if not sequential or not costly:
+            return list(self.calls())
+        return (list(self.calls(tests=[t for t in self.tests if t not in costly]))
+                + list(self.calls(tests=costly, models=("none",))))
 
     def refinement_calls(self, effect: str, strengths):
         """The sweep calls that add `strengths` to an effect's grid in the tests whose runs

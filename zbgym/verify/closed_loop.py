@@ -91,7 +91,7 @@ def write_case_file(case: dict, path: Path, seed: int, workers, one: bool = Fals
     parts = [synthesize(effects, SINGLE, conditions=conditions, repeats=5, seed=synth_seed,
                         parameters=case["parameters"], workers=workers, progress=False),
              synthesize(effects, ("repose",), conditions=conditions, repeats=REPOSE_REPEATS, seed=synth_seed,
-                        parameters=case["parameters"], workers=workers, progress=False)]
+                        parameters=case["parameters"], workers=workers, progress=False, fidelity="fast")]
     path.parent.mkdir(parents=True, exist_ok=True)
     write_measurements(pd.concat(parts, ignore_index=True), path)
     return path
