@@ -2,7 +2,7 @@
 strengths, written by zbgym synth, diagnosed without being told (zbgym.diagnosis.blind).
 
     python scripts/blind_diagnosis.py [--cases 40] [--seed 0] [--tests drop,roll] [--full] [--none-share 0.25]
-        [--repose-diameters D1,D2,...] [--workers 2 | --scheduler ADDRESS] [--scratch DIR] [--rescore] [--json]
+        [--repose-diameters D1,D2,...] [--repose-fill MM] [--effects LIST] [--fidelity paper|fast] [--workers 2 | --scheduler ADDRESS] [--scratch DIR] [--rescore] [--json]
 
 Prints the confusion matrix, the detection threshold in strength per effect, the share named
 right above it, the false-alarm rate on none cases and the median gap reduction where the
@@ -19,6 +19,7 @@ import json
 import sys
 import tempfile
 
+from zbgym.diagnosis import candidate_effects
 from zbgym.diagnosis.blind import NONE_SHARE, blind_study, study_conditions
 from zbgym.pool import WorkerPool
 
@@ -32,6 +33,9 @@ def main(argv=None):
                     help="the chance that a case is none (default %(default)s; 1: a study of the false alarms)")
     ap.add_argument("--full", action="store_true", help="the diagnosis's full grids (default: --quick)")
     ap.add_argument("--repose-diameters", default=None, metavar="D1,D2,...")
+    ap.add_argument("--repose-fill", type=float, default=None, metavar="MM",
+                    help="the repose's fill height (default synth's for the fidelity)")
+    ap.add_argument("--effects", default=None, metavar="E1,E2,...", help="the candidates (default: every effect)")
     ap.add_argument("--fidelity", default="paper", choices=("paper", "fast"),
                     help="the repose's numerics, for the files and the diagnosis (default %(default)s)")
     ap.add_argument("--workers", type=int, default=2)
@@ -50,9 +54,11 @@ def main(argv=None):
         return 2
     tests = tuple(a.tests.split(","))
     try:
-        conditions = study_conditions(tests, a.repose_diameters.split(",") if a.repose_diameters else None)
+        conditions = study_conditions(tests, a.repose_diameters.split(",") if a.repose_diameters else None,
+                                      a.repose_fill)
+        candidates = candidate_effects(a.effects.split(",") if a.effects else None)
     except ValueError as err:
-        print(f"error: --repose-diameters: {err}", file=sys.stderr)
+        print(f"error: {err}", file=sys.stderr)
         return 2
     try:
         pool = WorkerPool(a.workers, a.scheduler)
@@ -62,9 +68,10 @@ def main(argv=None):
     with pool, tempfile.TemporaryDirectory(prefix="zbgym-blind-") as tmp:
         results, summary = blind_study(a.cases, a.seed, tests, quick=not a.full, workers=pool,
                                        scratch=a.scratch or tmp, progress=True, conditions=conditions,
-                                       rescore=a.rescore, none_share=a.none_share, fidelity=a.fidelity)
+                                       rescore=a.rescore, none_share=a.none_share, fidelity=a.fidelity,
+                                       candidates=candidates)
     summary.update({"tests": a.tests, "seed": a.seed, "none_share": a.none_share, "quick": not a.full, "repose_diameters": a.repose_diameters,
-                    "fidelity": a.fidelity})
+                    "repose_fill_mm": a.repose_fill, "fidelity": a.fidelity, "effects": list(candidates)})
     print(results[["case", "truth", "strength", "verdict", "right", "strength_found", "gap_reduction"]]
           .to_string(index=False, float_format=lambda x: f"{x:.2f}"))
     print("\nconfusion (rows: truth, columns: verdict):")

@@ -187,6 +187,11 @@ def test_a_diagnosis_on_a_dask_cluster_gives_the_local_result(tmp_path):
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                                   dashboard_address=None) as cluster:
         remote = diagnose(table, scheduler=cluster.scheduler_address, cache_dir=tmp_path / "dask", **kw)
+        from zbgym.pool import WorkerPool
+
+        with WorkerPool(scheduler=cluster.scheduler_address) as pool:
+            assert pool.slots == 2  # a sequential round is sized to the cluster's worker threads
+    assert WorkerPool(3).slots == 3
     assert local["verdict"] == remote["verdict"] == "air_drag"
     for key in ("statistic", "strength", "strength_interval", "strength_nodes_added"):
         assert remote["ranking"][0][key] == local["ranking"][0][key]

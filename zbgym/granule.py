@@ -149,7 +149,9 @@ class Granule:
         if self.size_sd == 0.0:
             return np.full(n, self.diameter)
         s2 = math.log1p(self.size_sd**2)
-        return self.diameter * np.exp(rng.normal(-0.5 * s2, math.sqrt(s2), size=n))
+        # math.exp per draw, not np.exp: numpy's vectorised exp differs in the last bit between
+        # CPUs (its AVX-512 and AVX2 kernels), and the same seed must give the same granules.
+        return self.diameter * np.array([math.exp(x) for x in rng.normal(-0.5 * s2, math.sqrt(s2), size=n)])
 
     def mean_volume(self) -> float:
         """Mean volume of a granule (m^3): for log-normal diameters of mean d and relative

@@ -93,6 +93,14 @@ class WorkerPool:
                 raise ValueError(f"cannot reach the Dask scheduler at {scheduler}: {err}") from None
 
     @property
+    def slots(self) -> int:
+        """Runs the pool makes at once: its local processes, or the cluster's worker threads."""
+        if self._client is not None:
+            workers = self._client.scheduler_info().get("workers", {})
+            return max(1, sum(int(w.get("nthreads", 1)) for w in workers.values()))
+        return self.workers
+
+    @property
     def description(self) -> str:
         if self._client is not None:
             n = len(self._client.scheduler_info().get("workers", {}))

@@ -214,7 +214,10 @@ class BodyForces:
 
     def drag_factor(self, mass: np.ndarray, density: np.ndarray) -> np.ndarray:
         """1/2 rho C_d A per body (kg/m), A = pi r_eq^2 of the volume-equivalent sphere."""
-        r_eq = np.cbrt(3.0 * np.asarray(mass) / (4.0 * math.pi * np.asarray(density)))
+        v = 3.0 * np.asarray(mass, dtype=float) / (4.0 * math.pi * np.asarray(density, dtype=float))
+        # math.cbrt per body, not np.cbrt: numpy's vectorised cbrt differs in the last bit between
+        # CPUs (its AVX-512 and AVX2 kernels), which a drag then carries into every trajectory.
+        r_eq = np.array([math.cbrt(x) for x in v.ravel()]).reshape(v.shape)
         return 0.5 * self.air_density * self.drag_coefficient * math.pi * r_eq**2
 
 

@@ -35,17 +35,20 @@ CASE_COLUMNS = ("case", "truth", "strength", "verdict", "right", "statistic", "t
                 "synth_seed", "p_value_any")
 
 
-def study_conditions(tests, repose_diameters=None) -> list[tuple[str, dict]]:
+def study_conditions(tests, repose_diameters=None, repose_fill_mm=None) -> list[tuple[str, dict]]:
     """The conditions of every case's file: synth's defaults, except the repose's cylinder
-    diameters when given (each filled to synth's default height). A repose surface is built at
-    each diameter, so fewer diameters cost fewer runs."""
+    diameters when given, each filled to `repose_fill_mm` (default synth's height for the
+    fidelity). A repose surface is built at each diameter, so fewer diameters cost fewer runs."""
     conditions = [(t, c) for t in tests if t != "repose" for c in DEFAULT_CONDITIONS[t]]
     if "repose" in tests:
         diameters = ([c["cylinder_diameter_mm"] for c in DEFAULT_CONDITIONS["repose"]] if repose_diameters is None
                      else [float(d) for d in repose_diameters])
         if not diameters or min(diameters) <= 0:
             raise ValueError(f"repose cylinder diameters must be positive, got {list(repose_diameters)}")
-        conditions += [("repose", {"cylinder_diameter_mm": d}) for d in diameters]
+        if repose_fill_mm is not None and not float(repose_fill_mm) > 0:
+            raise ValueError(f"the repose's fill height must be positive, got {repose_fill_mm}")
+        fill = {} if repose_fill_mm is None else {"fill_height_mm": float(repose_fill_mm)}
+        conditions += [("repose", {"cylinder_diameter_mm": d, **fill}) for d in diameters]
     return conditions
 
 
@@ -81,7 +84,7 @@ def case_seed(case: dict, seed: int) -> int:
 
 
 def run_case(case: dict, tests, quick: bool, workers, cache_dir, seed: int, conditions=None,
-             synth_seed: int | None = None, files=None, fidelity: str = REPOSE_FIDELITY) -> dict:
+             synth_seed: int | None = None, files=None, fidelity: str = REPOSE_FIDELITY, candidates=None) -> dict:
     """Write the case's file with zbgym synth (`conditions`: synth's, default its defaults)
     and diagnose it without telling; `synth_seed` defaults to case_seed's. With
     `files` (a folder) the file is kept there and read back on a rerun instead of written
@@ -91,7 +94,7 @@ def run_case(case: dict, tests, quick: bool, workers, cache_dir, seed: int, cond
     synth_seed = case_seed(case, seed) if synth_seed is None else synth_seed
     path = None if files is None else case_file(files, case, tests, synth_seed, conditions, fidelity)
     if path is not None and path.exists():
-        return {**score(case, load_measurements(path), tests, quick, workers, cache_dir, fidelity=fidelity),
+        return {**score(case, load_measurements(path), tests, quick, workers, cache_dir, candidates, fidelity),
                 "synth_seed": synth_seed}
     try:
         table = synthesize(effects, tests, conditions=conditions, repeats=5, seed=synth_seed, workers=workers,
@@ -103,7 +106,7 @@ def run_case(case: dict, tests, quick: bool, workers, cache_dir, seed: int, cond
         path.parent.mkdir(parents=True, exist_ok=True)
         write_measurements(table, path)
         table = load_measurements(path)  # diagnosed as read back, as a rerun will
-    return {**score(case, table, tests, quick, workers, cache_dir, fidelity=fidelity), "synth_seed": synth_seed}
+    return {**score(case, table, tests, quick, workers, cache_dir, candidates, fidelity), "synth_seed": synth_seed}
 
 
 def score(case: dict, table, tests, quick: bool, workers, cache_dir, candidates=None,
@@ -304,13 +307,16 @@ def _keep_row(out: Path, row: dict):
 
 def blind_study(cases: int, seed: int = 0, tests=("drop", "roll"), quick: bool = True, workers=1,
                 scratch=None, progress: bool = True, conditions=None, rescore: bool = False,
-                none_share: float = NONE_SHARE, fidelity: str = REPOSE_FIDELITY) -> tuple[pd.DataFrame, dict]:
+                none_share: float = NONE_SHARE, fidelity: str = REPOSE_FIDELITY,
+                candidates=None) -> tuple[pd.DataFrame, dict]:
     """Run the blind check; with `scratch`, every finished case is kept in scratch/cases.csv
     (a rerun resumes), its file in scratch/files and the runs in scratch/runs. `rescore`
     diagnoses every case again (from its kept file, where there is one) instead of resuming.
     `conditions` (study_conditions) are the files' conditions, synth's defaults when None;
-    `none_share` the chance that a case is none (draw_cases); `fidelity` the repose's numerics."""
-    plan = draw_cases(cases, seed, none_share=none_share)
+    `none_share` the chance that a case is none (draw_cases); `fidelity` the repose's numerics;
+    `candidates` the effects diagnosed and drawn (default every effect)."""
+    candidates = candidate_effects(candidates)
+    plan = draw_cases(cases, seed, effects=candidates, none_share=none_share)
     done = {}
     out = None
     if scratch is not None:
@@ -338,7 +344,7 @@ def blind_study(cases: int, seed: int = 0, tests=("drop", "roll"), quick: bool =
                 continue
             row = run_case(case, tests, quick, pool, None if scratch is None else Path(scratch, "runs"), seed,
                            conditions=conditions, files=None if scratch is None else Path(scratch, "files"),
-                           fidelity=fidelity)
+                           fidelity=fidelity, candidates=list(candidates))
             rows.append(row)
             if out is not None:
                 _keep_row(out, row)

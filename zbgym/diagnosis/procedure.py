@@ -209,12 +209,18 @@ def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, 
             surfaces, usable, notes = _surfaces(plan, runs, tests, effects, quick, cache,
                                                 simulated if is_sequential else None)
             scr = sequential.screen(surfaces, data, usable, quick, seed, simulated if is_sequential else None)
-            nxt = scr.next_candidate() if is_sequential else None
             rounds.append({"simulated": [e for e, f in zip(scr.effects, scr.simulated) if f],
                            "threshold": scr.threshold, "open": scr.open_candidates(), "runs": made})
-            if nxt is None:
+            if not is_sequential or scr.settled:
                 break
-            calls = list(plan.calls(tests=plan.costly_tests(), models=(nxt,)))
+            # The open candidates with the largest bounds, as many as keep the pool's every
+            # worker busy (one at least): a round on a cluster simulates several at once.
+            nxt, calls = [], []
+            for e in scr.next_candidates():
+                if nxt and plan.runs(calls) >= pool.slots:
+                    break
+                nxt.append(e)
+                calls += list(plan.calls(tests=plan.costly_tests(), models=(e,)))
             over = None
             if budget is not None and made + plan.runs(calls) > budget:
                 over = f"its {plan.runs(calls)} runs would pass --budget {budget} runs ({made} made)"
@@ -227,7 +233,7 @@ def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, 
                             f"({priced:.0f} priced so far)")
                 priced += price
             if over:
-                design_notes.append(f"the sequential design stopped unsettled: simulating {nxt} in "
+                design_notes.append(f"the sequential design stopped unsettled: simulating {', '.join(nxt)} in "
                                     f"{', '.join(plan.costly_tests())}: {over}; {', '.join(scr.open_candidates())} "
                                     "could still change the verdict, and the verdict is read without them")
                 break
@@ -235,7 +241,7 @@ def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, 
             for t, df in new.items():
                 runs[t] = pd.concat([runs[t], df], ignore_index=True)
             made += plan.runs(calls)
-            simulated.append(nxt)
+            simulated += nxt
         sphere, sphere_fit, threshold, boot, draws = scr.sphere, scr.sphere_fit, scr.threshold, scr.boot, scr.draws
         numerical = sphere.numerical
 

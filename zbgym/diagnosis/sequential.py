@@ -68,10 +68,12 @@ class Screening:
 
     def next_candidate(self) -> str | None:
         """The open candidate with the largest bound (None once settled)."""
-        open_ = self.open_candidates()
-        if not open_:
-            return None
-        return max(open_, key=lambda e: self.statistics[self.effects.index(e)])
+        ranked = self.next_candidates()
+        return ranked[0] if ranked else None
+
+    def next_candidates(self) -> list[str]:
+        """The open candidates, largest bound first."""
+        return sorted(self.open_candidates(), key=lambda e: -self.statistics[self.effects.index(e)])
 
 
 def shared_scatter(sphere_surfaces: dict) -> dict:
