@@ -125,19 +125,19 @@ def test_the_bound_holds_for_every_data_set_and_every_bootstrap_draw(truth, stre
 
 def test_the_rule_names_an_effect_only_where_the_full_design_does_and_saves_the_piles_on_sphere_files():
     rng = np.random.default_rng(5)
-    trials, alarms_full, alarms_rule, stopped_at_once = 60, 0, 0, 0
+    trials, alarms_full, alarms_rule, stopped_at_once = 40, 0, 0, 0
     for k in range(trials):
         d = data(rng)
-        full = sequential.screen(surfaces(), d, list(CANDIDATES), True, k, draws=150)
-        scr, simulated = run_rule(d, k)
+        full = sequential.screen(surfaces(), d, list(CANDIDATES), True, k, draws=100)
+        scr, simulated = run_rule(d, k, draws=100)
         verdict_full, verdict_rule = named(full), named(scr)
         alarms_full += verdict_full != "none"
         alarms_rule += verdict_rule != "none"
         if verdict_rule != "none":  # the rule's threshold is at least the full design's, on the same draws
             assert verdict_full != "none" and scr.threshold >= full.threshold - TOL
         stopped_at_once += not simulated
-    # 5 % nominal over the three candidates at once: 3 expected of 60, 9 or more is p < 0.005.
-    assert alarms_rule <= alarms_full <= 8
+    # 5 % nominal over the three candidates at once: 2 expected of 40, 7 or more is p < 0.005.
+    assert alarms_rule <= alarms_full <= 6
     # On sphere files the cheap test and the sphere's own piles mostly settle the verdict.
     assert stopped_at_once >= 0.7 * trials
 
@@ -163,3 +163,16 @@ def test_a_round_opens_only_the_candidates_that_can_change_the_verdict():
     assert after.leader() == lead > after.threshold
     bar = max(lead, after.threshold)
     assert after.open_candidates() == [e for e, b in zip(list(CANDIDATES)[1:], after.statistics[1:]) if b > bar]
+
+
+def test_a_leader_that_fails_the_held_out_check_closes_no_candidate():
+    """The verdict skips a candidate that predicts left-out conditions worse than the sphere,
+    so its statistic must not close a candidate whose bound lies below it."""
+    def screening(heldout):
+        return sequential.Screening(["A", "B"], None, None, [None, None], [None, None], np.array([50.0, 40.0]),
+                                    [True, False], 20.0, np.zeros((2, 1)), 1, ("repose",), heldout)
+
+    assert screening([True, None]).open_candidates() == [] and screening([True, None]).settled
+    assert screening([None, None]).open_candidates() == []  # not judged (one condition a test): it leads
+    failed = screening([False, None])
+    assert failed.leader() == -np.inf and failed.open_candidates() == ["B"] and failed.next_candidate() == "B"

@@ -491,7 +491,8 @@ def cmd_diagnose(a) -> int:
         raise UsageError(str(exc)) from None
     if a.json:
         keys = ("verdict", "ranking", "located", "gap_before", "gap_after", "ties", "threshold", "tests",
-                "skipped_tests", "notes", "seconds", "runs", "design", "rounds", "settled", "runs_full_design")
+                "skipped_tests", "notes", "seconds", "runs", "design", "rounds", "settled", "runs_design",
+                "runs_full_design", "runs_refinement")
         print(json.dumps({k: result[k] for k in keys} | {"report": f"{a.out}/report.md"}))
     else:
         top = result["ranking"][0]
@@ -501,7 +502,7 @@ def cmd_diagnose(a) -> int:
         if result["design"] == "sequential":
             simulated = result["rounds"][-1]["simulated"]
             print(f"repose piles: the sphere's{', ' + ', '.join(simulated) if simulated else ''} "
-                  f"({result['runs']} of the full design's {result['runs_full_design']} runs"
+                  f"({result['runs_design']} of the full design's {result['runs_full_design']} runs"
                   f"{'' if result['settled'] else '; not settled, see the notes'})")
         b, w = result["gap_before"], result["gap_after"]
         print(f"gap (root mean deviance per condition): {b['deviance_gap']:.2f} before, {w['deviance_gap']:.2f} after")

@@ -221,17 +221,11 @@ def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, 
                     break
                 nxt.append(e)
                 calls += list(plan.calls(tests=plan.costly_tests(), models=(e,)))
-            over = None
-            if budget is not None and made + plan.runs(calls) > budget:
-                over = f"its {plan.runs(calls)} runs would pass --budget {budget} runs ({made} made)"
-            if core_budget is not None:
-                from .cost import plan_costs
-
-                price = float(plan_costs(plan, cache, calls=calls)["core_seconds"].fillna(0.0).sum())
-                if priced + price > core_budget:
-                    over = (f"about {price:.0f} core-s would pass --budget {core_budget:g} core-s "
-                            f"({priced:.0f} priced so far)")
-                priced += price
+            over, price = _over_budget(plan, cache, calls, made, budget, priced, core_budget)
+            if over and len(nxt) > 1:  # a round sized to the pool: the first candidate alone may fit
+                nxt, calls = nxt[:1], list(plan.calls(tests=plan.costly_tests(), models=tuple(nxt[:1])))
+                over, price = _over_budget(plan, cache, calls, made, budget, priced, core_budget)
+            priced += price
             if over:
                 design_notes.append(f"the sequential design stopped unsettled: simulating {', '.join(nxt)} in "
                                     f"{', '.join(plan.costly_tests())}: {over}; {', '.join(scr.open_candidates())} "
@@ -286,7 +280,8 @@ def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, 
             "tests": tests, "skipped_tests": skipped, "effects": list(effects), "notes": notes,
             "noise_sd": noise, "quick": quick, "runs": made + refinement_runs, "fidelity": fidelity,
             "design": "sequential" if is_sequential else "full", "rounds": rounds,
-            "settled": not rounds[-1]["open"], "runs_full_design": plan.runs(),
+            "settled": not rounds[-1]["open"], "runs_design": made, "runs_full_design": plan.runs(),
+            "runs_refinement": refinement_runs,
             "base": {"effects": plan.base_effects, "parameters": plan.base_parameters},
             "calibrated": {t: CALIBRATION[t].parameter for t in tests},
         }
@@ -296,6 +291,26 @@ def diagnose(table, effects=None, quick: bool = False, workers=1, out_dir=None, 
 
             write_report(result, out_dir, sphere, sphere_fit, winner, data, plan)
         return result
+
+
+def _over_budget(plan: Plan, cache, calls, made: int, budget, priced: float, core_budget):
+    """(why the calls would pass the budget or None, their price in core-seconds): the runs
+    against `budget`, the price against `core_budget` with `priced` already spent. A run the
+    cache and the shipped table cannot price counts as passing a budget in core-seconds."""
+    if budget is not None and made + plan.runs(calls) > budget:
+        return f"its {plan.runs(calls)} runs would pass --budget {budget} runs ({made} made)", 0.0
+    if core_budget is None:
+        return None, 0.0
+    from .cost import plan_costs
+
+    costs = plan_costs(plan, cache, calls=calls)
+    price = float(costs["core_seconds"].fillna(0.0).sum())
+    if int(costs["unpriced"].sum()):
+        return f"{int(costs['unpriced'].sum())} of its runs have no price against --budget {core_budget:g} core-s", price
+    if priced + price > core_budget:
+        return (f"about {price:.0f} core-s would pass --budget {core_budget:g} core-s "
+                f"({priced:.0f} priced so far)"), price
+    return None, price
 
 
 def _bounded_entry(effect: str, bound: float, m, f, costly) -> dict:

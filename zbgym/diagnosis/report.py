@@ -93,7 +93,8 @@ def plot_fits(result, out_dir, sphere, sphere_fit, winner, data, plan) -> list[s
         files.append(name)
     ranking = result["ranking"]
     fig, ax = plt.subplots(figsize=(5.5, 3.2))
-    ax.barh([r["effect"] for r in ranking][::-1], [max(r["statistic"], 0.0) for r in ranking][::-1], color="tab:gray")
+    ax.barh([r["effect"] + (" (bound)" if r.get("statistic_is_bound") else "") for r in ranking][::-1],
+            [max(r["statistic"], 0.0) for r in ranking][::-1], color="tab:gray")
     ax.axvline(result["threshold"], color="tab:red", ls="--", label=f"threshold ({result['level']:.0%} bootstrap)")
     ax.set_xscale("symlog")
     ax.set_xlabel("likelihood-ratio statistic against the sphere model")
@@ -206,7 +207,8 @@ def _sequential_lines(result) -> str:
     return ("Sequential design (`--design full` simulates every candidate in every test): a candidate not "
             f"simulated in {', '.join(costly)} enters by its bound, the most its statistic could be whatever those "
             "runs showed, and the threshold is the bootstrap's for the rule as run (docs/diagnosis.md). "
-            + "; ".join(parts) + f". {result['runs']} runs against the full design's {result['runs_full_design']}.")
+            + "; ".join(parts) + f". {result['runs_design']} runs against the full design's "
+            f"{result['runs_full_design']} (the winner's refinement, if any, on top).")
 
 
 def _cond(c):
@@ -219,7 +221,9 @@ def _p_any(result) -> str:
     if p is None:
         return ""
     said = f"below {1 / draws:.2g} (no draw reaches it)" if p == 0 else f"{p:.3f} (the share of draws reaching it)"
-    return f" The largest statistic here has a family-wise bootstrap p {said}."
+    what = ("largest statistic (or bound, for a candidate the sequential design did not simulate in every test)"
+            if result.get("design") == "sequential" else "largest statistic")
+    return f" The {what} here has a family-wise bootstrap p {said}."
 
 
 def write_report(result, out_dir, sphere, sphere_fit, winner, data, plan):

@@ -8,11 +8,14 @@ sphere in the costly ones. Each round then
 - bounds each unsimulated candidate's statistic (stats.bound_statistic): its fit of the cheap
   tests plus the saturated likelihood of the costly ones. A costly test's run-to-run scatter is
   the sphere's, shared by every model (stats.Scatter), so no model's likelihood of it exceeds
-  the saturated one whatever its runs would show, and the bound holds for any data;
+  the saturated one whatever its runs would show, and the bound holds for any data (up to the
+  fits' parabolic refinement between the fine grid's points: a vertex of a sum is not the sum
+  of the vertices; below 1e-5 on the analytic surfaces of tests/test_diagnosis_sequential.py);
 - sets the threshold by the parametric bootstrap of the largest of the simulated candidates'
   statistics and the others' bounds, draw by draw;
 - stops when no unsimulated candidate can change the verdict (every bound at or below the
-  threshold, or below the leader's statistic once it is above it); otherwise the candidate with
+  threshold, or below the leader's statistic once it is above it; the leader is a candidate
+  the verdict can name, one that predicts left-out conditions no worse than the sphere); otherwise the candidate with
   the largest bound is simulated in the costly tests, and the round repeats.
 
 Why the false-alarm rate holds for the rule as run: for whatever set E of candidates has been
@@ -50,11 +53,16 @@ class Screening:
     boot: np.ndarray  # (candidates, draws): the same quantities on the bootstrap's data
     draws: int
     costly: tuple  # the costly tests
+    # Per candidate: whether it predicts left-out conditions better than the sphere (False
+    # bars it from the verdict, as in procedure.diagnose); None where not judged (unsimulated,
+    # at or below the threshold, or no test with two conditions).
+    heldout_better: list = None
 
     def leader(self) -> float:
-        """The largest statistic of a simulated candidate (-inf: none)."""
-        simulated = self.statistics[np.array(self.simulated, dtype=bool)]
-        return float(simulated.max()) if len(simulated) else -np.inf
+        """The largest statistic of a simulated candidate that can be the verdict (-inf: none)."""
+        ok = [s for s, f, h in zip(self.statistics, self.simulated, self.heldout_better or [None] * len(self.effects))
+              if f and h is not False]
+        return float(max(ok)) if ok else -np.inf
 
     def open_candidates(self) -> list[str]:
         """The unsimulated candidates whose bound could change the verdict: above the threshold
@@ -121,5 +129,19 @@ def screen(surfaces: dict, data: dict, effects, quick: bool, seed: int, simulate
     order = [i for i, s in enumerate(flags) if s] + [i for i, s in enumerate(flags) if not s]
     rows = np.empty_like(boot)
     rows[order] = boot
-    return Screening(effects, sphere, sphere_fit, models, fits, np.array(statistics, dtype=float), flags, threshold,
-                     rows, draws, costly)
+    statistics = np.array(statistics, dtype=float)
+    held = [_heldout_better(sphere, m, data) if f and s > threshold else None
+            for m, f, s in zip(models, flags, statistics)]
+    return Screening(effects, sphere, sphere_fit, models, fits, statistics, flags, threshold, rows, draws, costly,
+                     held)
+
+
+def _heldout_better(sphere: Model, model: Model, data: dict):
+    """Whether `model` predicts each left-out condition better than the sphere (rms of the
+    standardized errors, stats.heldout, as procedure's ranking judges it); None where no test
+    has two conditions."""
+    ours, theirs = stats.heldout(model, data), stats.heldout(sphere, data)
+    if not ours:
+        return None
+    rms = lambda h: float(np.sqrt(np.mean([z * z for *_, z, _ in h])))  # noqa: E731
+    return bool(rms(ours) < rms(theirs))
