@@ -224,8 +224,8 @@ def _calibrate_parser(sub):
                    "drop 0.002, slip 0.05, roll 0.01, repose 0.1)")
     c.add_argument("--effect", action="append", metavar="NAME[=S]",
                    help=f"calibrate with an unmodelled effect on ({', '.join(EFFECTS)}): =S fixes its strength in "
-                        "[0, 1]; NAME alone estimates it from the drop, roll and slip tests (the diagnosis's "
-                        "estimator); repeatable")
+                        "[0, 1]; NAME alone estimates it from the calibrated tests, the repose included (the "
+                        "diagnosis's estimator); repeatable")
     c.add_argument("--from-diagnosis", metavar="DIR",
                    help="the effect, its strength and interval from a `zbgym diagnose` folder (verdict none: the sphere)")
     c.add_argument("--fit-runs", default=None, metavar="N",
@@ -612,7 +612,8 @@ def cmd_calibrate(a) -> int:
 
             table, label, _ = _data(a.data)
             for name in estimate:
-                fx, iv, why = estimate_strength(table, name, a.out, workers, a.quick, seed, label, granule)
+                fx, iv, why = estimate_strength(table, name, a.out, workers, a.quick, seed, label, granule,
+                                                tests, a.repose_fidelity)
                 effects, intervals = {**effects, **fx}, {**intervals, **iv}
                 origin = "; ".join(filter(None, [origin, f"{name}: {why}"]))
                 print(f"{name}: strength {fx[name]:.3g} (interval {iv[name][0]:.3g}-{iv[name][1]:.3g}), {why}",
@@ -645,19 +646,39 @@ def cmd_calibrate(a) -> int:
     return 0
 
 
+def _strength_plan(a, name: str, tests, workers, granule) -> dict:
+    """The price of --effect NAME's strength estimate (zbgym.campaign.effect): the diagnosis's
+    plan with NAME alone, the full design, over the calibrated tests, its runs cached under
+    --out as estimate_strength keeps them."""
+    from .campaign.campaign import _data
+    from .campaign.effect import STRENGTH_FOLDER, strength_tests
+    from .diagnosis import plan_diagnosis
+
+    table = _data(a.data)[0]
+    used = strength_tests(table, tests)
+    p = plan_diagnosis(table, effects=[name], quick=a.quick, tests=used, fidelity=a.repose_fidelity,
+                       cache_dir=Path(a.out) / STRENGTH_FOLDER / "runs", workers=workers, granule=granule,
+                       design="full")
+    return {"effect": name, "tests": used, **{k: p[k] for k in ("runs", "to_run", "estimated_core_seconds",
+                                                                 "unpriced_runs")}}
+
+
 def _calibration_plan(a, budget, repose_budget, workers, batch, seed, ranges, tests, effects, intervals,
                       fit_runs, granule, estimate) -> int:
-    """calibrate --plan: the campaign's runs and their price (zbgym.campaign.plan)."""
+    """calibrate --plan: the campaign's runs and their price (zbgym.campaign.plan), and the
+    strength estimates' diagnoses before it."""
     from .campaign.plan import plan_calibration
 
     p = plan_calibration(a.data, workers, a.out, calibrator=a.calibrator, budget=budget,
                          repose_budget=repose_budget, batch=batch, quick=a.quick, seed=seed, ranges=ranges,
                          tests=tests, effects=effects, effect_intervals=intervals, fit_runs=fit_runs,
                          repose_fidelity=a.repose_fidelity, granule=granule)
-    note = (f"; the strength of {', '.join(estimate)} is estimated first by a diagnosis of the drop, roll and slip "
-            "rows (its own cost: zbgym diagnose --plan)" if estimate else "")
+    estimates = [_strength_plan(a, name, tests, workers, granule) for name in estimate]
+    note = "".join(f"; the strength of {e['effect']} is estimated first by a diagnosis of the {', '.join(e['tests'])} "
+                   f"rows: {e['to_run']} runs to make, about {e['estimated_core_seconds']:.0f} core-s more"
+                   for e in estimates)
     if a.json:
-        print(json.dumps({**p, "note": note.lstrip("; ")}))
+        print(json.dumps({**p, "strength_estimates": estimates, "note": note.lstrip("; ")}))
         return 0
     print(f"calibration of {p['data']}: {p['runs']} runs")
     for r in p["rows"]:

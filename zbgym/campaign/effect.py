@@ -5,11 +5,12 @@
   strength and the strength's interval; a verdict of `none` is the sphere.
 - `--effect NAME` alone: the strength is calibrated by the diagnosis's own estimator with
   NAME as its only candidate: the profile likelihood over the strength, each test's contact
-  parameter refitted at every strength, over every single-granule test of the file
-  (zbgym.diagnosis). The repose takes no part in the estimate: the diagnosis reads it only
-  when asked and its repose numerics are not yet converged, so the strength comes from the
-  drop, roll and slip. Its runs are kept in DIR/strength_diagnosis, so `--resume` reads them
-  back and finds the same strength.
+  parameter refitted at every strength, summed over every test the calibration fits that the
+  file holds (zbgym.diagnosis), the repose included: one strength serves all four tests, so
+  all four inform it. The repose's piles are made at the calibration's repose fidelity (the
+  numerics the file's repose was measured at), and the candidate's piles are made whatever its
+  cheap tests say (the full design: a strength needs them, a verdict may not). Its runs are
+  kept in DIR/strength_diagnosis, so `--resume` reads them back and finds the same strength.
 
 The strength then enters every stage as fixed; its interval enters the uncertainties
 (zbgym.campaign.campaign._interval_ends).
@@ -20,6 +21,7 @@ import json
 from pathlib import Path
 
 from ..effects import EFFECTS
+from ..synth import REPOSE_FIDELITY
 
 STRENGTH_FOLDER = "strength_diagnosis"
 
@@ -51,21 +53,23 @@ def from_diagnosis(folder) -> tuple[dict, dict, str]:
 
 
 def estimate_strength(table, name: str, out, workers: int = 1, quick: bool = False, seed: int = 0,
-                      label: str = "the measurements", granule=None) -> tuple[dict, dict, str]:
+                      label: str = "the measurements", granule=None, tests=None,
+                      fidelity: str = REPOSE_FIDELITY) -> tuple[dict, dict, str]:
     """(effects, intervals, origin) with the strength of `name` estimated by the diagnosis with
-    it as the only candidate, over the file's single-granule tests."""
-    from ..diagnosis import DEFAULT_TESTS, diagnose
+    it as the only candidate, over `tests` (default: the four) that the file holds; `fidelity`:
+    the repose's numerics."""
+    from ..diagnosis import diagnose
 
     if name not in EFFECTS:
         raise ValueError(f"--effect {name}: unknown effect; effects: {', '.join(EFFECTS)}")
-    tests = [t for t in DEFAULT_TESTS if t in set(table["test"])]
+    tests = strength_tests(table, tests)
     if not tests:
-        raise ValueError(f"--effect {name} without a strength: the strength is estimated from the drop, roll and "
-                         "slip tests, and the file has none; give it as --effect NAME=S")
+        raise ValueError(f"--effect {name} without a strength: the strength is estimated from the calibrated tests "
+                         "the file holds, and it holds none of them; give it as --effect NAME=S")
     folder = Path(out) / STRENGTH_FOLDER
     folder.parent.mkdir(parents=True, exist_ok=True)
     res = diagnose(table, effects=[name], quick=quick, workers=workers, out_dir=folder, seed=seed, progress=None,
-                   name=label, tests=tests, granule=granule)
+                   name=label, tests=tests, granule=granule, fidelity=fidelity, design="full")
     entry = res["ranking"][0]
     s = float(entry["strength"])
     iv = entry["strength_interval"]
@@ -76,3 +80,13 @@ def estimate_strength(table, name: str, out, workers: int = 1, quick: bool = Fal
         raise ValueError(f"--effect {name}: the data put its strength at 0 (the sphere fits as well); "
                          "calibrate without it, or fix a strength with --effect NAME=S")
     return {name: s}, {name: (min(float(iv[0]), s), max(float(iv[1]), s))}, origin
+
+
+def strength_tests(table, tests=None) -> list[str]:
+    """The tests a strength is estimated from: those of `tests` (default the four) that the
+    file holds, in the diagnosis's order."""
+    from ..diagnosis import DEFAULT_TESTS
+
+    wanted = set(tests or (*DEFAULT_TESTS, "repose"))
+    held = set(table["test"])
+    return [t for t in (*DEFAULT_TESTS, "repose") if t in wanted and t in held]
