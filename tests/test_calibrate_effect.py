@@ -32,12 +32,12 @@ def test_strength_tests_are_the_calibrated_ones_the_file_holds():
     assert strength_tests(table[table["test"] == "slip"], ("drop",)) == []
 
 
-@pytest.mark.parametrize("fidelity", ["paper", "fast"])
-def test_calibrate_estimates_the_strength_from_all_four_tests(monkeypatch, tmp_path, fidelity):
+@pytest.mark.parametrize("fidelity, quick", [("paper", []), ("fast", []), ("fast", ["--quick"])])
+def test_calibrate_estimates_the_strength_from_all_four_tests(monkeypatch, tmp_path, fidelity, quick):
     seen = {}
     monkeypatch.setattr(diagnosis, "diagnose", _stand_in(seen))
     with pytest.raises(_Reached):
-        main(["calibrate", "--quick", "--workers", "1", "--effect", "shape", "--repose-fidelity", fidelity,
+        main(["calibrate", *quick, "--workers", "1", "--effect", "shape", "--repose-fidelity", fidelity,
               "--out", str(tmp_path / "c")])
     assert seen["effects"] == ["shape"]
     assert seen["tests"] == ["drop", "roll", "slip", "repose"]
@@ -45,13 +45,16 @@ def test_calibrate_estimates_the_strength_from_all_four_tests(monkeypatch, tmp_p
     assert seen["design"] == "full"  # a strength needs the candidate's piles, whatever its bound
 
 
-def test_calibrate_without_the_repose_leaves_it_out_of_the_strength(monkeypatch, tmp_path):
+@pytest.mark.parametrize("argv, used", [
+    (["--tests", "drop,roll"], ["drop", "roll"]),  # the repose not calibrated
+    (["--quick"], ["drop", "roll", "slip"]),  # --quick makes no paper pile
+])
+def test_the_repose_left_out_of_the_strength(monkeypatch, tmp_path, argv, used):
     seen = {}
     monkeypatch.setattr(diagnosis, "diagnose", _stand_in(seen))
     with pytest.raises(_Reached):
-        main(["calibrate", "--quick", "--workers", "1", "--effect", "air_drag", "--tests", "drop,roll",
-              "--out", str(tmp_path / "c")])
-    assert seen["tests"] == ["drop", "roll"]
+        main(["calibrate", *argv, "--workers", "1", "--effect", "air_drag", "--out", str(tmp_path / "c")])
+    assert seen["tests"] == used
 
 
 def test_estimate_returns_the_diagnosis_strength_and_interval(monkeypatch, tmp_path):
@@ -71,7 +74,7 @@ def test_plan_prices_the_strength_estimate_with_its_piles(capsys, tmp_path):
     import json
 
     def plan(*extra):
-        assert main(["calibrate", "--quick", "--plan", "--json", "--effect", "shape", "--out", str(tmp_path / "c"),
+        assert main(["calibrate", "--plan", "--json", "--effect", "shape", "--out", str(tmp_path / "c"),
                      *extra]) == 0
         return json.loads(capsys.readouterr().out)["strength_estimates"][0]
 

@@ -655,7 +655,7 @@ def _strength_plan(a, name: str, tests, workers, granule) -> dict:
     from .diagnosis import plan_diagnosis
 
     table = _data(a.data)[0]
-    used = strength_tests(table, tests)
+    used = strength_tests(table, tests, a.quick, a.repose_fidelity)
     p = plan_diagnosis(table, effects=[name], quick=a.quick, tests=used, fidelity=a.repose_fidelity,
                        cache_dir=Path(a.out) / STRENGTH_FOLDER / "runs", workers=workers, granule=granule,
                        design="full")

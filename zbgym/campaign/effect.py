@@ -9,8 +9,9 @@
   file holds (zbgym.diagnosis), the repose included: one strength serves all four tests, so
   all four inform it. The repose's piles are made at the calibration's repose fidelity (the
   numerics the file's repose was measured at), and the candidate's piles are made whatever its
-  cheap tests say (the full design: a strength needs them, a verdict may not). Its runs are
-  kept in DIR/strength_diagnosis, so `--resume` reads them back and finds the same strength.
+  cheap tests say (the full design: a strength needs them, a verdict may not). With `--quick`
+  at paper fidelity the repose is left out of the estimate, as `--quick` makes no paper pile
+  anywhere. Its runs are kept in DIR/strength_diagnosis, so `--resume` reads them back and finds the same strength.
 
 The strength then enters every stage as fixed; its interval enters the uncertainties
 (zbgym.campaign.campaign._interval_ends).
@@ -62,7 +63,7 @@ def estimate_strength(table, name: str, out, workers: int = 1, quick: bool = Fal
 
     if name not in EFFECTS:
         raise ValueError(f"--effect {name}: unknown effect; effects: {', '.join(EFFECTS)}")
-    tests = strength_tests(table, tests)
+    tests = strength_tests(table, tests, quick, fidelity)
     if not tests:
         raise ValueError(f"--effect {name} without a strength: the strength is estimated from the calibrated tests "
                          "the file holds, and it holds none of them; give it as --effect NAME=S")
@@ -74,7 +75,9 @@ def estimate_strength(table, name: str, out, workers: int = 1, quick: bool = Fal
     s = float(entry["strength"])
     iv = entry["strength_interval"]
     stat = entry["statistic"]
-    origin = (f"strength estimated from {', '.join(tests)} ({folder}: statistic {stat:.1f} against the sphere, "
+    left = " (the repose left out: --quick makes no paper pile)" if quick and "repose" in set(table["test"]) \
+        and "repose" not in tests and fidelity == "paper" else ""
+    origin = (f"strength estimated from {', '.join(tests)}{left} ({folder}: statistic {stat:.1f} against the sphere, "
               f"threshold {res['threshold']:.2f})")
     if s <= 0.0:
         raise ValueError(f"--effect {name}: the data put its strength at 0 (the sphere fits as well); "
@@ -82,11 +85,11 @@ def estimate_strength(table, name: str, out, workers: int = 1, quick: bool = Fal
     return {name: s}, {name: (min(float(iv[0]), s), max(float(iv[1]), s))}, origin
 
 
-def strength_tests(table, tests=None) -> list[str]:
+def strength_tests(table, tests=None, quick: bool = False, fidelity: str = REPOSE_FIDELITY) -> list[str]:
     """The tests a strength is estimated from: those of `tests` (default the four) that the
-    file holds, in the diagnosis's order."""
+    file holds, in the diagnosis's order; not the repose with `quick` at paper numerics."""
     from ..diagnosis import DEFAULT_TESTS
 
-    wanted = set(tests or (*DEFAULT_TESTS, "repose"))
+    wanted = set(tests or (*DEFAULT_TESTS, "repose")) - ({"repose"} if quick and fidelity == "paper" else set())
     held = set(table["test"])
     return [t for t in (*DEFAULT_TESTS, "repose") if t in wanted and t in held]
