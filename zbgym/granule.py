@@ -115,7 +115,9 @@ class Granule:
         lo = np.array([c[0] for c in self.sieve])
         hi = np.array([c[1] for c in self.sieve])
         frac = np.array([c[2] for c in self.sieve], dtype=np.float64)
-        d3 = (hi**4 - lo**4) / (4 * (hi - lo))  # E[d^3] for d uniform in [lo, hi]
+        # E[d^3] for d uniform in [lo, hi]; float ** 4 per class (libm), as numpy's vectorised
+        # power differs in the last bit between CPUs
+        d3 = np.array([(h**4 - lo_**4) / (4 * (h - lo_)) for lo_, h in zip(lo.tolist(), hi.tolist())])
         p = frac / d3
         return lo, hi, p / p.sum(), d3
 

@@ -122,7 +122,7 @@ def fill_positions(n, cylinder_radius, r, rng):
         a = rng.uniform(0, 2 * np.pi)
         rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
         layer = base @ rot.T + rng.uniform(-0.5, 0.5, size=2) * spacing
-        layer = layer[np.hypot(layer[:, 0], layer[:, 1]) <= reach - 0.04 * d]
+        layer = layer[_hypot(layer[:, 0], layer[:, 1]) <= reach - 0.04 * d]
         if len(layer) == 0:
             raise ValueError("cylinder too narrow for one granule")
         rng.shuffle(layer)
@@ -299,7 +299,7 @@ def _run_once(parameters, conditions, seed, config, fidelity, progress, granule)
     while True:
         advance()
         rim = lift * (sim.time - lift_start)
-        inside = np.hypot(sim.s_pos[:, 0], sim.s_pos[:, 1]) < rc + sim.s_radius
+        inside = _hypot(sim.s_pos[:, 0], sim.s_pos[:, 1]) < rc + sim.s_radius
         if not inside.any() or rim > float((sim.s_pos[inside, 2] + sim.s_radius[inside]).max()):
             sim.stop_wall(0)
             break
@@ -329,6 +329,12 @@ def _run_once(parameters, conditions, seed, config, fidelity, progress, granule)
     return BenchResult(NAME, OBSERVABLE, float(np.mean(angles)), p, c, seed, details,
                        positions=sim.s_pos.copy(), radius=float(np.median(sim.s_radius)),
                        extra={"views": views, "radii": sim.s_radius.copy()})
+
+
+def _hypot(x, y) -> np.ndarray:
+    """math.hypot per element, not np.hypot, whose AVX-512 kernel differs from libm in the last
+    bit: which granules a radius keeps must not depend on the CPU."""
+    return np.fromiter(map(math.hypot, x.tolist(), y.tolist()), dtype=np.float64, count=len(x))
 
 
 def _finite_or_none(x):

@@ -42,7 +42,9 @@ def union_mass_properties(centers, radii, density, resolution=160):
     iu = np.triu_indices(len(r), 1)
     overlapping = np.any(dist[iu] < (r[:, None] + r[None, :])[iu] * (1 - 1e-12))
     if not overlapping:
-        m = density * 4.0 / 3.0 * math.pi * r**3
+        # float ** 3 per sphere (libm's pow), not numpy's vectorised power: its AVX-512 kernel
+        # differs from libm in the last bit, and the same granules must weigh the same on any CPU.
+        m = density * 4.0 / 3.0 * math.pi * np.array([float(x) ** 3 for x in r])
         mass = m.sum()
         com = (m[:, None] * c).sum(0) / mass
         rel = c - com
