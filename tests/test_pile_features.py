@@ -50,7 +50,7 @@ def _piles(rho, n=400, seed=2):
         angle = 12 + shift + np.sqrt(rho) * common + np.sqrt(1 - rho) * own
         for s in range(n):
             # a cone of fixed volume: the height follows the angle, the radius against it
-            rows.append({"model": model, "seed": s, "angle_deg": angle[s], "pile_height_mm": 10 + 0.8 * angle[s],
+            rows.append({"model": model, "seed": s, "angle_deg": angle[s], "pile_height_mm": 10 + 0.8 * angle[s] + 0.05 * rng.normal(),
                          "pile_radius_mm": 40 - 0.5 * angle[s] + 0.3 * rng.normal()})
     return pd.DataFrame(rows)
 
@@ -64,7 +64,7 @@ def test_summarise_reads_the_shared_seed_correlation(rho):
     # features that only echo the angle add next to nothing to a pile's discrimination
     assert c["worth_all"] == pytest.approx(1.0, abs=0.15)
     assert set(res["features"]["none"]) == set(FEATURES)
-    assert res["within_reference_correlation"]["pile_height_mm"] == pytest.approx(1.0, abs=1e-6)
+    assert res["within_reference_correlation"]["pile_height_mm"] > 0.99
     assert c["angle_sd_ratio"] == pytest.approx(1.0, abs=0.1) and c["equal_scatter_p"] > 0.01
 
 

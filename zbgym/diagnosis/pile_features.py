@@ -58,15 +58,15 @@ def measure(models: dict, seeds: int = 12, diameter_mm: float = 40.0, fill_mm: f
     failed = df[df["status"] != "ok"]
     if len(failed):
         raise RuntimeError(f"{len(failed)} piles failed: {failed['error'].iloc[0]}")
-    effects_key = {json.dumps(models[m], sort_keys=True): m for m in labels}
+
+    def switched_on(fx: dict) -> dict:
+        return {k: v for k, v in fx.items() if v}
+
     rows = []
     for r in df.to_dict("records"):
         d = json.loads(r["details"])
-        fx = json.loads(r["effects"]) if isinstance(r["effects"], str) else (r["effects"] or {})
-        label = effects_key.get(json.dumps({k: v for k, v in fx.items() if v}, sort_keys=True))
-        if label is None:  # a model given with zero strengths: match on what is switched on
-            label = next(m for m in labels if {k: v for k, v in models[m].items() if v} ==
-                         {k: v for k, v in fx.items() if v})
+        on = switched_on(json.loads(r["effects"]))
+        label = next(m for m in labels if switched_on(models[m]) == on)
         rows.append({"model": label, "seed": int(r["seed"]), "angle_deg": float(r["value"]),
                      "pile_height_mm": d["pile_height_mm"], "pile_radius_mm": d["pile_radius_mm"],
                      "granules": d["granules"], "seconds": float(r["seconds"])})
