@@ -312,8 +312,10 @@ def test_the_sequential_plan_prices_its_first_round_and_its_worst_case(tmp_path,
     kw = dict(effects=["rolling_type_c", "size_spread"], quick=True, tests=["repose"])
     p = plan_diagnosis(table, **kw)
     assert p["design"] == "sequential" and p["first_round"]["runs"] == 18
-    # type C: two strength nodes (not nested); size spread: its top node (the sphere is its 0)
-    assert p["runs"] == 18 + 36 + 18
+    # The sphere: 3 mu_r_pp nodes x 3 seeds x 2 cylinders; a candidate 2 seeds per node
+    # (Calibrated.candidate_seeds): type C at two strength nodes (not nested), the size spread
+    # at its top node (the sphere is its 0).
+    assert p["runs"] == 18 + 24 + 12
     costs = p["costs"]
     assert set(costs.loc[costs["sequential"] == "first round", "effect"]) == {"none"}
     per_pile = {d: table_price("repose", False, "paper") * fill_count(61.3, d) / FIDELITIES["paper"]["n_granules"]

@@ -49,11 +49,13 @@ TOL = 1e-4
 CANDIDATES = {"A": ((0.2, 0.0), (0.0, 0.0)), "B": ((0.0, 0.0), (1.5, 0.0)), "C": ((0.0, 0.3), (0.3, 0.0))}
 
 
-def surfaces():
+def surfaces(candidate_k=PILE_K):
+    """`candidate_k`: the candidates' piles per node (the sphere's PILE_K; fewer as
+    Calibrated.candidate_seeds makes them)."""
     out = {"none": {"drop": Analytic(DROP_X, x0=3.0), "repose": Analytic(PILE_X, x0=4.5, sd=PILE_SD, k=PILE_K)}}
     for e, ((a, b), (ar, br)) in CANDIDATES.items():
         out[e] = {"drop": Analytic(DROP_X, a, b, x0=3.0),
-                  "repose": Analytic(PILE_X, ar, br, x0=4.5, w=PILE_X[1], sd=PILE_SD, k=PILE_K)}
+                  "repose": Analytic(PILE_X, ar, br, x0=4.5, w=PILE_X[1], sd=PILE_SD, k=candidate_k)}
     return out
 
 
@@ -103,12 +105,26 @@ def test_the_shared_scatter_is_the_spheres_pooled_over_its_parameter_nodes():
     assert c.sd == pytest.approx([PILE_SD, np.sqrt((0.2**2 + PILE_SD**2) / 2)])
 
 
+def test_a_model_takes_the_shared_scatter_with_its_own_runs_per_node_and_never_more_than_the_spheres():
+    c = Scatter(np.array([PILE_SD, PILE_SD]), PILE_K)
+    mean = np.zeros((2, 3, 4))
+    sd, var = c.applied(mean, 2)
+    assert sd.shape == mean.shape and np.allclose(var, PILE_SD**2 / 2)
+    assert np.allclose(c.applied(mean)[1], PILE_SD**2 / PILE_K)
+    with pytest.raises(ValueError, match="saturated bound"):
+        c.applied(mean, PILE_K + 1)
+    d = data(np.random.default_rng(4), "B", 0.8)
+    m = stats.Model.build("B", surfaces(2)["B"], d, scatter=sequential.shared_scatter(surfaces()["none"]))
+    assert np.allclose(m.pred["repose"][2], PILE_SD**2 / 2)  # numerical variance 0 on these surfaces
+
+
+@pytest.mark.parametrize("candidate_k", [PILE_K, 2])
 @pytest.mark.parametrize("truth, strength", [(None, 0.0), ("A", 0.7), ("B", 0.8), ("C", 0.6)])
-def test_the_bound_holds_for_every_data_set_and_every_bootstrap_draw(truth, strength):
+def test_the_bound_holds_for_every_data_set_and_every_bootstrap_draw(truth, strength, candidate_k):
     rng = np.random.default_rng(11)
     for k in range(6):
         d = data(rng, truth, strength)
-        full = sequential.screen(surfaces(), d, list(CANDIDATES), True, k, draws=100)
+        full = sequential.screen(surfaces(candidate_k), d, list(CANDIDATES), True, k, draws=100)
         bounded = sequential.screen(restricted([]), d, list(CANDIDATES), True, k, [], draws=100)
         assert all(full.simulated) and not any(bounded.simulated)
         # Up to the fits' parabolic refinement between the fine grid's points (its vertex of a

@@ -180,13 +180,25 @@ class Scatter:
         dof = np.maximum(count - 1, 0)
         with np.errstate(invalid="ignore", divide="ignore"):
             pooled = np.sqrt((dof * sd**2).sum(axis=1) / dof.sum(axis=1))
-        return cls(np.nan_to_num(pooled), max(1, int(np.asarray(surface.node_count).max())), float(surface.kurtosis))
+        return cls(np.nan_to_num(pooled), runs_per_node(surface), float(surface.kurtosis))
 
-    def applied(self, mean):
-        """(sd, variance of the simulated mean) broadcast to `mean`'s shape (conditions, ...)."""
+    def applied(self, mean, k: int | None = None):
+        """(sd, variance of the simulated mean) broadcast to `mean`'s shape (conditions, ...);
+        `k`: the model's own runs per node (default the sphere's, K). A model with fewer runs
+        per node (Calibrated.candidate_seeds) has a less certain mean, never a surer one, so the
+        saturated likelihood at K still bounds it."""
+        k = self.k if k is None else k
+        if k > self.k:
+            raise ValueError(f"a model with {k} runs per node against the shared scatter's {self.k}: "
+                             "its likelihood could pass the saturated bound")
         shape = (-1,) + (1,) * (np.ndim(mean) - 1)
         sd = np.broadcast_to(self.sd.reshape(shape), np.shape(mean)).copy()
-        return sd, sd**2 / self.k
+        return sd, sd**2 / k
+
+
+def runs_per_node(surface) -> int:
+    """A surface's runs per node (the most any node has: a failed run leaves one short)."""
+    return max(1, int(np.asarray(surface.node_count).max()))
 
 
 @dataclass
@@ -221,7 +233,7 @@ class Model:
             theta[test] = np.linspace(s.theta_nodes[0], s.theta_nodes[-1], THETA_POINTS)
             mean, sd, mean_var = s.evaluate(theta[test], strengths)
             if test in scatter:
-                sd, mean_var = scatter[test].applied(mean)
+                sd, mean_var = scatter[test].applied(mean, runs_per_node(s))
             pred[test] = (mean, sd, mean_var + numerical[test][:, None, None])
             terms[test] = condition_terms(data[test], *pred[test], kurtosis=kurtosis[test])
         return cls(effect, theta, strengths, pred, terms, dict(surfaces), numerical, kurtosis, scatter)
@@ -349,7 +361,7 @@ def evaluate(model: Model, test: str, theta: float, strength: float):
     """(mean, sd, variance of the mean) at every simulated condition of `test`."""
     mean, sd, mean_var = model.surfaces[test].evaluate(np.array([theta]), np.array([strength]))
     if test in model.scatter:
-        sd, mean_var = model.scatter[test].applied(mean)
+        sd, mean_var = model.scatter[test].applied(mean, runs_per_node(model.surfaces[test]))
     return mean[:, 0, 0], sd[:, 0, 0], mean_var[:, 0, 0] + model.numerical[test]
 
 

@@ -55,6 +55,18 @@ class Calibrated:
     # One run costs seconds, not milliseconds: the effects' strength grids are coarser
     # (strength_nodes) and only the file's own conditions are simulated, no probes.
     costly: bool = False
+    # Runs per node of a candidate (an effect switched on) where its scatter is the sphere's
+    # (stats.Scatter: a costly test's): its node means then need no scatter of their own, only
+    # their mean, whose variance the likelihood takes as sd^2 / K with this K. None: as above.
+    # At most the sphere's runs per node, so that no candidate's likelihood can pass the
+    # saturated one that bounds it (stats.bound_statistic).
+    candidate_seeds: int | None = None
+
+    def __post_init__(self):
+        sphere = min(self.seeds, self.random_seeds or self.seeds)
+        if self.candidate_seeds is not None and not 1 <= self.candidate_seeds <= sphere:
+            raise ValueError(f"{self.parameter}: candidate_seeds {self.candidate_seeds} outside 1-{sphere} "
+                             "(the sphere's runs per node)")
 
     def to_axis(self, value):
         v = np.asarray(value, dtype=float)
@@ -92,10 +104,14 @@ CALIBRATION = {
     # Carlo error as at 12). 12 made the clump boards three quarters of a slip file's cost.
     "slip": Calibrated("mu_s_pw", 0.3, 1.6, "atan", 5, 4, "identity", random_seeds=4),
     # The pile's angle against its rolling friction, the parameter the sphere model has to
-    # absorb a shape or a size spread into. 3 runs per node for every model: the fill's
-    # packing is seeded, and a pile averages over its granules' shapes and sizes.
+    # absorb a shape or a size spread into. 3 runs per node for the sphere: the fill's packing
+    # is seeded, and a pile averages over its granules' shapes and sizes. A candidate's piles
+    # scatter with the sphere's s.d. in its likelihood (stats.Scatter), and measured they
+    # scatter less (0.61 and 0.78 of it for type C and a size spread at 0.5, 12 piles each:
+    # docs/diagnosis.md), so 2 per node give its mean: a third fewer of the dearest runs of
+    # a diagnosis (a clump's pile at paper numerics is minutes of a core).
     "repose": Calibrated("mu_r_pp", 0.005, 0.3, "log", 4, 3, "identity", seeds=3, random_seeds=3,
-                         pooled_scatter=True, costly=True),
+                         pooled_scatter=True, costly=True, candidate_seeds=2),
 }
 SUPPORTED_TESTS = tuple(CALIBRATION)
 # Diagnosed only when asked (`tests=`): a repose run costs seconds to minutes, not milliseconds.
@@ -194,6 +210,8 @@ class Plan:
 
     def runs_per_node(self, effect: str, test: str) -> int:
         cal = CALIBRATION[test]
+        if effect != "none" and cal.candidate_seeds is not None:
+            return cal.candidate_seeds
         random = (effect != "none" and EFFECTS[effect].random) or any(EFFECTS[e].random for e in self.base_effects)
         if self.granule is not None and not random:
             from ..granule_card import load_granule
