@@ -323,6 +323,16 @@ def test_the_sequential_plan_prices_its_first_round_and_its_worst_case(tmp_path,
     assert p["first_round"]["estimated_core_seconds"] == pytest.approx(9 * (per_pile[40.0] + per_pile[50.0]), rel=1e-9)
     full = plan_diagnosis(table, design="full", **kw)
     assert full["design"] == "full" and "first_round" not in full and full["runs"] == p["runs"]
+    # Expected: a file of no effect opens a candidate with probability 1 - LEVEL (the first
+    # round's threshold is the largest bound's bootstrap quantile); one that shows an effect
+    # opens its piles: type C at 2 strengths x 3 nodes x 2 seeds, twice the size spread's.
+    first, worst = p["first_round"]["estimated_core_seconds"], p["estimated_core_seconds"]
+    e = p["expected"]
+    assert e["if_none_core_seconds"] == pytest.approx(first + 0.05 * (worst - first), rel=1e-9)
+    per = {k: v - first for k, v in e["if_effect_core_seconds"].items()}
+    assert per["rolling_type_c"] == pytest.approx(12 * (per_pile[40.0] + per_pile[50.0]), rel=1e-9)
+    assert per["size_spread"] == pytest.approx(per["rolling_type_c"] / 2, rel=1e-9)
+    assert first < e["if_none_core_seconds"] < min(e["if_effect_core_seconds"].values()) <= worst
     # A budget between the two admits the sequential design and refuses the full one.
     budget = 1.5 * p["first_round"]["estimated_core_seconds"]
     assert plan_diagnosis(table, core_budget=budget, **kw)["first_round"]["runs"] == 18
@@ -334,6 +344,7 @@ def test_the_sequential_plan_prices_its_first_round_and_its_worst_case(tmp_path,
                  "--plan", "--out", str(tmp_path / "d")]) == 0
     out = capsys.readouterr().out
     assert "sequential design: its first round" in out and "if needed" in out
+    assert "expected: a file of no effect about" in out and "rolling_type_c" in out.split("expected:")[1]
     assert main(["diagnose", str(path), "--tests", "repose", "--design", "neither", "--plan"]) == 2
 
 

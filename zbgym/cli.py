@@ -565,6 +565,12 @@ def _diagnosis_plan(a, table, effects, tests, budget, workers, material=None, no
         print(f"sequential design: its first round (rows 'first round') {f['to_run']} runs to make, about "
               f"{f['estimated_core_seconds']:.0f} core-s; the rows 'if needed' only where their candidate can change "
               f"the verdict; at worst the {p['to_run']} above")
+        from .diagnosis.stats import LEVEL
+
+        e = p["expected"]
+        per = ", ".join(f"{k} {v:.0f}" for k, v in sorted(e["if_effect_core_seconds"].items(), key=lambda kv: kv[1]))
+        print(f"expected: a file of no effect about {e['if_none_core_seconds']:.0f} core-s (a candidate opens with "
+              f"probability about {1 - LEVEL:.0%} there); a file that shows one effect about (core-s) {per}")
     return 0
 
 
