@@ -324,14 +324,16 @@ def test_the_sequential_plan_prices_its_first_round_and_its_worst_case(tmp_path,
     full = plan_diagnosis(table, design="full", **kw)
     assert full["design"] == "full" and "first_round" not in full and full["runs"] == p["runs"]
     # Expected: a file of no effect opens a candidate with probability 1 - LEVEL (the first
-    # round's threshold is the largest bound's bootstrap quantile); one that shows an effect
-    # opens its piles: type C at 2 strengths x 3 nodes x 2 seeds, twice the size spread's.
+    # round's threshold is the largest bound's bootstrap quantile), at most the dearest; one
+    # that shows an effect opens its piles: type C at 2 strengths x 3 nodes x 2 seeds, twice
+    # the size spread's.
     first, worst = p["first_round"]["estimated_core_seconds"], p["estimated_core_seconds"]
     e = p["expected"]
-    assert e["if_none_core_seconds"] == pytest.approx(first + 0.05 * (worst - first), rel=1e-9)
     per = {k: v - first for k, v in e["if_effect_core_seconds"].items()}
     assert per["rolling_type_c"] == pytest.approx(12 * (per_pile[40.0] + per_pile[50.0]), rel=1e-9)
     assert per["size_spread"] == pytest.approx(per["rolling_type_c"] / 2, rel=1e-9)
+    assert first + sum(per.values()) == pytest.approx(worst, rel=1e-9)
+    assert e["if_none_core_seconds"] == pytest.approx(first + 0.05 * per["rolling_type_c"], rel=1e-9)
     assert first < e["if_none_core_seconds"] < min(e["if_effect_core_seconds"].values()) <= worst
     # A budget between the two admits the sequential design and refuses the full one.
     budget = 1.5 * p["first_round"]["estimated_core_seconds"]
@@ -346,6 +348,23 @@ def test_the_sequential_plan_prices_its_first_round_and_its_worst_case(tmp_path,
     assert "sequential design: its first round" in out and "if needed" in out
     assert "expected: a file of no effect about" in out and "rolling_type_c" in out.split("expected:")[1]
     assert main(["diagnose", str(path), "--tests", "repose", "--design", "neither", "--plan"]) == 2
+
+
+def test_the_price_labels_a_cards_own_effect_as_the_base_model_not_a_candidate():
+    """With a material card's effect on in every run (diagnose --material), the card's own
+    model is the row "none" (the sequential design's first round) and each candidate its name."""
+    import dataclasses
+
+    from zbgym.diagnosis.cost import plan_costs
+    from zbgym.diagnosis.procedure import check_inputs
+    from zbgym.measurements import read_measurements
+
+    table = read_measurements(["test,cylinder_diameter_mm,fill_height_mm,lift_speed_mm_s,observable,value,repeat"]
+                              + [f"repose,40,61.3,2,angle_of_repose_deg,{v},{r}" for r, v in enumerate((12.1, 13.0))],
+                              "p.csv")
+    plan = check_inputs(table, ["rolling_type_c"], quick=True, tests=["repose"], sequential=True)[-1]
+    carded = dataclasses.replace(plan, base_effects={"size_spread": 0.5})
+    assert list(plan_costs(carded)["effect"]) == list(plan_costs(plan)["effect"]) == ["none", "rolling_type_c"]
 
 
 @pytest.mark.slow  # 54 small piles and two drop surfaces: 3-8 min on 2 cores

@@ -39,6 +39,9 @@ class Analytic:
     def numerical_variance(self):
         return np.zeros(len(self.x))
 
+    def mean_weight(self, theta, strengths):
+        return np.full((len(self.x), len(np.atleast_1d(theta)), len(np.atleast_1d(strengths))), 1.0 / self.k)
+
 
 DROP_X = np.arange(1.0, 7.0)
 PILE_X = np.array([4.0, 5.0])  # two cylinders, in a scale where theta 1 gives angles of 4 and 5
@@ -108,11 +111,11 @@ def test_the_shared_scatter_is_the_spheres_pooled_over_its_parameter_nodes():
 def test_a_model_takes_the_shared_scatter_with_its_own_runs_per_node_and_never_more_than_the_spheres():
     c = Scatter(np.array([PILE_SD, PILE_SD]), PILE_K)
     mean = np.zeros((2, 3, 4))
-    sd, var = c.applied(mean, 2)
+    sd, var = c.applied(mean, 1 / 2)
     assert sd.shape == mean.shape and np.allclose(var, PILE_SD**2 / 2)
     assert np.allclose(c.applied(mean)[1], PILE_SD**2 / PILE_K)
     with pytest.raises(ValueError, match="saturated bound"):
-        c.applied(mean, PILE_K + 1)
+        c.applied(mean, 1 / (PILE_K + 1))
     d = data(np.random.default_rng(4), "B", 0.8)
     m = stats.Model.build("B", surfaces(2)["B"], d, scatter=sequential.shared_scatter(surfaces()["none"]))
     assert np.allclose(m.pred["repose"][2], PILE_SD**2 / 2)  # numerical variance 0 on these surfaces

@@ -135,6 +135,33 @@ def _noisy_pile_runs(rng, runs_per_node, sd=0.5):
     return pd.DataFrame(rows), conds, base
 
 
+def test_a_candidates_simulated_mean_takes_its_own_runs_per_node_under_the_shared_scatter():
+    """A nested candidate's surface holds the sphere's 3 piles at S = 0 and its own 2 at S > 0
+    (Calibrated.candidate_seeds): under the sphere's scatter its simulated mean's variance is
+    sd^2 / 3 at S = 0, sd^2 / 2 at its nodes and between them as the means are interpolated,
+    never below the sphere's sd^2 / 3 (which the saturated bound assumes)."""
+    from zbgym.diagnosis.sequential import shared_scatter
+    from zbgym.diagnosis.surface import Surface
+
+    runs, conds, base = _noisy_pile_runs(np.random.default_rng(2), 3)
+    effects = runs["effects"].map(json.loads)
+    runs = runs[(effects.map(len) == 0) | (runs["seed"] % 100 < 2)]  # a candidate's 2, the sphere's 3
+    sphere = Surface("repose", "none", runs, conds, quick=True)
+    cand = Surface("repose", "cohesion", runs, conds, quick=True)
+    assert sphere.node_count.max() == 3 and set(np.unique(cand.node_count[:, :, 1:])) == {2}
+    data = {"repose": stats.TestData("repose", [{**base, "cylinder_diameter_mm": c["cylinder_diameter_mm"]}
+                                                for c in conds], np.array([12.0, 13.0]), np.array([0.3, 0.3]),
+                                     np.full(2, 5.0), 0.3)}
+    scatter = shared_scatter({"repose": sphere})
+    m = Model.build("cohesion", {"repose": cand}, data, scatter=scatter)
+    sd = scatter["repose"].sd[:, None, None]
+    weight = (m.pred["repose"][2] - m.numerical["repose"][:, None, None]) / sd**2
+    assert weight[:, :, 0] == pytest.approx(1 / 3) and weight[:, :, -1] == pytest.approx(1 / 2)
+    assert np.all(weight >= 1 / 3 - 1e-12) and np.all(np.diff(weight, axis=2) >= -1e-12)
+    with pytest.raises(ValueError, match="saturated bound"):
+        scatter["repose"].applied(np.zeros((2, 1, 1)), np.full((2, 1, 1), 1 / 4))
+
+
 def test_a_resampled_surface_draws_each_conditions_seeds_once_for_all_its_nodes():
     """A bootstrap sample of a surface's runs draws, per condition, its seeds with replacement,
     the same draw at every node of that condition (its nodes share their seeds) and another

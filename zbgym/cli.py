@@ -569,8 +569,9 @@ def _diagnosis_plan(a, table, effects, tests, budget, workers, material=None, no
 
         e = p["expected"]
         per = ", ".join(f"{k} {v:.0f}" for k, v in sorted(e["if_effect_core_seconds"].items(), key=lambda kv: kv[1]))
-        print(f"expected: a file of no effect about {e['if_none_core_seconds']:.0f} core-s (a candidate opens with "
-              f"probability about {1 - LEVEL:.0%} there); a file that shows one effect about (core-s) {per}")
+        print(f"expected: a file of no effect about {e['if_none_core_seconds']:.0f} core-s (the first round and "
+              f"{1 - LEVEL:.0%} of the dearest candidate's piles: a sphere file opens one that often); a file that "
+              f"shows one effect about (core-s) {per}")
     return 0
 
 

@@ -28,8 +28,11 @@ COLUMNS = ["test", "effect", "runs", "cached", "to_run", "seconds_per_run", "spe
            "priced_by_table", "unpriced"]
 
 
-def _effect(effects: dict) -> str:
-    return ",".join(sorted(effects)) or "none"
+def _effect(effects: dict, base: dict | None = None) -> str:
+    """A run's row label: its effects beyond the base model's (Plan.base_effects: a material
+    card's, on in every run), so that the card's own model is "none" and a candidate its name."""
+    base = base or {}
+    return ",".join(sorted(k for k, v in effects.items() if base.get(k) != v)) or "none"
 
 
 def _conditions(conditions: dict, names) -> tuple:
@@ -103,13 +106,14 @@ def plan_costs(plan: Plan, cache_dir=None, calls=None) -> pd.DataFrame:
         if done is not None and len(done):
             cached_keys = set(done["key"]) & set(by_key)
             made = done[done["key"].isin(cached_keys)].drop_duplicates("key")
-            for eff, sec in made["seconds"].groupby(made["effects"].map(lambda s: _effect(json.loads(s)))):
+            label = made["effects"].map(lambda s: _effect(json.loads(s), plan.base_effects))
+            for eff, sec in made["seconds"].groupby(label):
                 spent[eff] = float(sec.sum())
             # Every cached run of the test prices its peers, this plan's or another's (a file
             # at other conditions, a run of another strength of the same effect).
             ok = done[done["status"] == "ok"]
             if len(ok):
-                effect_of = ok["effects"].map(lambda s: _effect(json.loads(s)))
+                effect_of = ok["effects"].map(lambda s: _effect(json.loads(s), plan.base_effects))
                 condition_of = pd.Series([_conditions(r, names) for r in ok[names].to_dict("records")], index=ok.index)
                 for (eff, cond), sec in ok["seconds"].groupby([effect_of, condition_of]):
                     times_here[(eff, cond)] = float(sec.median())
@@ -117,7 +121,7 @@ def plan_costs(plan: Plan, cache_dir=None, calls=None) -> pd.DataFrame:
                     times_effect[eff] = float(sec.median())
         groups = {}
         for key, task in by_key.items():
-            eff = _effect(task["effects"])
+            eff = _effect(task["effects"], plan.base_effects)
             g = groups.setdefault(eff, {"runs": 0, "cached": 0, "prices": [], "unpriced": 0, "table": 0})
             g["runs"] += 1
             if key in cached_keys:

@@ -126,28 +126,30 @@ def plan_diagnosis(table, effects=None, quick: bool = False, tests=None, fidelit
         first = summary(costs[costs["sequential"] == "first round"], workers)
         check_core_budget(first, core_budget)
         out["first_round"] = first
-        out["expected"] = expected_costs(costs, first, totals)
+        out["expected"] = expected_costs(costs, first)
     else:
         check_core_budget(totals, core_budget)
     return {**out, "costs": costs, **totals}
 
 
-def expected_costs(costs, first: dict, worst: dict) -> dict:
+def expected_costs(costs, first: dict) -> dict:
     """What the sequential design is expected to spend (estimated core-seconds of the runs
     still to make), between its first round and its worst case:
     - `if_none`: a file of no effect. A round opens a candidate only where its bound passes the
       threshold, and the first round's threshold is the bootstrap's LEVEL quantile of the
-      largest bound under the fitted sphere, so a sphere file opens any at all with
-      probability about 1 - LEVEL: at most the first round plus that share of the rest.
+      largest bound under the fitted sphere, so a sphere file opens one with probability about
+      1 - LEVEL, mostly the one with the largest bound: the first round plus that share of the
+      dearest candidate's piles (an estimate; the null study of docs/diagnosis.md opened none
+      in 20).
     - `if_effect`: per candidate, a file that shows it: the first round plus its own piles (it
-      opens where its bound leads, and once simulated its statistic closes the bounds below it;
-      a rival whose bound stays above that statistic opens too, so this is typical, not a bound).
+      opens where its bound leads, and once simulated its statistic closes the bounds below it).
+      Typical, not a bound: a rival whose bound stays above that statistic opens too, and a
+      round on more workers than one candidate's piles fill opens the next ones beside it.
     """
     extra = (costs[costs["sequential"] == "if needed"].groupby("effect")["core_seconds"]
              .apply(lambda c: float(c.fillna(0.0).sum())))
     base = first["estimated_core_seconds"]
-    rest = worst["estimated_core_seconds"] - base
-    return {"if_none_core_seconds": base + (1 - stats.LEVEL) * rest,
+    return {"if_none_core_seconds": base + (1 - stats.LEVEL) * float(extra.max() if len(extra) else 0.0),
             "if_effect_core_seconds": {e: base + float(v) for e, v in extra.items()}}
 
 

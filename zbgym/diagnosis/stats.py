@@ -182,18 +182,20 @@ class Scatter:
             pooled = np.sqrt((dof * sd**2).sum(axis=1) / dof.sum(axis=1))
         return cls(np.nan_to_num(pooled), runs_per_node(surface), float(surface.kurtosis))
 
-    def applied(self, mean, k: int | None = None):
+    def applied(self, mean, weight=None):
         """(sd, variance of the simulated mean) broadcast to `mean`'s shape (conditions, ...);
-        `k`: the model's own runs per node (default the sphere's, K). A model with fewer runs
-        per node (Calibrated.candidate_seeds) has a less certain mean, never a surer one, so the
-        saturated likelihood at K still bounds it."""
-        k = self.k if k is None else k
-        if k > self.k:
-            raise ValueError(f"a model with {k} runs per node against the shared scatter's {self.k}: "
-                             "its likelihood could pass the saturated bound")
+        `weight`: the model's own 1 / K per point (Surface.mean_weight; default the sphere's
+        1 / K). A model with fewer runs per node (Calibrated.candidate_seeds) has a less
+        certain mean, never a surer one, so the saturated likelihood at K still bounds it."""
         shape = (-1,) + (1,) * (np.ndim(mean) - 1)
         sd = np.broadcast_to(self.sd.reshape(shape), np.shape(mean)).copy()
-        return sd, sd**2 / k
+        if weight is None:
+            return sd, sd**2 / self.k
+        weight = np.broadcast_to(weight, np.shape(mean))
+        if np.any(weight < 1.0 / self.k - 1e-12):
+            raise ValueError(f"a model with more runs per node than the shared scatter's {self.k}: "
+                             "its likelihood could pass the saturated bound")
+        return sd, sd**2 * weight
 
 
 def runs_per_node(surface) -> int:
@@ -233,7 +235,7 @@ class Model:
             theta[test] = np.linspace(s.theta_nodes[0], s.theta_nodes[-1], THETA_POINTS)
             mean, sd, mean_var = s.evaluate(theta[test], strengths)
             if test in scatter:
-                sd, mean_var = scatter[test].applied(mean, runs_per_node(s))
+                sd, mean_var = scatter[test].applied(mean, s.mean_weight(theta[test], strengths))
             pred[test] = (mean, sd, mean_var + numerical[test][:, None, None])
             terms[test] = condition_terms(data[test], *pred[test], kurtosis=kurtosis[test])
         return cls(effect, theta, strengths, pred, terms, dict(surfaces), numerical, kurtosis, scatter)
@@ -359,9 +361,10 @@ def surface_interval(model: Model, f: Fit, data: dict, draws: int, rng):
 
 def evaluate(model: Model, test: str, theta: float, strength: float):
     """(mean, sd, variance of the mean) at every simulated condition of `test`."""
-    mean, sd, mean_var = model.surfaces[test].evaluate(np.array([theta]), np.array([strength]))
+    at = np.array([theta]), np.array([strength])
+    mean, sd, mean_var = model.surfaces[test].evaluate(*at)
     if test in model.scatter:
-        sd, mean_var = model.scatter[test].applied(mean, runs_per_node(model.surfaces[test]))
+        sd, mean_var = model.scatter[test].applied(mean, model.surfaces[test].mean_weight(*at))
     return mean[:, 0, 0], sd[:, 0, 0], mean_var[:, 0, 0] + model.numerical[test]
 
 

@@ -64,6 +64,9 @@ class Calibrated:
 
     def __post_init__(self):
         sphere = min(self.seeds, self.random_seeds or self.seeds)
+        if self.candidate_seeds is not None and not self.costly:
+            raise ValueError(f"{self.parameter}: candidate_seeds needs a costly test, whose scatter every model "
+                             "shares (stats.Scatter)")
         if self.candidate_seeds is not None and not 1 <= self.candidate_seeds <= sphere:
             raise ValueError(f"{self.parameter}: candidate_seeds {self.candidate_seeds} outside 1-{sphere} "
                              "(the sphere's runs per node)")
@@ -462,6 +465,15 @@ class Surface:
         mean = self.cal.from_output(mean)
         k = max(1, int(self.node_count.max()))
         return mean, sd, sd**2 / k
+
+    def mean_weight(self, theta, strengths):
+        """1 / K, each node's runs per node interpolated as the means are: with a scatter sd
+        that every model shares (stats.Scatter), a simulated mean's variance is sd^2 times this.
+        A nested candidate's strength-0 node is the sphere's (its 3 piles), its others its own
+        (Calibrated.candidate_seeds)."""
+        with np.errstate(divide="ignore"):
+            inverse = np.where(self.node_count > 0, 1.0 / np.maximum(self.node_count, 1), 1.0)
+        return self._interp(inverse, np.asarray(theta, dtype=float), np.asarray(strengths, dtype=float))
 
     def _interp(self, nodes, theta, strengths):
         # Along theta at every strength node, then along strength.
