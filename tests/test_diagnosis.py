@@ -395,8 +395,9 @@ def test_the_sequential_design_simulates_the_piles_of_the_candidates_that_can_ch
     spread = next(x for x in r["ranking"] if x["effect"] == "size_spread")
     assert spread["statistic_is_bound"] and not spread["simulated_in_every_test"] and spread["p_value"] is None
     assert spread["statistic"] < next(x for x in r["ranking"] if x["effect"] == "air_drag")["statistic"]
-    assert len(made) == 2 * 18  # 3 parameter nodes x 3 seeds x 2 cylinders, the sphere's and air drag's
+    # 3 parameter nodes x 2 cylinders: the sphere's 3 seeds each, air drag's 2 (Calibrated.candidate_seeds)
+    assert len(made) == 18 + 12
     full = diagnose(table, design="full", **kw)
     assert full["verdict"] == "air_drag" and full["threshold"] <= r["threshold"] + 1e-9
-    assert len(pd.read_csv(tmp_path / "repose.csv")) == 3 * 18  # size spread's piles too
+    assert len(pd.read_csv(tmp_path / "repose.csv")) == 18 + 2 * 12  # size spread's piles too
     assert full["runs_full_design"] == r["runs_full_design"]
