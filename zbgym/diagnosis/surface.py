@@ -471,8 +471,7 @@ class Surface:
         that every model shares (stats.Scatter), a simulated mean's variance is sd^2 times this.
         A nested candidate's strength-0 node is the sphere's (its 3 piles), its others its own
         (Calibrated.candidate_seeds)."""
-        with np.errstate(divide="ignore"):
-            inverse = np.where(self.node_count > 0, 1.0 / np.maximum(self.node_count, 1), 1.0)
+        inverse = 1.0 / np.maximum(self.node_count, 1)  # a node without runs has no mean either
         return self._interp(inverse, np.asarray(theta, dtype=float), np.asarray(strengths, dtype=float))
 
     def _interp(self, nodes, theta, strengths):
